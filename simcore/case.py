@@ -1,0 +1,164 @@
+"""Typed, validated steady-state case data (buses, loads, shunts, generators, branches).
+
+All powers and impedances are pu on the case's system base ``base_mva``; angles in degrees;
+bus numbers are the user's own and are kept in every output.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+BusKind = Literal["slack", "pv", "pq"]
+
+
+class CaseError(ValueError):
+    """Invalid case data; the message names the element and the field."""
+
+
+@dataclass(frozen=True)
+class Bus:
+    number: int
+    kind: BusKind = "pq"
+    base_kv: float = 1.0
+    vm: float = 1.0
+    va_deg: float = 0.0
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class Load:
+    bus: int
+    p: float
+    q: float
+
+
+@dataclass(frozen=True)
+class Shunt:
+    bus: int
+    g: float
+    b: float
+
+
+@dataclass(frozen=True)
+class Generator:
+    bus: int
+    p: float
+    v_set: float
+    mbase: float
+    q_min: float = -99.0
+    q_max: float = 99.0
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class Branch:
+    """Pi-section line or transformer; ``ratio`` (0 means 1) and ``shift_deg`` at the from side."""
+
+    from_bus: int
+    to_bus: int
+    r: float
+    x: float
+    b: float = 0.0
+    ratio: float = 0.0
+    shift_deg: float = 0.0
+    in_service: bool = True
+    name: str = ""
+
+    @property
+    def tap(self) -> float:
+        return self.ratio if self.ratio != 0.0 else 1.0
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    base_mva: float
+    f_hz: float
+    buses: tuple[Bus, ...]
+    loads: tuple[Load, ...] = ()
+    shunts: tuple[Shunt, ...] = ()
+    generators: tuple[Generator, ...] = ()
+    branches: tuple[Branch, ...] = ()
+    _index: dict[int, int] = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._validate()
+        object.__setattr__(self, "_index", {b.number: i for i, b in enumerate(self.buses)})
+
+    @property
+    def n_bus(self) -> int:
+        return len(self.buses)
+
+    @property
+    def bus_numbers(self) -> list[int]:
+        return [b.number for b in self.buses]
+
+    def bus_index(self, number: int) -> int:
+        """Position of bus ``number`` in the bus arrays."""
+        try:
+            return self._index[number]
+        except KeyError:
+            raise CaseError(f"bus {number}: not in case {self.name!r}") from None
+
+    def lossless(self) -> Case:
+        """The same case with every branch resistance and shunt conductance set to zero."""
+        return replace(
+            self,
+            name=f"{self.name}-lossless",
+            branches=tuple(replace(br, r=0.0) for br in self.branches),
+            shunts=tuple(replace(sh, g=0.0) for sh in self.shunts),
+        )
+
+    def without_branch(self, position: int) -> Case:
+        """The same case with branch ``position`` (0-based) out of service."""
+        branches = list(self.branches)
+        branches[position] = replace(branches[position], in_service=False)
+        return replace(self, branches=tuple(branches))
+
+    def _validate(self) -> None:
+        if not self.base_mva > 0:
+            raise CaseError(f"case {self.name!r}: base_mva must be > 0, got {self.base_mva}")
+        if not self.f_hz > 0:
+            raise CaseError(f"case {self.name!r}: f_hz must be > 0, got {self.f_hz}")
+        numbers = [b.number for b in self.buses]
+        if len(set(numbers)) != len(numbers):
+            dup = sorted({n for n in numbers if numbers.count(n) > 1})
+            raise CaseError(f"case {self.name!r}: duplicate bus numbers {dup}")
+        known = set(numbers)
+        for i, bus in enumerate(self.buses):
+            if bus.kind not in ("slack", "pv", "pq"):
+                raise CaseError(f"buses[{i}] (bus {bus.number}): kind {bus.kind!r} is not slack/pv/pq")
+            if not bus.base_kv > 0:
+                raise CaseError(f"buses[{i}] (bus {bus.number}): base_kv must be > 0")
+            if not bus.vm > 0:
+                raise CaseError(f"buses[{i}] (bus {bus.number}): vm must be > 0")
+        if sum(b.kind == "slack" for b in self.buses) < 1:
+            raise CaseError(f"case {self.name!r}: needs at least one slack bus")
+        for group, items in (
+            ("loads", self.loads),
+            ("shunts", self.shunts),
+            ("generators", self.generators),
+        ):
+            for i, item in enumerate(items):
+                if item.bus not in known:
+                    raise CaseError(f"{group}[{i}].bus: bus {item.bus} is not in the case")
+        for i, gen in enumerate(self.generators):
+            if not gen.mbase > 0:
+                raise CaseError(f"generators[{i}].mbase: must be > 0, got {gen.mbase}")
+            if not gen.v_set > 0:
+                raise CaseError(f"generators[{i}].v_set: must be > 0, got {gen.v_set}")
+        gen_buses = {g.bus for g in self.generators}
+        for bus in self.buses:
+            if bus.kind in ("slack", "pv") and bus.number not in gen_buses:
+                raise CaseError(f"bus {bus.number}: a {bus.kind} bus needs a generator")
+        for i, br in enumerate(self.branches):
+            for end in ("from_bus", "to_bus"):
+                if getattr(br, end) not in known:
+                    raise CaseError(f"branches[{i}].{end}: bus {getattr(br, end)} is not in the case")
+            if br.from_bus == br.to_bus:
+                raise CaseError(f"branches[{i}]: from_bus and to_bus are both {br.from_bus}")
+            if br.r == 0.0 and br.x == 0.0:
+                raise CaseError(f"branches[{i}]: r and x are both zero (a zero-impedance branch)")
+            if br.ratio < 0:
+                raise CaseError(f"branches[{i}].ratio: must be >= 0, got {br.ratio}")

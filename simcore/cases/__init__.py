@@ -1,0 +1,80 @@
+"""Case loaders: built-in cases shipped as JSON, and a registry that later formats extend."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from simcore.case import Branch, Bus, Case, CaseError, Generator, Load, Shunt
+
+Loader = Callable[[Path], Case]
+_LOADERS: dict[str, Loader] = {}
+
+
+def register_loader(suffix: str, loader: Loader) -> None:
+    """Register ``loader`` for files ending in ``suffix`` (e.g. ``".m"``, ``".raw"``)."""
+    _LOADERS[suffix.lower()] = loader
+
+
+def builtin_cases() -> list[str]:
+    """Names of the cases shipped with the package."""
+    folder = resources.files("simcore.cases")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
+
+
+def load_case(name_or_path: str | Path) -> Case:
+    """Load a built-in case by name, or a case file by path (format chosen by suffix)."""
+    text = str(name_or_path)
+    if text in builtin_cases():
+        raw = resources.files("simcore.cases").joinpath(f"{text}.json").read_text()
+        return case_from_dict(json.loads(raw), source=f"built-in case {text!r}")
+    path = Path(text)
+    if not path.exists():
+        raise CaseError(
+            f"case {text!r}: neither a built-in case ({', '.join(builtin_cases())}) nor a file"
+        )
+    suffix = path.suffix.lower()
+    if suffix not in _LOADERS:
+        raise CaseError(f"{path}: no loader for {suffix!r} files (known: {sorted(_LOADERS)})")
+    return _LOADERS[suffix](path)
+
+
+def _load_json(path: Path) -> Case:
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise CaseError(f"{path}: line {exc.lineno}: invalid JSON ({exc.msg})") from None
+    return case_from_dict(data, source=str(path))
+
+
+def _build(cls: type, group: str, i: int, item: Any, source: str) -> Any:
+    if not isinstance(item, dict):
+        raise CaseError(f"{source}: {group}[{i}]: expected an object")
+    try:
+        return cls(**item)
+    except TypeError as exc:
+        raise CaseError(f"{source}: {group}[{i}]: {exc}") from None
+
+
+def case_from_dict(data: dict[str, Any], source: str = "case") -> Case:
+    """Build a :class:`Case` from the JSON layout of ``simcore/cases/*.json``."""
+    for key in ("name", "base_mva", "f_hz", "buses"):
+        if key not in data:
+            raise CaseError(f"{source}: missing field {key!r}")
+    groups = {"buses": Bus, "loads": Load, "shunts": Shunt, "generators": Generator,
+              "branches": Branch}
+    parts = {
+        group: tuple(_build(cls, group, i, it, source) for i, it in enumerate(data.get(group, [])))
+        for group, cls in groups.items()
+    }
+    try:
+        return Case(name=data["name"], base_mva=float(data["base_mva"]), f_hz=float(data["f_hz"]),
+                    **parts)
+    except CaseError as exc:
+        raise CaseError(f"{source}: {exc}") from None
+
+
+register_loader(".json", _load_json)

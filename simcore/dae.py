@@ -1,0 +1,168 @@
+"""DAE vocabulary and assembly: ``T x' = f(x, y)``, ``0 = g(x, y)``, batched over realisations.
+
+Layout: ``x`` holds the device states (each model owns a contiguous block), ``y`` holds
+``theta`` of every bus, then ``v`` of every bus, then each model's own algebraic variables.
+``g`` rows in the same order: the active-power balance of every bus, the reactive-power balance
+of every bus, then each model's own equations.
+
+The Jacobian ``[[fx, fy], [gx, gy]]`` is assembled from *blocks*: ``(rows, cols, values)`` with
+``rows``/``cols`` global positions in the ``N x N`` matrix (``N = nx + ny``; rows ``0..nx-1`` are
+``f``, columns ``0..nx-1`` are ``x``) and ``values`` of shape ``(b, k)``. A block never repeats a
+position; different blocks may (they add). The linear-solver backend turns blocks into matrices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from simcore.network import Network
+
+
+@dataclass
+class Block:
+    rows: np.ndarray  # (k,) int
+    cols: np.ndarray  # (k,) int
+    values: np.ndarray  # (b, k) float
+
+
+@dataclass
+class Layout:
+    """Names and positions of every variable and equation."""
+
+    n_bus: int
+    bus_numbers: list[int]
+    state_names: list[str] = field(default_factory=list)
+    extra_algeb_names: list[str] = field(default_factory=list)
+
+    @property
+    def nx(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def ny(self) -> int:
+        return 2 * self.n_bus + len(self.extra_algeb_names)
+
+    @property
+    def n(self) -> int:
+        return self.nx + self.ny
+
+    @property
+    def algeb_names(self) -> list[str]:
+        th = [f"theta_{b}" for b in self.bus_numbers]
+        v = [f"v_{b}" for b in self.bus_numbers]
+        return th + v + self.extra_algeb_names
+
+    def add_states(self, names: list[str]) -> int:
+        start = self.nx
+        self.state_names.extend(names)
+        return start
+
+    def add_algebs(self, names: list[str]) -> int:
+        start = self.ny
+        self.extra_algeb_names.extend(names)
+        return start
+
+    # global positions (rows of the full Jacobian / columns of [x, y])
+    def theta_col(self, bus_pos: np.ndarray) -> np.ndarray:
+        return self.nx + np.asarray(bus_pos)
+
+    def v_col(self, bus_pos: np.ndarray) -> np.ndarray:
+        return self.nx + self.n_bus + np.asarray(bus_pos)
+
+    def p_row(self, bus_pos: np.ndarray) -> np.ndarray:
+        return self.nx + np.asarray(bus_pos)
+
+    def q_row(self, bus_pos: np.ndarray) -> np.ndarray:
+        return self.nx + self.n_bus + np.asarray(bus_pos)
+
+
+@dataclass
+class EvalContext:
+    """One evaluation: the variables of the realisations ``sel`` and the outputs to fill."""
+
+    x: np.ndarray  # (b, nx)
+    y: np.ndarray  # (b, ny)
+    sel: np.ndarray  # (b,) positions in the batch, to slice per-realisation parameters
+    layout: Layout
+    f: np.ndarray | None = None  # (b, nx)
+    g: np.ndarray | None = None  # (b, ny)
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.y[:, : self.layout.n_bus]
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.y[:, self.layout.n_bus : 2 * self.layout.n_bus]
+
+    def add_bus_power(self, bus_pos: np.ndarray, s: np.ndarray) -> None:
+        """Add complex injections ``s`` (b, k) (pu system base) to the balances of ``bus_pos``.
+
+        ``bus_pos`` may repeat (several devices on one bus)."""
+        n = self.layout.n_bus
+        np.add.at(self.g, (slice(None), bus_pos), s.real)
+        np.add.at(self.g, (slice(None), n + bus_pos), s.imag)
+
+
+class Model(Protocol):
+    """What the DAE assembly needs from a device model (see simcore/models/gsc.py)."""
+
+    def residual(self, ctx: EvalContext) -> None: ...
+
+    def jacobian(self, ctx: EvalContext) -> list[Block]: ...
+
+    def mass_blocks(self, B: int) -> list[Block]: ...
+
+    def angle_stiff(self) -> np.ndarray: ...
+
+
+def bus_power_block(
+    layout: Layout, bus_pos: np.ndarray, cols: np.ndarray, ds: np.ndarray
+) -> list[Block]:
+    """Jacobian blocks of bus injections ``s`` w.r.t. variables at ``cols``: ``ds`` (b, k) complex.
+
+    Entry ``j`` is ``d s_j / d z_{cols[j]}`` added to the balances of bus ``bus_pos[j]``.
+    Positions must not repeat within one call."""
+    return [
+        Block(layout.p_row(bus_pos), cols, ds.real),
+        Block(layout.q_row(bus_pos), cols, ds.imag),
+    ]
+
+
+class NetworkModel:
+    """The network's power flows, subtracted from every bus balance."""
+
+    def __init__(self, network: Network, layout: Layout):
+        self.layout = layout
+        self.set_network(network)
+
+    def set_network(self, network: Network) -> None:
+        self.network = network
+        self.Y = network.dense()
+        self._diag = network.diagonal_positions
+
+    def _term(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
+        V = ctx.v * np.exp(1j * ctx.theta)
+        S = V * np.conj(V @ self.Y.T)
+        return V, S
+
+    def residual(self, ctx: EvalContext) -> None:
+        _, S = self._term(ctx)
+        n = self.layout.n_bus
+        ctx.g[:, :n] -= S.real
+        ctx.g[:, n : 2 * n] -= S.imag
+
+    def jacobian(self, ctx: EvalContext) -> list[Block]:
+        net, lay = self.network, self.layout
+        V, S = self._term(ctx)
+        term = V[:, net.rows] * np.conj(net.values * V[:, net.cols])
+        d_theta = -1j * term
+        d_v = term / ctx.v[:, net.cols]
+        d_theta[:, self._diag] += 1j * S
+        d_v[:, self._diag] += S / ctx.v
+        return bus_power_block(lay, net.rows, lay.theta_col(net.cols), -d_theta) + bus_power_block(
+            lay, net.rows, lay.v_col(net.cols), -d_v
+        )

@@ -1,0 +1,385 @@
+"""Batched implicit integration of ``T x' = f(x, y)``, ``0 = g(x, y)`` (trapezoidal rule).
+
+Method. ``T`` may be singular and non-diagonal (GSC ``M``). Its rows are rotated once,
+``U^T T`` (SVD; skipped when ``T`` is diagonal): the rows with a non-zero singular value are
+integrated by the trapezoidal rule, the others are algebraic and are solved at the new point,
+like ``g``::
+
+    U_d^T [T (x1 - x0) - h/2 (f(z1) + f(z0))] = 0,     U_a^T f(z1) = 0,     g(z1) = 0.
+
+The trapezoidal rule is A-stable and second order; with ``h = 0`` the same equations are the
+consistent re-initialisation after an event (``T x`` continuous, algebraic parts re-solved).
+
+Newton. Each realisation keeps the inverse of its iteration matrix and refreshes it only when
+the contraction slows (ratio above ``refresh_ratio``), after ``REFRESH_EVERY`` iterations on
+one matrix, when ``h`` changes, or after an event.
+Iterations stop at ``|dz|_inf <= newton_tol`` after at least one update; a realisation that
+does not converge with a fresh matrix, produces NaN, or leaves the voltage bounds is masked as
+failed with a reason, and the others go on.
+
+Angles. Where nothing fixes the angle reference, every angle (device and bus) is shifted by the
+same ``2 pi k`` after each step (an exact symmetry) to keep precision; recorded angles are
+unwrapped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from simcore.events import Event, validate_events
+from simcore.linsolve import DenseBatchedSolver, LinearSolver
+from simcore.system import DynamicSystem
+
+FAIL_NONE = ""
+FAIL_NEWTON = "newton_divergence"
+FAIL_NAN = "nan"
+FAIL_VFLOOR = "voltage_floor"
+FAIL_ECEIL = "internal_voltage_ceiling"
+
+REFRESH_EVERY = 4  # iterations on one matrix before it is rebuilt at the current iterate
+DIVERGED = 1e3  # an update larger than this (inf-norm) counts as divergence
+SINGULAR_TOL = 1e-12  # singular values of T below this (relative to max(1, |T|)) are zero
+
+
+@dataclass(frozen=True)
+class IntegratorOptions:
+    t_end: float = 20.0  # s
+    dt: float = 0.01  # s, fixed step (initial step when adaptive)
+    adaptive: bool = False
+    rtol: float = 1e-4  # adaptive: local error tolerance, relative
+    atol: float = 1e-6  # adaptive: absolute
+    dt_min: float = 1e-5
+    dt_max: float = 0.05
+    newton_tol: float = 1e-12  # on |dz|_inf
+    max_newton: int = 25  # iterations per step before the realisation fails
+    refresh_ratio: float = 0.25
+    v_floor: float = 0.2  # pu: any bus voltage below fails the realisation
+    e_ceiling: float = 10.0  # pu: any GSC internal voltage above fails it
+
+    def __post_init__(self) -> None:
+        checks = {
+            "t_end": self.t_end > 0,
+            "dt": 0 < self.dt <= self.t_end,
+            "newton_tol": self.newton_tol > 0,
+            "max_newton": self.max_newton >= 1,
+            "rtol": self.rtol > 0,
+            "atol": self.atol > 0,
+            "dt_min": 0 < self.dt_min <= self.dt_max,
+            "v_floor": self.v_floor >= 0,
+            "e_ceiling": self.e_ceiling > 0,
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise ValueError(f"{name}: invalid value {getattr(self, name)!r}")
+
+
+class Observer(Protocol):
+    """Receives every accepted step; ``h = 0`` marks the jump at an event."""
+
+    def start(self, t: float, z: np.ndarray, offset: np.ndarray) -> None: ...
+
+    def step(self, t0: float, t1: float, z0: np.ndarray, z1: np.ndarray, offset: np.ndarray,
+             alive: np.ndarray) -> None: ...
+
+
+@dataclass
+class IntegrationStats:
+    steps: int = 0
+    rejected: int = 0
+    newton_iterations: int = 0
+    jacobian_updates: int = 0  # realisation-matrices refreshed
+    residual_calls: int = 0
+
+
+@dataclass
+class IntegrationResult:
+    t_end: float
+    z: np.ndarray  # (B, N) final variables (last good point of a failed realisation)
+    failed: np.ndarray  # (B,) bool
+    reason: np.ndarray  # (B,) str, "" when it did not fail
+    fail_time: np.ndarray  # (B,) s, NaN when it did not fail
+    stats: IntegrationStats = field(default_factory=IntegrationStats)
+
+
+class MassRows:
+    """Row rotation that separates the differential and algebraic rows of ``f`` (see module)."""
+
+    def __init__(self, T: np.ndarray):
+        off = T.copy()
+        idx = np.arange(T.shape[1])
+        off[:, idx, idx] = 0.0
+        scale = np.maximum(1.0, np.abs(T).max(axis=(1, 2)))[:, None]
+        self.diagonal = not np.any(off)
+        if self.diagonal:
+            d = T[:, idx, idx]
+            self.Ut = None
+            self.alg = np.abs(d) <= SINGULAR_TOL * scale
+            self.Tt = d  # (B, nx): U^T T is diagonal
+        else:
+            U, s, _ = np.linalg.svd(T)
+            self.Ut = np.swapaxes(U, 1, 2)
+            self.alg = s <= SINGULAR_TOL * scale
+            self.Tt = self.Ut @ T  # (B, nx, nx)
+
+    def rotate(self, v: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        """``U^T v`` for ``v`` of shape (b, nx) or (b, nx, m)."""
+        if self.Ut is None:
+            return v
+        if v.ndim == 2:
+            return np.einsum("bij,bj->bi", self.Ut[sel], v)
+        return self.Ut[sel] @ v
+
+    def t_times(self, dx: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        if self.diagonal:
+            return self.Tt[sel] * dx
+        return np.einsum("bij,bj->bi", self.Tt[sel], dx)
+
+    def t_matrix(self, sel: np.ndarray) -> np.ndarray:
+        if self.diagonal:
+            b, nx = self.Tt[sel].shape
+            out = np.zeros((b, nx, nx))
+            idx = np.arange(nx)
+            out[:, idx, idx] = self.Tt[sel]
+            return out
+        return self.Tt[sel]
+
+
+class TrapezoidIntegrator:
+    """Integrates a :class:`DynamicSystem` over a schedule of events."""
+
+    def __init__(self, system: DynamicSystem, options: IntegratorOptions | None = None,
+                 solver: LinearSolver | None = None):
+        self.sys = system
+        self.opt = options or IntegratorOptions()
+        self.solver = solver or DenseBatchedSolver()
+        lay = system.layout
+        self.nx, self.N = lay.nx, lay.n
+        self.mass = MassRows(system.mass_matrix())
+        self.stats = IntegrationStats()
+        B = system.B
+        self.factor = np.zeros((B, self.N, self.N))
+        self.factor_h = np.full(B, np.nan)  # h the stored matrix was built for
+        self.wrap = ~system.angle_stiff()
+        self.angle_vec = system.angle_vector()
+        self.angle_cols = np.nonzero(self.angle_vec)[0]
+        self.v_cols = lay.v_col(np.arange(lay.n_bus))
+        self.l_cols = np.array([], dtype=int)
+        if system.has_model("gsc"):
+            self.l_cols = system.model("gsc").x_idx[:, 0]
+        ref = [c for c in self.angle_cols if c < self.nx]
+        self.ref_col = ref[0] if ref else (self.angle_cols[0] if self.angle_cols.size else None)
+
+    # ------------------------------------------------------------- residual and matrix
+    def _split(self, z: np.ndarray):
+        return z[:, : self.nx], z[:, self.nx :]
+
+    def _residual(self, z, x0, fterm, h, sel):
+        """Residual of the step equations and the rotated ``f`` at ``z``."""
+        x, y = self._split(z)
+        f, g = self.sys.residual(x, y, sel)
+        self.stats.residual_calls += 1
+        fr = self.mass.rotate(f, sel)
+        cf = np.where(self.mass.alg[sel], 1.0, 0.5 * h)
+        rx = self.mass.t_times(x - x0, sel) - cf * fr - fterm
+        return np.concatenate([rx, g], axis=1), fr
+
+    def _refresh(self, z, h, sel):
+        x, y = self._split(z)
+        J = self.sys.jacobian_dense(x, y, sel)
+        nx = self.nx
+        cf = np.where(self.mass.alg[sel], 1.0, 0.5 * h)[:, :, None]
+        top = -cf * self.mass.rotate(J[:, :nx, :], sel)
+        top[:, :, :nx] += self.mass.t_matrix(sel)
+        J[:, :nx, :] = top
+        self.factor[sel] = self.solver.factorize(J)
+        self.factor_h[sel] = h
+        self.stats.jacobian_updates += sel.size
+
+    def _fterm(self, fr_n: np.ndarray, h: float, sel: np.ndarray) -> np.ndarray:
+        return np.where(self.mass.alg[sel], 0.0, 0.5 * h) * fr_n
+
+    # ------------------------------------------------------------- one step
+    def _newton(self, z_guess, x0, fterm, h, sel):
+        """Solve one step for realisations ``sel``; returns (z, fr, ok) for those."""
+        opt = self.opt
+        z = z_guess.copy()
+        fr_out = np.zeros((sel.size, self.nx))
+        ok = np.zeros(sel.size, dtype=bool)
+        pending = np.arange(sel.size)  # local positions still iterating
+        age = np.zeros(sel.size, dtype=int)  # iterations done on the current matrix
+        exact = np.zeros(sel.size, dtype=bool)  # matrix built at the current iterate
+        stale = ~(np.abs(self.factor_h[sel] - h) <= 1e-9 * max(h, 1e-300))
+        if np.any(stale):
+            self._refresh(z[stale], h, sel[stale])
+            exact[stale] = True
+        prev = np.full(sel.size, np.inf)
+        iters = np.zeros(sel.size, dtype=int)
+        while pending.size:
+            gsel = sel[pending]
+            r, fr = self._residual(z[pending], x0[pending], fterm[pending], h, gsel)
+            dz = -self.solver.solve(self.factor[gsel], r)
+            norm = np.max(np.abs(dz), axis=1)
+            bad = ~np.isfinite(norm) | (norm > DIVERGED)
+            z[pending] += np.where(bad[:, None], 0.0, dz)
+            fr_out[pending] = fr
+            iters[pending] += 1
+            age[pending] += 1
+            self.stats.newton_iterations += pending.size
+            conv = (norm <= opt.newton_tol) & ~bad
+            ok[pending[conv]] = True
+            give_up = ~conv & ((bad & exact[pending]) | (iters[pending] >= opt.max_newton))
+            exact[pending] &= bad  # a rejected update leaves the iterate where it was
+            refresh = ~conv & ~give_up & (
+                bad | (norm > opt.refresh_ratio * prev[pending]) | (age[pending] >= REFRESH_EVERY)
+            )
+            if np.any(refresh):
+                loc = pending[refresh]
+                self._refresh(z[loc], h, sel[loc])
+                age[loc] = 0
+                exact[loc] = True
+                norm[refresh] = np.inf
+            prev[pending] = norm
+            pending = pending[~(conv | give_up)]
+        return z, fr_out, ok
+
+    # ------------------------------------------------------------- driver
+    def run(self, events: list[Event] = (), observers: list[Observer] = (),
+            z0: np.ndarray | None = None) -> IntegrationResult:
+        opt, sys = self.opt, self.sys
+        B = sys.B
+        events = validate_events(list(events), opt.t_end)
+        z = np.concatenate([sys.x0, sys.y0], axis=1) if z0 is None else z0.copy()
+        failed = np.zeros(B, dtype=bool)
+        reason = np.full(B, FAIL_NONE, dtype=object)
+        fail_time = np.full(B, np.nan)
+        offset = np.zeros(B)
+        all_idx = np.arange(B)
+        f0, _ = sys.residual(z[:, : self.nx], z[:, self.nx :], all_idx)
+        fr_n = self.mass.rotate(f0, all_idx)
+        for ob in observers:
+            ob.start(0.0, z, offset)
+        t = 0.0
+        h = opt.dt
+        history: list[tuple[float, np.ndarray]] = [(t, z.copy())]
+        bounds = [ev.time for ev in events] + [opt.t_end]
+        ev_i = 0
+        for t_stop in bounds:
+            while t < t_stop - 1e-12 * max(1.0, t_stop):
+                remaining = t_stop - t
+                if opt.adaptive:
+                    h_try = min(h, remaining, opt.dt_max)
+                else:
+                    n_left = max(1, int(np.ceil(remaining / opt.dt - 1e-9)))
+                    h_try = remaining / n_left
+                alive = np.nonzero(~failed)[0]
+                if alive.size == 0:
+                    t = t_stop
+                    break
+                z_guess = self._predict(history, t + h_try, alive)
+                x0 = z[alive, : self.nx]
+                fterm = self._fterm(fr_n[alive], h_try, alive)
+                z_new, fr_new, ok = self._newton(z_guess, x0, fterm, h_try, alive)
+                if opt.adaptive:
+                    err = self._error_estimate(z_new[ok], z_guess[ok], alive[ok])
+                    if err > 1.0 and h_try > opt.dt_min:
+                        h = max(opt.dt_min, h_try * max(0.2, 0.9 * err ** (-1 / 3)))
+                        self.stats.rejected += 1
+                        continue
+                    h = min(opt.dt_max, h_try * min(2.0, 0.9 * max(err, 1e-10) ** (-1 / 3)))
+                t_new = t + h_try
+                self._accept(z, fr_n, z_new, fr_new, ok, alive, failed, reason, fail_time,
+                             t_new)
+                z_prev = np.array(history[-1][1])
+                for ob in observers:
+                    ob.step(t, t_new, z_prev, z, offset, ~failed)
+                self._wrap_angles(z, offset, history)
+                history.append((t_new, z.copy()))
+                history = history[-3:]
+                t = t_new
+                self.stats.steps += 1
+            if ev_i < len(events) and abs(t - events[ev_i].time) < 1e-9:
+                self._apply_event(events[ev_i], z, fr_n, failed, reason, fail_time, observers,
+                                  offset, t)
+                history = [(t, z.copy())]
+                ev_i += 1
+        return IntegrationResult(opt.t_end, z, failed, reason, fail_time, self.stats)
+
+    def _predict(self, history, t_new, alive):
+        """Guess for Newton: extrapolation through the last two points of this segment."""
+        if len(history) < 2:
+            return history[-1][1][alive].copy()
+        (t1, z1), (t2, z2) = history[-2], history[-1]
+        w = (t_new - t2) / (t2 - t1)
+        return z2[alive] + w * (z2[alive] - z1[alive])
+
+    def _error_estimate(self, z_corr, z_pred, sel) -> float:
+        """Largest weighted local error over the batch (differential variables)."""
+        if z_corr.shape[0] == 0:
+            return 0.0
+        diff = ~self.mass.alg[sel]
+        scale = self.opt.atol + self.opt.rtol * np.abs(z_corr[:, : self.nx])
+        est = np.abs(z_corr[:, : self.nx] - z_pred[:, : self.nx]) / 6.0 / scale
+        return float(np.max(np.where(diff, est, 0.0)))
+
+    def _accept(self, z, fr_n, z_new, fr_new, ok, alive, failed, reason, fail_time, t):
+        good = alive[ok]
+        bad = alive[~ok]
+        z[good] = z_new[ok]
+        fr_n[good] = fr_new[ok]
+        self._mark(bad, FAIL_NEWTON, failed, reason, fail_time, t)
+        self._check_bounds(z, good, failed, reason, fail_time, t)
+
+    def _check_bounds(self, z, idx, failed, reason, fail_time, t):
+        zz = z[idx]
+        nan = ~np.all(np.isfinite(zz), axis=1)
+        self._mark(idx[nan], FAIL_NAN, failed, reason, fail_time, t)
+        low = ~nan & (np.min(zz[:, self.v_cols], axis=1) < self.opt.v_floor)
+        self._mark(idx[low], FAIL_VFLOOR, failed, reason, fail_time, t)
+        if self.l_cols.size:
+            high = ~nan & ~low & (np.max(zz[:, self.l_cols], axis=1)
+                                  > np.log(self.opt.e_ceiling))
+            self._mark(idx[high], FAIL_ECEIL, failed, reason, fail_time, t)
+
+    @staticmethod
+    def _mark(idx, why, failed, reason, fail_time, t):
+        idx = idx[~failed[idx]]
+        failed[idx] = True
+        reason[idx] = why
+        fail_time[idx] = t
+
+    def _wrap_angles(self, z, offset, history):
+        if self.ref_col is None:
+            return
+        turns = np.where(self.wrap, np.round(z[:, self.ref_col] / (2 * np.pi)), 0.0)
+        turns[~np.isfinite(turns)] = 0.0
+        if not np.any(turns):
+            return
+        shift = 2 * np.pi * turns
+        z[:, self.angle_cols] -= shift[:, None]
+        offset += shift
+        for _, zh in history:
+            zh[:, self.angle_cols] -= shift[:, None]
+
+    def _apply_event(self, event, z, fr_n, failed, reason, fail_time, observers, offset, t):
+        z_before = z.copy()
+        event.apply(self.sys)
+        self.mass = MassRows(self.sys.mass_matrix())
+        self.wrap = ~self.sys.angle_stiff()
+        self.factor_h[:] = np.nan  # the system changed: every matrix is stale
+        alive = np.nonzero(~failed)[0]
+        if alive.size:
+            x0 = z[alive, : self.nx]
+            fterm = np.zeros((alive.size, self.nx))
+            z_new, fr_new, ok = self._newton(z[alive], x0, fterm, 0.0, alive)
+            self._accept(z, fr_n, z_new, fr_new, ok, alive, failed, reason, fail_time, t)
+            # the algebraic rows of f were solved; recompute f at the new point for the next step
+            good = alive[ok & ~failed[alive]]
+            if good.size:
+                f, _ = self.sys.residual(z[good, : self.nx], z[good, self.nx :], good)
+                fr_n[good] = self.mass.rotate(f, good)
+        self.factor_h[:] = np.nan
+        for ob in observers:
+            ob.step(t, t, z_before, z, offset, ~failed)

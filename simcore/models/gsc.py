@@ -1,0 +1,261 @@
+"""GSC converter: the generalized swing law and its algebraic LC filter (docs/model.md).
+
+Per device, on its own base (``S_n``, ``V_n``), states ``u = [l, delta]`` with ``l = ln e`` and
+``eta = [rho, omega]``::
+
+    l'     = rho
+    delta' = Omega_b (omega - 1)
+    M eta' = sigma - D [rho, omega - 1] - K [l - l_o, delta - delta_o]
+
+``sigma = [q_o - q, p_o - p]`` (VSM family) or ``[p_o - p, q_o - q]`` (``dual``), with ``p + jq``
+the power leaving the internal node ``e exp(j delta)`` through the series filter
+``z_f = r_f + j x_f`` towards the terminal bus; the filter capacitor ``b_f`` sits at that bus.
+``M, D, K`` are full 2x2 matrices per realisation and device; ``M`` may be singular.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from simcore.dae import Block, EvalContext, Layout, bus_power_block
+
+STATES = ("l", "delta", "rho", "omega")
+
+
+class ModelError(ValueError):
+    """Invalid model parameters; the message names the parameter."""
+
+
+@dataclass(frozen=True)
+class GSCParams:
+    """Control parameters, pu on the device base, one set per realisation and device."""
+
+    M: np.ndarray  # (B, n, 2, 2) inertia, s
+    D: np.ndarray  # (B, n, 2, 2) damping
+    K: np.ndarray  # (B, n, 2, 2) stiffness, 1/s... (pu power per pu of u)
+    dual: np.ndarray  # (B, n) bool: sigma ordered [p, q] instead of [q, p]
+
+    @staticmethod
+    def broadcast(M, D, K, dual, B: int, n: int) -> GSCParams:
+        def mat(name: str, value) -> np.ndarray:
+            arr = np.asarray(value, dtype=float)
+            try:
+                out = np.broadcast_to(arr, (B, n, 2, 2)).copy()
+            except ValueError:
+                raise ModelError(
+                    f"{name}: shape {arr.shape} does not broadcast to (B, n_gsc, 2, 2)"
+                ) from None
+            if not np.all(np.isfinite(out)):
+                raise ModelError(f"{name}: entries must be finite")
+            return out
+
+        M_, D_, K_ = mat("M", M), mat("D", D), mat("K", K)
+        sym = 0.5 * (M_ + np.swapaxes(M_, -1, -2))
+        if np.any(np.linalg.eigvalsh(sym) < -1e-12 * np.maximum(1.0, np.abs(M_).max())):
+            raise ModelError("M: must be positive semi-definite (symmetric part)")
+        dual_ = np.broadcast_to(np.asarray(dual, dtype=bool), (B, n)).copy()
+        return GSCParams(M_, D_, K_, dual_)
+
+    def take(self, sel: np.ndarray) -> GSCParams:
+        return GSCParams(self.M[sel], self.D[sel], self.K[sel], self.dual[sel])
+
+
+@dataclass(frozen=True)
+class GSCFilter:
+    """Series ``r_f + j x_f`` and shunt ``b_f`` of every converter, pu on the device base."""
+
+    r: np.ndarray  # (n,)
+    x: np.ndarray  # (n,)
+    b: np.ndarray  # (n,)
+
+    def __post_init__(self) -> None:
+        if np.any(self.x <= 0):
+            raise ModelError("lf_mH: the filter inductance must be > 0 (L_f = 0 would fix the "
+                             "bus voltage, which a phasor model cannot represent)")
+
+
+class GSCModel:
+    """All GSC converters of a system, vectorised over ``(B, n)``."""
+
+    name = "gsc"
+
+    def __init__(
+        self,
+        layout: Layout,
+        bus_pos: np.ndarray,
+        s_n_mva: np.ndarray,
+        s_b_mva: float,
+        omega_b: float,
+        filt: GSCFilter,
+        params: GSCParams,
+        labels: list[str],
+    ):
+        self.layout = layout
+        self.bus_pos = np.asarray(bus_pos, dtype=int)
+        self.n = self.bus_pos.size
+        self.scale = np.asarray(s_n_mva, dtype=float) / s_b_mva  # device -> system power
+        self.omega_b = omega_b
+        self.filt = filt
+        self.params = params
+        self.labels = labels
+        self.status = np.ones(params.dual.shape)  # (B, n): 0 once tripped
+        start = layout.add_states([f"{lab}.{s}" for lab in labels for s in STATES])
+        self.x_idx = start + np.arange(4 * self.n).reshape(self.n, 4)  # (n, 4) global columns
+        self.a = 1.0 / np.conj(filt.r + 1j * filt.x)  # 1 / conj(z_f)
+        self.setpoints: dict[str, np.ndarray] = {}
+        self._unique_bus_groups = _groups_with_unique_buses(self.bus_pos)
+
+    # ---------------------------------------------------------------- initialisation
+    def init(self, v: np.ndarray, theta: np.ndarray, s_gen_sys: np.ndarray) -> np.ndarray:
+        """States and set-points from the power flow (bus ``v, theta``, generation ``(n,)``).
+
+        Returns the initial states ``(n, 4)``; the point is an equilibrium for any ``M, D, K``."""
+        vk, thk = v[self.bus_pos], theta[self.bus_pos]
+        V = vk * np.exp(1j * thk)
+        s_series = s_gen_sys / self.scale - 1j * self.filt.b * vk**2  # device base, at the bus
+        i = np.conj(s_series / V)
+        E = V + (self.filt.r + 1j * self.filt.x) * i
+        s_int = E * np.conj(i)
+        self.setpoints = {
+            "l_o": np.log(np.abs(E)),
+            "delta_o": np.angle(E),
+            "p_o": s_int.real,
+            "q_o": s_int.imag,
+        }
+        x0 = np.zeros((self.n, 4))
+        x0[:, 0] = self.setpoints["l_o"]
+        x0[:, 1] = self.setpoints["delta_o"]
+        x0[:, 3] = 1.0
+        return x0
+
+    # ---------------------------------------------------------------- equations
+    def _unpack(self, ctx: EvalContext):
+        x = ctx.x[:, self.x_idx]  # (b, n, 4)
+        l, delta, rho, omega = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
+        v = ctx.v[:, self.bus_pos]
+        theta = ctx.theta[:, self.bus_pos]
+        return l, delta, rho, omega, v, theta
+
+    def _powers(self, l, delta, v, theta):
+        E = np.exp(l + 1j * delta)
+        V = v * np.exp(1j * theta)
+        EcV = E * np.conj(V)
+        s_int = self.a * (np.exp(2 * l) - EcV)  # p + jq at the internal node, device base
+        s_bus = self.a * (np.conj(EcV) - v**2) + 1j * self.filt.b * v**2  # into the bus
+        return E, V, EcV, s_int, s_bus
+
+    def internal_power(self, ctx: EvalContext) -> np.ndarray:
+        """``p + jq`` at the internal node, ``(b, n)`` pu device base (zero once tripped)."""
+        l, delta, _, _, v, theta = self._unpack(ctx)
+        return self._powers(l, delta, v, theta)[3] * self.status[ctx.sel]
+
+    def _sigma(self, s_int: np.ndarray, dual: np.ndarray, status: np.ndarray) -> np.ndarray:
+        sp = self.setpoints
+        dp = sp["p_o"] - s_int.real
+        dq = sp["q_o"] - s_int.imag
+        s1 = np.where(dual, dp, dq)
+        s2 = np.where(dual, dq, dp)
+        return np.stack([s1, s2], axis=-1) * status[..., None]  # (b, n, 2)
+
+    def residual(self, ctx: EvalContext) -> None:
+        prm = self.params.take(ctx.sel)
+        status = self.status[ctx.sel]
+        l, delta, rho, omega, v, theta = self._unpack(ctx)
+        _, _, _, s_int, s_bus = self._powers(l, delta, v, theta)
+        sigma = self._sigma(s_int, prm.dual, status)
+        eta = np.stack([rho, omega - 1.0], axis=-1)
+        du = np.stack([l - self.setpoints["l_o"], delta - self.setpoints["delta_o"]], axis=-1)
+        rhs = sigma - np.einsum("bnij,bnj->bni", prm.D, eta) - np.einsum(
+            "bnij,bnj->bni", prm.K, du
+        )
+        ctx.f[:, self.x_idx[:, 0]] = rho
+        ctx.f[:, self.x_idx[:, 1]] = self.omega_b * (omega - 1.0)
+        ctx.f[:, self.x_idx[:, 2]] = rhs[..., 0]
+        ctx.f[:, self.x_idx[:, 3]] = rhs[..., 1]
+        ctx.add_bus_power(self.bus_pos, s_bus * (status * self.scale))
+
+    def jacobian(self, ctx: EvalContext) -> list[Block]:
+        lay = self.layout
+        prm = self.params.take(ctx.sel)
+        status = self.status[ctx.sel]
+        b = ctx.x.shape[0]
+        l, delta, _, _, v, theta = self._unpack(ctx)
+        E, V, EcV, _, _ = self._powers(l, delta, v, theta)
+        a, e2 = self.a, np.exp(2 * l)
+        # d s_int / d (l, delta, v, theta), device base
+        ds_int = np.stack([a * (2 * e2 - EcV), -1j * a * EcV, -a * EcV / v, 1j * a * EcV], -1)
+        cEcV = np.conj(EcV)
+        ds_bus = np.stack(
+            [a * cEcV, -1j * a * cEcV, a * cEcV / v - 2 * a * v + 2j * self.filt.b * v,
+             1j * a * cEcV], -1
+        ) * (status * self.scale)[..., None]
+        # sigma_1, sigma_2 derivatives: -dq, -dp (VSM) or -dp, -dq (dual)
+        dual = prm.dual[..., None]
+        dsig1 = np.where(dual, -ds_int.real, -ds_int.imag) * status[..., None]
+        dsig2 = np.where(dual, -ds_int.imag, -ds_int.real) * status[..., None]
+        cols_x = self.x_idx  # (n, 4)
+        cols_vt = np.stack([lay.v_col(self.bus_pos), lay.theta_col(self.bus_pos)], -1)
+        blocks: list[Block] = []
+        ones = np.ones((b, self.n))
+        blocks.append(Block(cols_x[:, 0], cols_x[:, 2], ones))  # l' = rho
+        blocks.append(Block(cols_x[:, 1], cols_x[:, 3], self.omega_b * ones))
+        for row, dsig, k in ((2, dsig1, 0), (3, dsig2, 1)):
+            rows = np.repeat(cols_x[:, row], 6)
+            cols = np.concatenate([cols_x, cols_vt], axis=1).reshape(-1)
+            vals = np.stack(
+                [
+                    dsig[..., 0] - prm.K[:, :, k, 0],  # d/dl
+                    dsig[..., 1] - prm.K[:, :, k, 1],  # d/ddelta
+                    -prm.D[:, :, k, 0],  # d/drho
+                    -prm.D[:, :, k, 1],  # d/domega
+                    dsig[..., 2],  # d/dv
+                    dsig[..., 3],  # d/dtheta
+                ],
+                -1,
+            ).reshape(b, -1)
+            blocks.append(Block(rows, cols, vals))
+        # bus injections w.r.t. l, delta (per device) and v, theta (may repeat per bus)
+        for j, cols in enumerate((cols_x[:, 0], cols_x[:, 1])):
+            blocks += bus_power_block(lay, self.bus_pos, cols, ds_bus[..., j])
+        for j, cols in ((2, lay.v_col(self.bus_pos)), (3, lay.theta_col(self.bus_pos))):
+            for group in self._unique_bus_groups:  # a block must not repeat a position
+                blocks += bus_power_block(lay, self.bus_pos[group], cols[group], ds_bus[:, group, j])
+        return blocks
+
+    def mass_blocks(self, B: int) -> list[Block]:
+        """Mass-matrix entries: 1 on the ``l, delta`` rows, ``M`` on the ``rho, omega`` rows."""
+        ones = np.ones((B, self.n))
+        blocks = [
+            Block(self.x_idx[:, 0], self.x_idx[:, 0], ones),
+            Block(self.x_idx[:, 1], self.x_idx[:, 1], ones),
+        ]
+        for i in range(2):
+            for j in range(2):
+                blocks.append(
+                    Block(self.x_idx[:, 2 + i], self.x_idx[:, 2 + j], self.params.M[:, :, i, j])
+                )
+        return blocks
+
+    def angle_stiff(self) -> np.ndarray:
+        """``(B,)``: True where some converter has angle stiffness (``K12`` or ``K22`` != 0)."""
+        K = self.params.K
+        on = self.status > 0
+        return np.any(((K[:, :, 0, 1] != 0) | (K[:, :, 1, 1] != 0)) & on, axis=1)
+
+    def angle_columns(self) -> np.ndarray:
+        return self.x_idx[:, 1]
+
+
+def _groups_with_unique_buses(bus_pos: np.ndarray) -> list[np.ndarray]:
+    """Split device positions into groups in which no bus repeats."""
+    groups: list[list[int]] = []
+    for k, bus in enumerate(bus_pos):
+        for group in groups:
+            if all(bus_pos[j] != bus for j in group):
+                group.append(k)
+                break
+        else:
+            groups.append([k])
+    return [np.array(g) for g in groups]

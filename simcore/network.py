@@ -1,0 +1,108 @@
+"""Bus admittance matrix and the network's power injections with their polar Jacobian.
+
+Convention: ``S_i = V_i conj(sum_j Y_ij V_j)`` is the complex power flowing from bus ``i`` into
+the network (pu, system base), with ``V_i = v_i exp(j theta_i)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from simcore.case import Case
+
+
+@dataclass(frozen=True)
+class Network:
+    """Admittance matrix in COO form over a fixed pattern (outages keep the pattern)."""
+
+    n_bus: int
+    rows: np.ndarray  # (nnz,) bus positions i
+    cols: np.ndarray  # (nnz,) bus positions j
+    values: np.ndarray  # (nnz,) complex Y_ij, pu system base
+
+    def dense(self) -> np.ndarray:
+        y = np.zeros((self.n_bus, self.n_bus), dtype=complex)
+        np.add.at(y, (self.rows, self.cols), self.values)
+        return y
+
+    def sparse(self) -> sp.csr_matrix:
+        return sp.csr_matrix((self.values, (self.rows, self.cols)), shape=(self.n_bus,) * 2)
+
+    @property
+    def diagonal_positions(self) -> np.ndarray:
+        """Position in ``values`` of each bus's diagonal entry, ``(n_bus,)``."""
+        pos = np.full(self.n_bus, -1)
+        diag = np.nonzero(self.rows == self.cols)[0]
+        pos[self.rows[diag]] = diag
+        return pos
+
+
+def branch_admittances(case: Case, in_service: np.ndarray | None = None) -> tuple:
+    """Per-branch (from, to, yff, yft, ytf, ytt); ``in_service`` overrides branch status."""
+    status = np.array([br.in_service for br in case.branches], dtype=bool)
+    if in_service is not None:
+        status = np.asarray(in_service, dtype=bool)
+    f = np.array([case.bus_index(br.from_bus) for br in case.branches], dtype=int)
+    t = np.array([case.bus_index(br.to_bus) for br in case.branches], dtype=int)
+    ys = np.array([1.0 / complex(br.r, br.x) for br in case.branches])
+    bc = np.array([br.b for br in case.branches])
+    tap = np.array([br.tap * np.exp(1j * np.deg2rad(br.shift_deg)) for br in case.branches])
+    on = status.astype(float)
+    ytt = on * (ys + 0.5j * bc)
+    yff = ytt / (tap * np.conj(tap))
+    yft = -on * ys / np.conj(tap)
+    ytf = -on * ys / tap
+    return f, t, yff, yft, ytf, ytt
+
+
+def build_network(
+    case: Case, in_service: np.ndarray | None = None, extra_shunt: np.ndarray | None = None
+) -> Network:
+    """Ybus of ``case``; ``extra_shunt`` (n_bus,) complex adds admittance at buses (pu system)."""
+    n = case.n_bus
+    f, t, yff, yft, ytf, ytt = branch_admittances(case, in_service)
+    diag = np.arange(n)
+    shunt = np.zeros(n, dtype=complex)
+    for sh in case.shunts:
+        shunt[case.bus_index(sh.bus)] += complex(sh.g, sh.b)
+    if extra_shunt is not None:
+        shunt = shunt + extra_shunt
+    rows = np.concatenate([diag, f, t, f, t])
+    cols = np.concatenate([diag, f, t, t, f])
+    vals = np.concatenate([shunt, yff, ytt, yft, ytf])
+    # merge duplicates into one fixed pattern (structural zeros of open branches are kept)
+    key = rows * n + cols
+    uniq, inverse = np.unique(key, return_inverse=True)
+    merged = np.zeros(uniq.size, dtype=complex)
+    np.add.at(merged, inverse, vals)
+    return Network(n_bus=n, rows=uniq // n, cols=uniq % n, values=merged)
+
+
+def injections(net: Network, v: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Complex power into the network at each bus, ``(B, n_bus)``, pu system base."""
+    V = v * np.exp(1j * theta)
+    current = net.sparse() @ V.reshape(-1, net.n_bus).T
+    return V * np.conj(current.T.reshape(V.shape))
+
+
+def injection_jacobian(
+    net: Network, v: np.ndarray, theta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Derivatives of ``S`` over the pattern (``dS_i/dtheta_j``, ``dS_i/dv_j``) and ``S``.
+
+    Returns ``(dS_dtheta, dS_dv, S)`` with the first two of shape ``(B, nnz)`` aligned with
+    ``net.rows, net.cols``:  ``dS_i/dtheta_j = j S_i delta_ij - j V_i conj(Y_ij V_j)`` and
+    ``dS_i/dv_j = V_i conj(Y_ij V_j) / v_j + delta_ij S_i / v_i``.
+    """
+    V = v * np.exp(1j * theta)
+    term = V[..., net.rows] * np.conj(net.values * V[..., net.cols])
+    S = injections(net, v, theta)
+    diag = net.diagonal_positions
+    d_theta = -1j * term
+    d_v = term / v[..., net.cols]
+    d_theta[..., diag] += 1j * S
+    d_v[..., diag] += S / v
+    return d_theta, d_v, S

@@ -1,0 +1,143 @@
+"""One batched run: power flow -> system -> small-signal check -> time domain -> verdict, mu.
+
+``simulate(Scenario(...))`` is the single entry point the command line and the campaigns use;
+``B = 1`` is an ordinary simulation.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from simcore.build import GSCSpec, build_system
+from simcore.case import Case
+from simcore.criteria import CriteriaOptions, SettlingWindow, Verdict, judge
+from simcore.events import Event
+from simcore.integrate import IntegrationResult, IntegratorOptions, TrapezoidIntegrator
+from simcore.metrics import MetricsAccumulator, MetricWeights
+from simcore.powerflow import PowerFlowResult, solve_power_flow
+from simcore.smallsignal import SmallSignalResult, analyse
+from simcore.system import DynamicSystem
+from simcore.trajectory import Trajectory, TrajectoryRecorder
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one batched run needs; ``gsc`` matrices broadcast to ``(B, n_gsc, 2, 2)``."""
+
+    case: Case
+    gsc: GSCSpec
+    B: int = 1
+    events: tuple[Event, ...] = ()
+    integrator: IntegratorOptions = field(default_factory=IntegratorOptions)
+    criteria: CriteriaOptions = field(default_factory=CriteriaOptions)
+    weights: MetricWeights = field(default_factory=MetricWeights)
+    load_model: str = "p"
+    infinite_buses: tuple[int, ...] = ()
+
+    @property
+    def t_disturbance(self) -> float:
+        return min((ev.time for ev in self.events), default=0.0)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    scenario: Scenario
+    power_flow: PowerFlowResult
+    system: DynamicSystem
+    small_signal: SmallSignalResult
+    integration: IntegrationResult
+    verdict: Verdict
+    mu: dict  # {"per_bus": {key: (B, k)}, "total": {key: (B,)}}
+    metrics: dict[str, np.ndarray]  # (B,) each
+    gen_buses: list[int]  # bus numbers of the converters (mu per bus order)
+    trajectory: Trajectory | None
+    wall_s: dict[str, float]
+
+    def table(self) -> pd.DataFrame:
+        """One row per realisation: criteria, verdict, eigen summary, mu and metrics."""
+        v, ss = self.verdict, self.small_signal
+        lam = ss.eigenvalues
+        with np.errstate(invalid="ignore"):
+            fastest_decay = np.nanmax(np.where(np.isnan(lam), np.nan, -lam.real), axis=1)
+            fastest_osc = np.nanmax(np.where(np.isnan(lam), np.nan, np.abs(lam.imag)), axis=1)
+        cols = {name: getattr(v, name) for name in
+                ("cf_settled", "eig_stable", "eig_fast_ok", "sim_ok", "limits_ok")}
+        cols.update({
+            "failure_reason": v.failure_reason.astype(str),
+            "stable": v.stable,
+            "paper_stable": v.paper_stable,
+            "max_real_eig": ss.max_real,
+            "fastest_decay": fastest_decay,
+            "fastest_oscillation": fastest_osc,
+        })
+        cols.update({f"mu_{k}": val for k, val in self.mu["total"].items()})
+        cols.update(self.metrics)
+        return pd.DataFrame(cols)
+
+
+def simulate(scenario: Scenario, record: bool = True, pf: PowerFlowResult | None = None,
+             ) -> RunResult:
+    """Run ``scenario``; ``record`` keeps the full trajectory (for B = 1 runs and plots)."""
+    walls: dict[str, float] = {}
+    t0 = time.perf_counter()
+    pf = pf or solve_power_flow(scenario.case)
+    system = build_system(scenario.case, scenario.gsc, B=scenario.B, pf=pf,
+                          load_model=scenario.load_model,
+                          infinite_buses=scenario.infinite_buses)
+    walls["setup"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ss = analyse(system)
+    walls["eigen"] = time.perf_counter() - t0
+    lay = system.layout
+    gsc = system.model("gsc")
+    t_d = scenario.t_disturbance
+    acc = MetricsAccumulator(lay, gsc.bus_pos, system.omega_b, scenario.case.f_hz, t_d)
+    opt = scenario.integrator
+    window = SettlingWindow(gsc.x_idx[:, 2], gsc.x_idx[:, 3],
+                            opt.t_end - scenario.criteria.window_s)
+    observers = [acc, window]
+    recorder = None
+    if record:
+        names = lay.state_names + lay.algeb_names
+        recorder = TrajectoryRecorder(np.arange(lay.n), names, system.angle_vector() > 0)
+        observers.append(recorder)
+    t0 = time.perf_counter()
+    integ = TrapezoidIntegrator(system, opt).run(list(scenario.events), observers)
+    walls["simulation"] = time.perf_counter() - t0
+    in_service = gsc.status > 0
+    rho_dev, omega_dev = window.deviations()
+    z = integ.z
+    omega_final = z[:, gsc.x_idx[:, 3]]
+    verdict = judge(scenario.criteria, rho_dev, omega_dev, in_service, ss.eigenvalues,
+                    integ.failed, integ.reason, omega_final, z[:, lay.v_col(np.arange(lay.n_bus))])
+    mu = acc.mu(in_service, scenario.weights)
+    nan_if_failed = lambda a: np.where(integ.failed, np.nan, a)  # noqa: E731
+    mu = {"per_bus": {k: np.where(integ.failed[:, None], np.nan, v) for k, v in
+                      mu["per_bus"].items()},
+          "total": {k: nan_if_failed(v) for k, v in mu["total"].items()}}
+    metrics = {
+        "final_frequency": nan_if_failed(_coi_frequency(gsc, omega_final)),
+        "frequency_nadir": nan_if_failed(acc.nadir),
+        "frequency_zenith": nan_if_failed(acc.zenith),
+        "max_rocof_hz_s": nan_if_failed(acc.rocof),
+        "min_voltage": nan_if_failed(acc.v_min),
+        "max_voltage": nan_if_failed(acc.v_max),
+    }
+    return RunResult(
+        scenario, pf, system, ss, integ, verdict, mu, metrics,
+        [scenario.case.buses[k].number for k in gsc.bus_pos],
+        recorder.result() if recorder else None, walls,
+    )
+
+
+def _coi_frequency(gsc, omega: np.ndarray) -> np.ndarray:
+    """Centre-of-inertia frequency ``sum(H S omega) / sum(H S)`` with ``H = M22 / 2`` (rating
+    weights where no converter has inertia); tripped converters excluded."""
+    weight = gsc.params.M[:, :, 1, 1] / 2 * gsc.scale * gsc.status
+    fallback = gsc.scale * gsc.status * np.ones_like(weight)
+    use = np.where(weight.sum(axis=1, keepdims=True) > 0, weight, fallback)
+    return np.sum(use * omega, axis=1) / np.sum(use, axis=1)

@@ -1,0 +1,191 @@
+"""Batched small-signal analysis at an operating point.
+
+Reduction (descriptor system ``T x' = fx x + fy y``, ``0 = gx x + gy y``): with the SVD
+``T = U S V^T`` and ``xi = V^T x``, rows and coordinates split into differential (``d``,
+non-zero singular value) and algebraic (``a``) parts. Writing ``w = (xi_a, y)``::
+
+    S_d xi_d' = F_dd xi_d + [F_da  Fy_d] w,      0 = C xi_d + E w
+    A = S_d^{-1} (F_dd - [F_da  Fy_d] E^{-1} C)
+
+with ``F = U^T fx V``, ``Fy = U^T fy``, ``C = [U_a^T fx V_d; gx V_d]``,
+``E = [[U_a^T fx V_a, U_a^T fy], [gx V_a, gy]]``. This eliminates the algebraic variables and
+the rows that a singular ``M`` makes algebraic; nothing divides by an entry of ``M``.
+
+Structural zero mode: where nothing fixes the angle reference (no ``K12``/``K22``, no infinite
+bus) a uniform shift of every angle is an equilibrium; its vector ``n`` is known exactly. It is
+removed by deflation with that vector: a Householder reflector ``H`` maps ``n`` to ``e_1``,
+``H A H`` has a zero first column, and the eigenvalues of its trailing block are the others.
+Where the reference is fixed, nothing is removed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from simcore.system import DynamicSystem
+
+SINGULAR_TOL = 1e-12
+ZERO_MODE_TOL = 1e-8  # |A n| / |A| above this: the uniform angle shift is not a null vector
+
+
+@dataclass(frozen=True)
+class SmallSignalResult:
+    """Eigen-analysis of ``B`` realisations; modes padded with NaN to a common length."""
+
+    eigenvalues: np.ndarray  # (B, n_modes) complex, 1/s
+    participation: np.ndarray  # (B, n_states, n_modes) in [0, 1], columns sum to 1
+    state_names: list[str]
+    zero_mode_removed: np.ndarray  # (B,) bool
+    n_modes: np.ndarray  # (B,) valid modes per realisation
+
+    @property
+    def damping_ratio(self) -> np.ndarray:
+        lam = self.eigenvalues
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return -lam.real / np.abs(lam)
+
+    @property
+    def frequency_hz(self) -> np.ndarray:
+        return np.abs(self.eigenvalues.imag) / (2 * np.pi)
+
+    @property
+    def max_real(self) -> np.ndarray:
+        """``(B,)`` largest real part (the stability margin), -inf with no modes."""
+        re = np.where(np.isnan(self.eigenvalues.real), -np.inf, self.eigenvalues.real)
+        return re.max(axis=1) if re.shape[1] else np.full(re.shape[0], -np.inf)
+
+    def valid(self, b: int) -> np.ndarray:
+        return self.eigenvalues[b, : self.n_modes[b]]
+
+    def to_frame(self, b: int = 0) -> pd.DataFrame:
+        """Mode table of realisation ``b``: eigenvalue, damping, frequency, main states."""
+        lam = self.valid(b)
+        part = self.participation[b, :, : lam.size]
+        rows = []
+        for k, val in enumerate(lam):
+            top = np.argsort(part[:, k])[::-1][:3]
+            rows.append({
+                "re": val.real, "im": val.imag,
+                "damping_ratio": self.damping_ratio[b, k],
+                "frequency_hz": self.frequency_hz[b, k],
+                "dominant_states": ", ".join(
+                    f"{self.state_names[i]} ({part[i, k]:.2f})" for i in top if part[i, k] > 0.05
+                ),
+            })
+        return pd.DataFrame(rows)
+
+
+def analyse(system: DynamicSystem, z: np.ndarray | None = None) -> SmallSignalResult:
+    """Linearise ``system`` at ``z`` (default: its initial point) and return all modes."""
+    lay = system.layout
+    nx, B = lay.nx, system.B
+    if z is None:
+        z = np.concatenate([system.x0, system.y0], axis=1)
+    sel = np.arange(B)
+    J = system.jacobian_dense(z[:, :nx], z[:, nx:], sel)
+    T = system.mass_matrix()
+    scale = np.maximum(1.0, np.abs(T).max(axis=(1, 2)))
+    U, s, Vt = np.linalg.svd(T)
+    diff = s > SINGULAR_TOL * scale[:, None]
+    want_deflate = ~system.angle_stiff()
+    null_full = system.angle_vector()
+    eig = np.full((B, nx), np.nan + 0j)
+    part = np.zeros((B, nx, nx))
+    removed = np.zeros(B, dtype=bool)
+    n_modes = np.zeros(B, dtype=int)
+    # realisations sharing a rank pattern and a deflation choice are reduced together
+    keys = np.concatenate([diff, want_deflate[:, None]], axis=1)
+    for key in np.unique(keys, axis=0):
+        grp = np.nonzero(np.all(keys == key, axis=1))[0]
+        d = np.nonzero(key[:nx])[0]
+        a = np.nonzero(~key[:nx])[0]
+        A, Vd = _reduce(J[grp], U[grp], s[grp], Vt[grp], d, a, nx)
+        n_xi = np.einsum("bij,j->bi", np.swapaxes(Vd, 1, 2), null_full[:nx])  # V_d^T n
+        lam, pf, rem = _modes(A, Vd, n_xi, bool(key[nx]))
+        m = lam.shape[1]
+        eig[grp, :m] = lam
+        part[grp, :, :m] = pf
+        removed[grp] = rem
+        n_modes[grp] = m
+    width = int(n_modes.max()) if B else 0
+    return SmallSignalResult(eig[:, :width], part[:, :, :width], list(lay.state_names), removed,
+                             n_modes)
+
+
+def _reduce(J, U, s, Vt, d, a, nx):
+    """State matrix on the differential coordinates ``xi_d`` and the basis ``V_d``."""
+    V = np.swapaxes(Vt, 1, 2)
+    Ut = np.swapaxes(U, 1, 2)
+    fx, fy = J[:, :nx, :nx], J[:, :nx, nx:]
+    gx, gy = J[:, nx:, :nx], J[:, nx:, nx:]
+    F = Ut @ fx @ V
+    Fy = Ut @ fy
+    GxV = gx @ V
+    C = np.concatenate([F[:, a][:, :, d], GxV[:, :, d]], axis=1)
+    E = np.concatenate(
+        [np.concatenate([F[:, a][:, :, a], Fy[:, a]], axis=2),
+         np.concatenate([GxV[:, :, a], gy], axis=2)],
+        axis=1,
+    )
+    top = np.concatenate([F[:, d][:, :, a], Fy[:, d]], axis=2)
+    A = F[:, d][:, :, d] - top @ np.linalg.solve(E, C)
+    A = A / s[:, d][:, :, None]
+    return A, V[:, :, d]
+
+
+def _modes(A, Vd, n_xi, deflate):
+    b, n, _ = A.shape
+    removed = np.zeros(b, dtype=bool)
+    if deflate and n > 0:
+        norm = np.linalg.norm(n_xi, axis=1, keepdims=True)
+        nh = n_xi / norm
+        resid = np.linalg.norm(np.einsum("bij,bj->bi", A, nh), axis=1)
+        ok = resid <= ZERO_MODE_TOL * np.maximum(1.0, np.abs(A).max(axis=(1, 2)))
+        removed = ok.copy()
+    if not np.any(removed):
+        lam, R = np.linalg.eig(A)
+        return lam, _participation(R, Vd), removed
+    if not np.all(removed):  # mixed group: split
+        lam = np.full((b, n), np.nan + 0j)
+        pf = np.zeros((b, Vd.shape[1], n))
+        for mask, flag in ((removed, True), (~removed, False)):
+            if np.any(mask):
+                l_, p_, _ = _modes(A[mask], Vd[mask], n_xi[mask], flag)
+                lam[mask, : l_.shape[1]] = l_
+                pf[mask, :, : l_.shape[1]] = p_
+        return lam, pf, removed
+    # Householder H = I - 2 u u^T / (u^T u), u = nh + sign(nh_0) e_0, maps nh to -sign e_0
+    u = nh.copy()
+    sgn = np.where(nh[:, 0] >= 0, 1.0, -1.0)
+    u[:, 0] += sgn
+    H = np.eye(n)[None] - 2 * u[:, :, None] * u[:, None, :] / np.sum(u * u, axis=1)[:, None, None]
+    Ah = H @ A @ H
+    lam, R22 = np.linalg.eig(Ah[:, 1:, 1:])
+    # right vectors of H A H: first entry from its first row; back to xi with H
+    with np.errstate(divide="ignore", invalid="ignore"):
+        first = np.einsum("bj,bjk->bk", Ah[:, 0, 1:], R22) / lam[:, None, :].squeeze(1)
+    first = np.where(np.isfinite(first), first, 0.0)
+    R = H @ np.concatenate([first[:, None, :], R22], axis=1)
+    return lam, _participation(R, Vd), removed
+
+
+def _participation(R: np.ndarray, Vd: np.ndarray) -> np.ndarray:
+    """``p_ki = |r_ki l_ik|`` normalised per mode, on the original states via ``V_d``.
+
+    Left vectors ``L`` satisfy ``L R = I``. Exact for diagonal ``M`` (``V_d`` is a signed
+    selection of states); otherwise each state gets the share carried by its coordinates."""
+    n = R.shape[1]
+    if n == 0:
+        return np.zeros((R.shape[0], Vd.shape[1], 0))
+    try:
+        L = np.linalg.pinv(R)
+    except np.linalg.LinAlgError:
+        return np.zeros((R.shape[0], Vd.shape[1], R.shape[2]))
+    rx = Vd.astype(complex) @ R  # (b, nx, m) right vectors on states
+    lx = L @ np.swapaxes(Vd, 1, 2)  # (b, m, nx) left vectors on states
+    p = np.abs(rx * np.swapaxes(lx, 1, 2))
+    tot = p.sum(axis=1, keepdims=True)
+    return np.where(tot > 0, p / np.where(tot > 0, tot, 1.0), 0.0)

@@ -1,0 +1,101 @@
+"""A dynamic system: layout, network, device models and their assembly into ``f``, ``g``,
+Jacobian blocks and the mass matrix, for a batch of ``B`` realisations."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from simcore.case import Case
+from simcore.dae import Block, EvalContext, Layout, Model, NetworkModel
+from simcore.network import build_network
+from simcore.units import omega_base
+
+
+@dataclass
+class DynamicSystem:
+    case: Case
+    layout: Layout
+    network: NetworkModel
+    models: list[Model]
+    B: int
+    x0: np.ndarray  # (B, nx) initial states
+    y0: np.ndarray  # (B, ny) initial algebraic variables
+    branch_status: np.ndarray = field(default=None)  # (n_branch,) bool
+    extra_shunt: np.ndarray = field(default=None)  # (n_bus,) complex, pu system (filters)
+
+    @property
+    def omega_b(self) -> float:
+        return omega_base(self.case.f_hz)
+
+    def model(self, name: str) -> Model:
+        for m in self.models:
+            if m.name == name:
+                return m
+        raise KeyError(name)
+
+    def has_model(self, name: str) -> bool:
+        return any(m.name == name for m in self.models)
+
+    def context(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray) -> EvalContext:
+        return EvalContext(x=x, y=y, sel=sel, layout=self.layout)
+
+    def residual(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray):
+        """``f (b, nx)`` and ``g (b, ny)`` at ``(x, y)`` for realisations ``sel``."""
+        ctx = self.context(x, y, sel)
+        ctx.f = np.zeros_like(x)
+        ctx.g = np.zeros_like(y)
+        self.network.residual(ctx)
+        for m in self.models:
+            m.residual(ctx)
+        return ctx.f, ctx.g
+
+    def jacobian_blocks(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray) -> list[Block]:
+        ctx = self.context(x, y, sel)
+        blocks = self.network.jacobian(ctx)
+        for m in self.models:
+            blocks += m.jacobian(ctx)
+        return blocks
+
+    def jacobian_dense(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        """Full ``[[fx, fy], [gx, gy]]``, ``(b, N, N)``."""
+        return assemble_dense(self.jacobian_blocks(x, y, sel), x.shape[0], self.layout.n)
+
+    def mass_matrix(self) -> np.ndarray:
+        """``T``, ``(B, nx, nx)``."""
+        nx = self.layout.nx
+        T = np.zeros((self.B, nx * nx))
+        for m in self.models:
+            for blk in m.mass_blocks(self.B):
+                T[:, blk.rows * nx + blk.cols] += blk.values
+        return T.reshape(self.B, nx, nx)
+
+    def angle_stiff(self) -> np.ndarray:
+        """``(B,)``: True where some element fixes the angle reference."""
+        out = np.zeros(self.B, dtype=bool)
+        for m in self.models:
+            out |= m.angle_stiff()
+        return out
+
+    def angle_vector(self) -> np.ndarray:
+        """``(N,)``: 1 at every angle (device and bus), 0 elsewhere: the uniform angle shift."""
+        vec = np.zeros(self.layout.n)
+        vec[self.layout.theta_col(np.arange(self.layout.n_bus))] = 1.0
+        for m in self.models:
+            if hasattr(m, "angle_columns"):
+                vec[m.angle_columns()] = 1.0
+        return vec
+
+    def set_branch_status(self, status: np.ndarray) -> None:
+        self.branch_status = np.asarray(status, dtype=bool)
+        self.network.set_network(
+            build_network(self.case, in_service=self.branch_status, extra_shunt=self.extra_shunt)
+        )
+
+
+def assemble_dense(blocks: list[Block], b: int, n: int) -> np.ndarray:
+    J = np.zeros((b, n * n))
+    for blk in blocks:
+        J[:, blk.rows * n + blk.cols] += blk.values
+    return J.reshape(b, n, n)
