@@ -53,6 +53,7 @@ class SettlingWindow:
 
     def start(self, t, z, offset) -> None:
         self.rho, self.omega = [], []
+        self._shape = (z.shape[0], self.rho_cols.size)
         if t >= self.t_start:
             self._keep(z)
 
@@ -65,7 +66,10 @@ class SettlingWindow:
             self._keep(z1)
 
     def deviations(self) -> tuple[np.ndarray, np.ndarray]:
-        """Largest ``|rho - rho_f|`` and ``|omega - omega_f|`` in the window, ``(B, n)``."""
+        """Largest ``|rho - rho_f|`` and ``|omega - omega_f|`` in the window, ``(B, n)``;
+        infinite where the run never reached the window (every realisation failed before)."""
+        if not self.rho:
+            return np.full(self._shape, np.inf), np.full(self._shape, np.inf)
         rho, omega = np.stack(self.rho, 1), np.stack(self.omega, 1)
         return (np.max(np.abs(rho - rho[:, -1:]), axis=1),
                 np.max(np.abs(omega - omega[:, -1:]), axis=1))

@@ -89,6 +89,7 @@ class EvalContext:
     layout: Layout
     f: np.ndarray | None = None  # (b, nx)
     g: np.ndarray | None = None  # (b, ny)
+    full: bool = False  # sel is the whole batch in order: parameters need no slicing
 
     @property
     def theta(self) -> np.ndarray:
@@ -98,11 +99,15 @@ class EvalContext:
     def v(self) -> np.ndarray:
         return self.y[:, self.layout.n_bus : 2 * self.layout.n_bus]
 
-    def add_bus_power(self, bus_pos: np.ndarray, s: np.ndarray) -> None:
+    def add_bus_power(self, bus_pos: np.ndarray, s: np.ndarray, unique: bool = False) -> None:
         """Add complex injections ``s`` (b, k) (pu system base) to the balances of ``bus_pos``.
 
-        ``bus_pos`` may repeat (several devices on one bus)."""
+        ``bus_pos`` may repeat (several devices on one bus) unless ``unique`` is set."""
         n = self.layout.n_bus
+        if unique:
+            self.g[:, bus_pos] += s.real
+            self.g[:, n + bus_pos] += s.imag
+            return
         np.add.at(self.g, (slice(None), bus_pos), s.real)
         np.add.at(self.g, (slice(None), n + bus_pos), s.imag)
 

@@ -13,7 +13,9 @@ consistent re-initialisation after an event (``T x`` continuous, algebraic parts
 Newton. Each realisation keeps the inverse of its iteration matrix and refreshes it only when
 the contraction slows (ratio above ``refresh_ratio``), after ``REFRESH_EVERY`` iterations on
 one matrix, when ``h`` changes, or after an event.
-Iterations stop at ``|dz|_inf <= newton_tol`` after at least one update; a realisation that
+Iterations stop when the update, or the error left after it (estimated from the contraction
+rate, ``theta / (1 - theta) |dz|``), is below ``newton_tol`` (inf-norm), after at least one
+update; a realisation that
 does not converge with a fresh matrix, produces NaN, or leaves the voltage bounds is masked as
 failed with a reason, and the others go on.
 
@@ -40,7 +42,8 @@ FAIL_VFLOOR = "voltage_floor"
 FAIL_ECEIL = "internal_voltage_ceiling"
 
 REFRESH_EVERY = 4  # iterations on one matrix before it is rebuilt at the current iterate
-DIVERGED = 1e3  # an update larger than this (inf-norm) counts as divergence
+DIVERGED = 1e3
+GATHER_BELOW = 0.5  # below this share of pending realisations, Newton gathers them  # an update larger than this (inf-norm) counts as divergence
 SINGULAR_TOL = 1e-12  # singular values of T below this (relative to max(1, |T|)) are zero
 
 
@@ -112,6 +115,7 @@ class MassRows:
         idx = np.arange(T.shape[1])
         off[:, idx, idx] = 0.0
         scale = np.maximum(1.0, np.abs(T).max(axis=(1, 2)))[:, None]
+        self._cf_h: float | None = None
         self.diagonal = not np.any(off)
         if self.diagonal:
             d = T[:, idx, idx]
@@ -124,6 +128,13 @@ class MassRows:
             self.alg = s <= SINGULAR_TOL * scale
             self.Tt = self.Ut @ T  # (B, nx, nx)
 
+    def row_factor(self, h: float, sel: np.ndarray) -> np.ndarray:
+        """``(b, nx)``: the weight of ``f(z1)`` per row, ``h/2`` (differential) or 1 (algebraic)."""
+        if self._cf_h != h:
+            self._cf = np.where(self.alg, 1.0, 0.5 * h)
+            self._cf_h = h
+        return self._cf if sel.size == self._cf.shape[0] else self._cf[sel]
+
     def rotate(self, v: np.ndarray, sel: np.ndarray) -> np.ndarray:
         """``U^T v`` for ``v`` of shape (b, nx) or (b, nx, m)."""
         if self.Ut is None:
@@ -134,7 +145,7 @@ class MassRows:
 
     def t_times(self, dx: np.ndarray, sel: np.ndarray) -> np.ndarray:
         if self.diagonal:
-            return self.Tt[sel] * dx
+            return (self.Tt if sel.size == self.Tt.shape[0] else self.Tt[sel]) * dx
         return np.einsum("bij,bj->bi", self.Tt[sel], dx)
 
     def t_matrix(self, sel: np.ndarray) -> np.ndarray:
@@ -182,7 +193,7 @@ class TrapezoidIntegrator:
         f, g = self.sys.residual(x, y, sel)
         self.stats.residual_calls += 1
         fr = self.mass.rotate(f, sel)
-        cf = np.where(self.mass.alg[sel], 1.0, 0.5 * h)
+        cf = self.mass.row_factor(h, sel)
         rx = self.mass.t_times(x - x0, sel) - cf * fr - fterm
         return np.concatenate([rx, g], axis=1), fr
 
@@ -202,33 +213,56 @@ class TrapezoidIntegrator:
         return np.where(self.mass.alg[sel], 0.0, 0.5 * h) * fr_n
 
     # ------------------------------------------------------------- one step
-    def _newton(self, z_guess, x0, fterm, h, sel):
-        """Solve one step for realisations ``sel``; returns (z, fr, ok) for those."""
+    def _newton(self, z_guess, x0, fterm, h, sel, skip=None):
+        """Solve one step for realisations ``sel`` (except ``skip``); returns (z, fr, ok)."""
+        with np.errstate(all="ignore"):  # skipped (failed) realisations may hold NaN
+            return self._newton_impl(z_guess, x0, fterm, h, sel, skip)
+
+    def _newton_impl(self, z_guess, x0, fterm, h, sel, skip):
         opt = self.opt
         z = z_guess.copy()
         fr_out = np.zeros((sel.size, self.nx))
         ok = np.zeros(sel.size, dtype=bool)
-        pending = np.arange(sel.size)  # local positions still iterating
+        skip = np.zeros(sel.size, dtype=bool) if skip is None else skip
+        pending = np.nonzero(~skip)[0]  # local positions still iterating
         age = np.zeros(sel.size, dtype=int)  # iterations done on the current matrix
         exact = np.zeros(sel.size, dtype=bool)  # matrix built at the current iterate
-        stale = ~(np.abs(self.factor_h[sel] - h) <= 1e-9 * max(h, 1e-300))
+        stale = ~(np.abs(self.factor_h[sel] - h) <= 1e-9 * max(h, 1e-300)) & ~skip
         if np.any(stale):
             self._refresh(z[stale], h, sel[stale])
             exact[stale] = True
         prev = np.full(sel.size, np.inf)
         iters = np.zeros(sel.size, dtype=int)
+        whole = sel.size == self.sys.B  # sel is the full batch (alive positions are sorted)
         while pending.size:
-            gsel = sel[pending]
-            r, fr = self._residual(z[pending], x0[pending], fterm[pending], h, gsel)
-            dz = -self.solver.solve(self.factor[gsel], r)
-            norm = np.max(np.abs(dz), axis=1)
-            bad = ~np.isfinite(norm) | (norm > DIVERGED)
-            z[pending] += np.where(bad[:, None], 0.0, dz)
-            fr_out[pending] = fr
+            if pending.size >= GATHER_BELOW * sel.size:
+                # evaluate everybody (no gather), apply the updates of the pending ones only
+                r, fr = self._residual(z, x0, fterm, h, sel)
+                dz_all = -self.solver.solve(self.factor if whole else self.factor[sel], r)
+                dz = dz_all[pending]
+                norm = np.max(np.abs(dz), axis=1)
+                bad = ~np.isfinite(norm) | (norm > DIVERGED)
+                keep = np.zeros(sel.size, dtype=bool)
+                keep[pending[~bad]] = True
+                z += np.where(keep[:, None], dz_all, 0.0)
+                fr_out[pending] = fr[pending]
+            else:
+                gsel = sel[pending]
+                r, fr = self._residual(z[pending], x0[pending], fterm[pending], h, gsel)
+                dz = -self.solver.solve(self.factor[gsel], r)
+                norm = np.max(np.abs(dz), axis=1)
+                bad = ~np.isfinite(norm) | (norm > DIVERGED)
+                z[pending] += np.where(bad[:, None], 0.0, dz)
+                fr_out[pending] = fr
             iters[pending] += 1
             age[pending] += 1
             self.stats.newton_iterations += pending.size
-            conv = (norm <= opt.newton_tol) & ~bad
+            # converged when the error left after this update, estimated from the contraction
+            # rate on the same matrix (theta / (1 - theta) |dz|), is below the tolerance
+            with np.errstate(invalid="ignore", divide="ignore"):
+                theta = np.where(age[pending] >= 2, norm / prev[pending], np.inf)
+                left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
+            conv = ((norm <= opt.newton_tol) | (left <= opt.newton_tol)) & ~bad
             ok[pending[conv]] = True
             give_up = ~conv & ((bad & exact[pending]) | (iters[pending] >= opt.max_newton))
             exact[pending] &= bad  # a rejected update leaves the iterate where it was
@@ -278,10 +312,13 @@ class TrapezoidIntegrator:
                 if alive.size == 0:
                     t = t_stop
                     break
+                if alive.size >= GATHER_BELOW * B:  # carry the failed ones, masked: no gathers
+                    alive = all_idx
                 z_guess = self._predict(history, t + h_try, alive)
                 x0 = z[alive, : self.nx]
                 fterm = self._fterm(fr_n[alive], h_try, alive)
-                z_new, fr_new, ok = self._newton(z_guess, x0, fterm, h_try, alive)
+                z_new, fr_new, ok = self._newton(z_guess, x0, fterm, h_try, alive,
+                                                 skip=failed[alive])
                 if opt.adaptive:
                     err = self._error_estimate(z_new[ok], z_guess[ok], alive[ok])
                     if err > 1.0 and h_try > opt.dt_min:
@@ -325,6 +362,7 @@ class TrapezoidIntegrator:
         return float(np.max(np.where(diff, est, 0.0)))
 
     def _accept(self, z, fr_n, z_new, fr_new, ok, alive, failed, reason, fail_time, t):
+        ok = ok & ~failed[alive]
         good = alive[ok]
         bad = alive[~ok]
         z[good] = z_new[ok]

@@ -36,4 +36,4 @@ class DenseBatchedSolver:
             return out
 
     def solve(self, factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        return np.matmul(factor, rhs[..., None])[..., 0]
+        return np.einsum("bij,bj->bi", factor, rhs)

@@ -39,7 +39,9 @@ class DynamicSystem:
         return any(m.name == name for m in self.models)
 
     def context(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray) -> EvalContext:
-        return EvalContext(x=x, y=y, sel=sel, layout=self.layout)
+        full = sel.size == self.B and (self.B == 1 or bool(np.all(np.diff(sel) == 1)))
+        full = full and (self.B == 0 or sel[0] == 0)
+        return EvalContext(x=x, y=y, sel=sel, layout=self.layout, full=full)
 
     def residual(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray):
         """``f (b, nx)`` and ``g (b, ny)`` at ``(x, y)`` for realisations ``sel``."""

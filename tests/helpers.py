@@ -4,9 +4,41 @@ from __future__ import annotations
 
 import numpy as np
 
+from simcore.build import FilterSpec, GSCSpec
 from simcore.system import DynamicSystem
 
 FD_STEP = 1e-6  # relative step, scaled by max(1, |z|)
+
+
+def random_gsc_spec(
+    rng: np.random.Generator,
+    B: int,
+    n: int = 3,
+    singular_M: bool = False,
+    dual: bool | None = None,
+    filter: FilterSpec | None = None,
+) -> GSCSpec:
+    """Random full ``M`` (PSD, ``A A^T``), ``D``, ``K`` with couplings, ``(B, n, 2, 2)``.
+
+    ``singular_M`` zeroes ``M11 = M12 = M21``; ``dual=None`` draws the ordering per device."""
+    A = rng.normal(size=(B, n, 2, 2))
+    M = A @ np.swapaxes(A, -1, -2)
+    if singular_M:
+        M[..., 0, :] = 0.0
+        M[..., :, 0] = 0.0
+    D = rng.normal(size=(B, n, 2, 2)) + np.diag([1.0, 10.0])
+    K = rng.normal(size=(B, n, 2, 2)) + np.diag([5.0, 1.0])
+    flags = rng.random((B, n)) < 0.5 if dual is None else dual
+    return GSCSpec(M=M, D=D, K=K, dual=flags, filter=filter or FilterSpec())
+
+
+def perturbed_state(
+    system: DynamicSystem, rng: np.random.Generator, scale: float = 0.05
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(x0 + noise, y0 + noise)``, a different draw per realisation."""
+    x = system.x0 + scale * rng.normal(size=system.x0.shape)
+    y = system.y0 + scale * rng.normal(size=system.y0.shape)
+    return x, y
 
 
 def fd_jacobian(system: DynamicSystem, x: np.ndarray, y: np.ndarray, sel: np.ndarray) -> np.ndarray:

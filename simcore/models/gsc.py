@@ -71,9 +71,13 @@ class GSCFilter:
     b: np.ndarray  # (n,)
 
     def __post_init__(self) -> None:
-        if np.any(self.x <= 0):
-            raise ModelError("lf_mH: the filter inductance must be > 0 (L_f = 0 would fix the "
-                             "bus voltage, which a phasor model cannot represent)")
+        if not np.all(np.isfinite(self.x) & (self.x > 0)):
+            raise ModelError("lf_mH: the filter inductance must be finite and > 0 (L_f = 0 "
+                             "would fix the bus voltage, which a phasor model cannot represent)")
+        if not np.all(np.isfinite(self.r) & (self.r >= 0)):
+            raise ModelError("rf_ohm: the filter resistance must be finite and >= 0")
+        if not np.all(np.isfinite(self.b) & (self.b >= 0)):
+            raise ModelError("cf_uF: the filter capacitance must be finite and >= 0")
 
 
 class GSCModel:
@@ -106,6 +110,8 @@ class GSCModel:
         self.a = 1.0 / np.conj(filt.r + 1j * filt.x)  # 1 / conj(z_f)
         self.setpoints: dict[str, np.ndarray] = {}
         self._unique_bus_groups = _groups_with_unique_buses(self.bus_pos)
+        self._buses_unique = len(self._unique_bus_groups) == 1
+        self._packed: np.ndarray | None = None  # parameters are fixed for the model's life
 
     # ---------------------------------------------------------------- initialisation
     def init(self, v: np.ndarray, theta: np.ndarray, s_gen_sys: np.ndarray) -> np.ndarray:
@@ -132,11 +138,11 @@ class GSCModel:
 
     # ---------------------------------------------------------------- equations
     def _unpack(self, ctx: EvalContext):
-        x = ctx.x[:, self.x_idx]  # (b, n, 4)
-        l, delta, rho, omega = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
+        s0 = self.x_idx[0, 0]
+        xv = ctx.x[:, s0 : s0 + 4 * self.n].reshape(-1, self.n, 4)  # a view: states are contiguous
         v = ctx.v[:, self.bus_pos]
         theta = ctx.theta[:, self.bus_pos]
-        return l, delta, rho, omega, v, theta
+        return xv[..., 0], xv[..., 1], xv[..., 2], xv[..., 3], v, theta
 
     def _powers(self, l, delta, v, theta):
         E = np.exp(l + 1j * delta)
@@ -151,30 +157,37 @@ class GSCModel:
         l, delta, _, _, v, theta = self._unpack(ctx)
         return self._powers(l, delta, v, theta)[3] * self.status[ctx.sel]
 
-    def _sigma(self, s_int: np.ndarray, dual: np.ndarray, status: np.ndarray) -> np.ndarray:
-        sp = self.setpoints
-        dp = sp["p_o"] - s_int.real
-        dq = sp["q_o"] - s_int.imag
-        s1 = np.where(dual, dp, dq)
-        s2 = np.where(dual, dq, dp)
-        return np.stack([s1, s2], axis=-1) * status[..., None]  # (b, n, 2)
+    def _coefficients(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
+        """``(b, n, 9)`` D11, D12, D21, D22, K11, K12, K21, K22, dual; and ``status (b, n)``."""
+        if self._packed is None:
+            prm = self.params
+            self._packed = np.concatenate(
+                [prm.D.reshape(*prm.D.shape[:2], 4), prm.K.reshape(*prm.K.shape[:2], 4),
+                 prm.dual[..., None].astype(float)], axis=-1)
+        if ctx.full:
+            return self._packed, self.status
+        return self._packed[ctx.sel], self.status[ctx.sel]
 
     def residual(self, ctx: EvalContext) -> None:
-        prm = self.params.take(ctx.sel)
-        status = self.status[ctx.sel]
+        c, status = self._coefficients(ctx)
+        D11, D12, D21, D22, K11, K12, K21, K22, dual = np.moveaxis(c, -1, 0)
         l, delta, rho, omega, v, theta = self._unpack(ctx)
         _, _, _, s_int, s_bus = self._powers(l, delta, v, theta)
-        sigma = self._sigma(s_int, prm.dual, status)
-        eta = np.stack([rho, omega - 1.0], axis=-1)
-        du = np.stack([l - self.setpoints["l_o"], delta - self.setpoints["delta_o"]], axis=-1)
-        rhs = sigma - np.einsum("bnij,bnj->bni", prm.D, eta) - np.einsum(
-            "bnij,bnj->bni", prm.K, du
-        )
-        ctx.f[:, self.x_idx[:, 0]] = rho
-        ctx.f[:, self.x_idx[:, 1]] = self.omega_b * (omega - 1.0)
-        ctx.f[:, self.x_idx[:, 2]] = rhs[..., 0]
-        ctx.f[:, self.x_idx[:, 3]] = rhs[..., 1]
-        ctx.add_bus_power(self.bus_pos, s_bus * (status * self.scale))
+        sp = self.setpoints
+        dp = (sp["p_o"] - s_int.real) * status
+        dq = (sp["q_o"] - s_int.imag) * status
+        s1 = dq + dual * (dp - dq)
+        s2 = dp + dual * (dq - dp)
+        w = omega - 1.0
+        dl = l - sp["l_o"]
+        dd = delta - sp["delta_o"]
+        s0 = self.x_idx[0, 0]
+        fv = ctx.f[:, s0 : s0 + 4 * self.n].reshape(-1, self.n, 4)
+        fv[..., 0] = rho
+        fv[..., 1] = self.omega_b * w
+        fv[..., 2] = s1 - D11 * rho - D12 * w - K11 * dl - K12 * dd
+        fv[..., 3] = s2 - D21 * rho - D22 * w - K21 * dl - K22 * dd
+        ctx.add_bus_power(self.bus_pos, s_bus * (status * self.scale), self._buses_unique)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         lay = self.layout

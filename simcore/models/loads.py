@@ -51,6 +51,7 @@ class ZIPLoadModel:
         self.coeffs = coeffs
         self.v0 = np.ones(self.bus_pos.size)
         self.extra = np.zeros((B, layout.n_bus), dtype=complex)  # constant-power steps, pu sys
+        self._unique = np.unique(self.bus_pos).size == self.bus_pos.size
 
     def init(self, v: np.ndarray) -> None:
         self.v0 = v[self.bus_pos].copy()
@@ -69,8 +70,11 @@ class ZIPLoadModel:
         return s, ds_dv
 
     def residual(self, ctx: EvalContext) -> None:
-        s, _ = self.demand(ctx.v)
-        ctx.add_bus_power(self.bus_pos, -s)
+        if self.coeffs.p == (0.0, 0.0, 1.0) and self.coeffs.q == (0.0, 0.0, 1.0):
+            s = np.broadcast_to(self.p0 + 1j * self.q0, (ctx.v.shape[0], self.bus_pos.size))
+        else:
+            s, _ = self.demand(ctx.v)
+        ctx.add_bus_power(self.bus_pos, -s, self._unique)
         n = self.layout.n_bus
         extra = self.extra[ctx.sel]
         ctx.g[:, :n] -= extra.real

@@ -1,0 +1,145 @@
+"""Benchmark: batched GSC realisations per second on one process (issue: simcore).
+
+WSCC 9-bus, every generator a GSC converter, VSM preset with the paper's four parameters
+(M22, D22, D11, K11) drawn log-uniform in [0.01, 100], the paper's +-0.5 pu P+Q step at bus 5
+at t = 1 s, t_f = 20 s, h = 0.01 s, eigen check + simulation for every realisation.
+
+Prints realisations/s for each batch size, the ratios to B = 1 (measured in the same run, as the
+machines are noisy), a time profile by category for the largest batch, and whether the batched
+verdicts equal the single-realisation verdicts of the same draws.
+
+    python bench/bench_simulate.py [--sizes 1 256 1024] [--t-end 20] [--check 16]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections import defaultdict
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core: the figure is per process
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from campaigns.presets import get_preset  # noqa: E402
+from simcore.build import GSCSpec  # noqa: E402
+from simcore.cases import load_case  # noqa: E402
+from simcore.events import LoadStep  # noqa: E402
+from simcore.integrate import IntegratorOptions  # noqa: E402
+from simcore.linsolve import DenseBatchedSolver  # noqa: E402
+from simcore.run import Scenario, simulate  # noqa: E402
+from simcore.system import DynamicSystem  # noqa: E402
+
+
+def draw(B: int, seed: int = 7):
+    """The paper's VSM sampling: M22, D22, D11, K11 log-uniform on [0.01, 100], random sign."""
+    rng = np.random.default_rng(seed)
+    base = get_preset("vsm").matrices()
+    mats = {k: np.tile(v, (B, 3, 1, 1)) for k, v in base.items()}
+    values = np.exp(rng.uniform(np.log(0.01), np.log(100.0), (B, 4)))
+    for col, (m, i, j) in enumerate((("M", 1, 1), ("D", 1, 1), ("D", 0, 0), ("K", 0, 0))):
+        mats[m][..., i, j] = values[:, col, None]
+    sign = np.where(rng.random(B) < 0.5, 1.0, -1.0)
+    return mats, sign
+
+
+def scenario(mats, sign, t_end: float, dt: float) -> Scenario:
+    return Scenario(
+        load_case("wscc9"), GSCSpec(mats["M"], mats["D"], mats["K"]), B=sign.size,
+        events=(LoadStep(1.0, 5, 0.5, 0.5, sign=sign),),
+        integrator=IntegratorOptions(t_end=t_end, dt=dt),
+    )
+
+
+class Profiler:
+    """Wall time of the numerical kernels, by category (wraps the methods for this run)."""
+
+    TARGETS = {
+        "residuals": (DynamicSystem, "residual"),
+        "jacobian": (DynamicSystem, "jacobian_dense"),
+        "factorisation": (DenseBatchedSolver, "factorize"),
+        "solves": (DenseBatchedSolver, "solve"),
+    }
+
+    def __init__(self):
+        self.times: dict[str, float] = defaultdict(float)
+        self._saved = {}
+
+    def __enter__(self):
+        for name, (cls, attr) in self.TARGETS.items():
+            orig = getattr(cls, attr)
+            self._saved[name] = (cls, attr, orig)
+            setattr(cls, attr, self._wrap(name, orig))
+        return self
+
+    def _wrap(self, name, fn):
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.times[name] += time.perf_counter() - t0
+        return timed
+
+    def __exit__(self, *exc):
+        for cls, attr, orig in self._saved.values():
+            setattr(cls, attr, orig)
+
+
+def run(B: int, t_end: float, dt: float, profile: bool = False):
+    mats, sign = draw(B)
+    sc = scenario(mats, sign, t_end, dt)
+    t0 = time.perf_counter()
+    if profile:
+        with Profiler() as prof:
+            res = simulate(sc, record=False)
+    else:
+        prof = None
+        res = simulate(sc, record=False)
+    wall = time.perf_counter() - t0
+    return res, wall, prof
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 256, 1024])
+    ap.add_argument("--t-end", type=float, default=20.0)
+    ap.add_argument("--dt", type=float, default=0.01)
+    ap.add_argument("--check", type=int, default=16, help="realisations re-run with B = 1")
+    args = ap.parse_args()
+    rates = {}
+    for B in args.sizes:
+        res, wall, prof = run(B, args.t_end, args.dt, profile=(B == max(args.sizes)))
+        rates[B] = B / wall
+        tab = res.table()
+        st = res.integration.stats
+        print(f"B = {B:5d}: {wall:8.2f} s  {rates[B]:8.2f} realisations/s  "
+              f"stable {tab.stable.mean():6.1%}  Newton it/step/real "
+              f"{st.newton_iterations / max(st.steps, 1) / B:.2f}  matrices {st.jacobian_updates}")
+        if prof is not None:
+            total = wall
+            prof.times["eigenvalues"] = res.wall_s["eigen"]
+            rest = total - sum(prof.times.values())
+            print(f"  profile of B = {B} ({total:.2f} s):")
+            for name, sec in sorted(prof.times.items(), key=lambda kv: -kv[1]):
+                print(f"    {name:14s} {sec:8.2f} s  {sec / total:6.1%}")
+            print(f"    {'bookkeeping':14s} {rest:8.2f} s  {rest / total:6.1%}")
+            big = tab
+    base = args.sizes[0]
+    for B in args.sizes[1:]:
+        print(f"ratio B={B} / B={base}: {rates[B] / rates[base]:.1f}x")
+    n = min(args.check, max(args.sizes))
+    if n:
+        mats, sign = draw(max(args.sizes))
+        same = 0
+        for b in range(n):
+            one = {k: v[b : b + 1] for k, v in mats.items()}
+            r1 = simulate(scenario(one, sign[b : b + 1], args.t_end, args.dt), record=False)
+            same += bool(r1.verdict.stable[0]) == bool(big.stable.iloc[b])
+        print(f"verdicts: {same}/{n} of the batched run equal the B = 1 runs")
+
+
+if __name__ == "__main__":
+    main()

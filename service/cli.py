@@ -1,0 +1,190 @@
+"""The ``gsc`` command line: argument parsing and dispatch to the subcommands.
+
+Every error is one line on stderr, ``gsc: error: ...``, naming the option at fault, and exit
+code 2; never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib import metadata
+from typing import NoReturn
+
+from campaigns.presets import PRESETS
+from service import simulate_cmd
+from service.errors import CLIError
+from service.outputs import FORMATS
+from simcore.models.loads import LOAD_MODELS
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage block)."""
+
+    def error(self, message: str) -> NoReturn:
+        _report(message)
+        raise SystemExit(EXIT_USAGE)
+
+
+def _report(message: str) -> int:
+    """Print ``gsc: error: <message>`` as one line; returns the exit code."""
+    sys.stderr.write(f"gsc: error: {' '.join(str(message).split())}\n")
+    return EXIT_USAGE
+
+
+def version() -> str:
+    try:
+        return metadata.version("gsc-tuner")
+    except metadata.PackageNotFoundError:  # running from a source tree without installing
+        import simcore
+
+        return simcore.__version__
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="gsc",
+        description="Tune Generalized Swing Control (GSC) grid-forming "
+        "converters: simulate a grid whose generators are GSC converters.",
+    )
+    parser.add_argument("--version", action="version", version=f"gsc {version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    sim = sub.add_parser(
+        "simulate",
+        help="run one case and report verdict, criteria, eigenvalues and mu",
+        description="Run one case: every generator becomes a GSC converter with the preset's "
+        "M, D, K (pu on its own rating). Default: WSCC 9-bus, preset vsm, +0.5 pu P + 0.5 pu Q "
+        "load step at bus 5 at t = 1 s, t_end = 20 s, dt = 0.01 s.",
+    )
+    add_simulate_arguments(sim)
+    sim.set_defaults(handler=simulate_cmd.run)
+    return parser
+
+
+def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
+    sc = simulate_cmd
+    step = sc.DEFAULT_STEP
+    g = p.add_argument_group("grid and converters")
+    g.add_argument(
+        "--case",
+        default=sc.DEFAULT_CASE,
+        metavar="NAME_OR_PATH",
+        help="built-in case name or path to a case file (.json); default %(default)s",
+    )
+    g.add_argument(
+        "--preset",
+        default=sc.DEFAULT_PRESET,
+        choices=sorted(PRESETS),
+        help="GSC parameter preset; default %(default)s",
+    )
+    g.add_argument(
+        "--param",
+        action="append",
+        type=sc.parameter_assignment,
+        metavar="NAME=VALUE",
+        help="set matrix entry NAME (M11..K22, pu device base) "
+        "for every converter; repeatable, e.g. --param M22=10 --param D12=0.5; a preset's "
+        "tied entry follows its leader unless set too (vsm_coupled: D21 = D12)",
+    )
+    g.add_argument(
+        "--dual",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="sigma ordering [p, q] (dual VSM); --no-dual forces [q, p]; default: the preset's",
+    )
+    g.add_argument(
+        "--load-model",
+        default="p",
+        choices=sorted(LOAD_MODELS),
+        help="loads as constant power (p), current (i) or impedance (z); default %(default)s",
+    )
+    e = p.add_argument_group("contingency (a sustained load step)")
+    e.add_argument(
+        "--step-bus",
+        type=int,
+        default=None,
+        metavar="BUS",
+        help=f"bus number of the load step (default {step['bus']})",
+    )
+    e.add_argument(
+        "--step-p",
+        type=sc.finite_number,
+        default=None,
+        metavar="P",
+        help=f"active power step, pu system base (default {step['p']})",
+    )
+    e.add_argument(
+        "--step-q",
+        type=sc.finite_number,
+        default=None,
+        metavar="Q",
+        help=f"reactive power step, pu system base (default {step['q']})",
+    )
+    e.add_argument(
+        "--step-time",
+        type=sc.finite_number,
+        default=None,
+        metavar="S",
+        help=f"time of the step in s, in (0, t_end) (default {step['time']})",
+    )
+    e.add_argument(
+        "--no-event",
+        action="store_true",
+        help="no contingency: the run stays at the operating point",
+    )
+    i = p.add_argument_group("integration")
+    i.add_argument(
+        "--t-end",
+        type=sc.positive_seconds,
+        default=20.0,
+        metavar="S",
+        help="end time in s; default %(default)s",
+    )
+    i.add_argument(
+        "--dt",
+        type=sc.positive_seconds,
+        default=0.01,
+        metavar="S",
+        help="step size in s (the initial step with --adaptive); default %(default)s",
+    )
+    i.add_argument("--adaptive", action="store_true", help="adaptive step size")
+    o = p.add_argument_group("output")
+    o.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="write timeseries, summary.json and plot.png into DIR",
+    )
+    o.add_argument(
+        "--format",
+        default=None,
+        choices=FORMATS,
+        help="time-series file format with --out (default csv)",
+    )
+    o.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object on stdout instead of the text summary",
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``gsc`` console script; returns the exit code."""
+    try:
+        args = build_parser().parse_args(argv)
+        return args.handler(args)
+    except SystemExit as exc:  # --help, --version and argument errors
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    except CLIError as exc:
+        return _report(str(exc))
+    except KeyboardInterrupt:
+        sys.stderr.write("gsc: interrupted\n")
+        return 130
+    except Exception as exc:  # simulator errors (power flow, models): one line, no traceback
+        return _report(f"{type(exc).__name__}: {exc}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

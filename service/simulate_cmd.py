@@ -1,0 +1,207 @@
+"""``gsc simulate``: parsed options -> validated request -> ``Scenario`` -> run -> outputs.
+
+Every generator of the case becomes a GSC converter with the same ``M, D, K`` (pu on its own
+rating); the default contingency is the paper's sustained load step of +0.5 pu P + 0.5 pu Q
+(system base) at bus 5, t = 1 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from campaigns.presets import PresetError, get_preset, parse_parameter, set_parameter
+from service.errors import CLIError
+from service.summary import render_text, summarise, to_json
+from simcore.build import GSCSpec
+from simcore.case import Case, CaseError
+from simcore.cases import load_case
+from simcore.events import LoadStep
+from simcore.integrate import IntegratorOptions
+from simcore.models.gsc import GSCParams, ModelError
+from simcore.powerflow import PowerFlowError
+from simcore.run import RunResult, Scenario, simulate
+
+DEFAULT_CASE = "wscc9"
+DEFAULT_PRESET = "vsm"
+DEFAULT_STEP = {"bus": 5, "p": 0.5, "q": 0.5, "time": 1.0}  # bus number, pu system base, s
+STEP_OPTIONS = {"bus": "--step-bus", "p": "--step-p", "q": "--step-q", "time": "--step-time"}
+
+
+@dataclass(frozen=True)
+class SimulateRequest:
+    """A validated ``gsc simulate`` invocation; matrices ``(2, 2)``, pu on the device base."""
+
+    case: Case
+    case_arg: str
+    preset: str
+    params: dict[str, float]  # the --param overrides as given, plus tied entries
+    M: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    dual: bool
+    event: LoadStep | None
+    integrator: IntegratorOptions
+    load_model: str
+
+    def scenario(self) -> Scenario:
+        gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual)
+        events = (self.event,) if self.event else ()
+        return Scenario(
+            case=self.case,
+            gsc=gsc,
+            events=events,
+            integrator=self.integrator,
+            load_model=self.load_model,
+        )
+
+    def settings(self) -> dict:
+        """The effective settings, as reported under ``settings`` in the JSON summary."""
+        ev = self.event
+        return {
+            "case": self.case.name,
+            "case_arg": self.case_arg,
+            "preset": self.preset,
+            "params": dict(self.params),
+            "M": self.M.tolist(),
+            "D": self.D.tolist(),
+            "K": self.K.tolist(),
+            "dual": self.dual,
+            "event": None
+            if ev is None
+            else {"type": "load_step", "time": ev.time, "bus": ev.bus, "p": ev.p, "q": ev.q},
+            "t_end": self.integrator.t_end,
+            "dt": self.integrator.dt,
+            "adaptive": self.integrator.adaptive,
+            "load_model": self.load_model,
+        }
+
+
+def parameter_assignment(text: str) -> tuple[str, float]:
+    """argparse type of ``--param``: ``"M22=10"`` -> ``("M22", 10.0)``."""
+    name, sep, value = text.partition("=")
+    name = name.strip()
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE (e.g. M22=10), got {text!r}")
+    try:
+        parse_parameter(name)
+    except PresetError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("parameter: ")) from None
+    try:
+        return name, finite_number(value)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"{name}: value {value!r} is not a finite number"
+        ) from None
+
+
+def positive_seconds(text: str) -> float:
+    """argparse type of ``--t-end`` and ``--dt``: a finite number > 0."""
+    value = finite_number(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0 (s), got {text!r}")
+    return value
+
+
+def finite_number(text: str) -> float:
+    """argparse type: a finite float."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def build_request(args: argparse.Namespace) -> SimulateRequest:
+    """Validate the parsed options against each other and the case; raises :class:`CLIError`."""
+    try:
+        case = load_case(args.case)
+    except (CaseError, OSError) as exc:
+        raise CLIError("--case", str(exc)) from None
+    preset = get_preset(args.preset)
+    mats = preset.matrices()
+    params = dict(args.param or [])
+    for follower, leader in preset.ties:  # e.g. vsm_coupled keeps D21 = D12
+        if leader in params and follower not in params:
+            params[follower] = params[leader]
+    for name, value in params.items():
+        set_parameter(mats, name, value)
+    dual = preset.dual if args.dual is None else bool(args.dual)
+    try:
+        GSCParams.broadcast(mats["M"], mats["D"], mats["K"], dual, 1, 1)
+    except ModelError as exc:
+        raise CLIError("--param", str(exc)) from None
+    if args.dt > args.t_end:
+        raise CLIError("--dt", f"{args.dt} s is longer than --t-end {args.t_end} s")
+    integrator = IntegratorOptions(t_end=args.t_end, dt=args.dt, adaptive=args.adaptive)
+    return SimulateRequest(
+        case,
+        args.case,
+        preset.name,
+        params,
+        mats["M"],
+        mats["D"],
+        mats["K"],
+        dual,
+        _event(args, case),
+        integrator,
+        args.load_model,
+    )
+
+
+def _event(args: argparse.Namespace, case: Case) -> LoadStep | None:
+    given = {key: getattr(args, f"step_{key}") for key in STEP_OPTIONS}
+    if args.no_event:
+        clash = [STEP_OPTIONS[k] for k, v in given.items() if v is not None]
+        if clash:
+            raise CLIError("--no-event", f"not allowed with {', '.join(clash)}")
+        return None
+    step = {k: DEFAULT_STEP[k] if v is None else v for k, v in given.items()}
+    if step["bus"] not in case.bus_numbers:
+        raise CLIError(
+            "--step-bus",
+            f"bus {step['bus']} is not in case {case.name!r} "
+            f"(buses: {', '.join(map(str, case.bus_numbers))})",
+        )
+    if not 0.0 < step["time"] < args.t_end:
+        raise CLIError("--step-time", f"{step['time']} s must lie in (0, t_end = {args.t_end} s)")
+    return LoadStep(
+        time=float(step["time"]), bus=int(step["bus"]), p=float(step["p"]), q=float(step["q"])
+    )
+
+
+def run(args: argparse.Namespace, stdout: TextIO | None = None) -> int:
+    """Execute ``gsc simulate``; returns the exit code (0 on success, also for an unstable
+    verdict). Option errors raise :class:`CLIError`."""
+    stdout = stdout or sys.stdout
+    if args.format is not None and args.out is None:
+        raise CLIError("--format", "only applies with --out DIR")
+    request = build_request(args)
+    t0 = time.perf_counter()
+    try:
+        result: RunResult = simulate(request.scenario())
+    except (CaseError, PowerFlowError) as exc:  # the case cannot be modelled or solved
+        raise CLIError("--case", str(exc)) from None
+    total = time.perf_counter() - t0
+    summary = summarise(result, request.settings(), total)
+    files: list[Path] = []
+    if args.out is not None:
+        from service.outputs import write_outputs  # matplotlib only when files are wanted
+
+        files = write_outputs(result, summary, Path(args.out), args.format or "csv")
+    if args.json:
+        stdout.write(to_json(summary) + "\n")
+    else:
+        stdout.write(render_text(summary))
+        for path in files:
+            stdout.write(f"wrote {path}\n")
+    return 0

@@ -1,0 +1,197 @@
+"""The run summary: one JSON-ready dict built from a ``RunResult`` (realisation 0), its JSON
+text (NaN -> null) and its human-readable rendering."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+from simcore.criteria import CRITERIA
+from simcore.metrics import MU_KEYS
+from simcore.qep import device_qep, qep_coefficients
+from simcore.run import RunResult
+
+LEAST_DAMPED_SHOWN = 5  # oscillatory pairs and real modes in the text summary
+
+CRITERION_TEXT = {
+    "cf_settled": "1. internal complex frequency settled over the last window",
+    "eig_stable": "2. small-signal stable, max Re(lambda) < 0",
+    "eig_fast_ok": "3. no mode faster than T_min",
+    "limits_ok": "4. operating limits (frequency band, bus voltages)",
+    "sim_ok": "   no numerical failure",
+}
+
+
+def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, Any]:
+    """Everything ``gsc simulate --json`` prints, for realisation 0 of ``result``."""
+    b = 0
+    pf, ss, system = result.power_flow, result.small_signal, result.system
+    gsc = system.model("gsc")
+    lay = system.layout
+    z = result.integration.z[b]
+    row = result.verdict.row(b)
+    buses = result.gen_buses
+    modes = ss.to_frame(b)
+    return {
+        "case": system.case.name,
+        "stable": row["stable"],
+        "paper_stable": row["paper_stable"],
+        "failure_reason": row["failure_reason"],
+        "criteria": row["criteria"],
+        "power_flow": {
+            "iterations": pf.iterations,
+            "max_mismatch": pf.max_mismatch,
+            "buses": pf.bus_frame().to_dict(orient="records"),
+            "generators": pf.generator_frame().to_dict(orient="records"),
+        },
+        "eigenvalues": [[lam.real, lam.imag] for lam in ss.valid(b)],
+        "zero_mode_removed": bool(ss.zero_mode_removed[b]),
+        "n_modes": int(ss.n_modes[b]),
+        "max_real_eig": float(ss.max_real[b]),
+        "modes": modes.to_dict(orient="records"),
+        "mu": {k: result.mu["total"][k][b] for k in MU_KEYS},
+        "mu_per_bus": [
+            {"bus": bus, **{k: result.mu["per_bus"][k][b, i] for k in MU_KEYS}}
+            for i, bus in enumerate(buses)
+        ],
+        "metrics": {k: v[b] for k, v in result.metrics.items()},
+        "final": {
+            "buses": list(buses),
+            "omega": z[gsc.x_idx[:, 3]].tolist(),
+            "v": z[lay.v_col(gsc.bus_pos)].tolist(),
+        },
+        "qep": [
+            {"bus": bus, **_qep(gsc.params.M[b, i], gsc.params.D[b, i], gsc.params.K[b, i])}
+            for i, bus in enumerate(buses)
+        ],
+        "integration": {
+            "steps": result.integration.stats.steps,
+            "newton_iterations": result.integration.stats.newton_iterations,
+            "jacobian_updates": result.integration.stats.jacobian_updates,
+            "fail_time": result.integration.fail_time[b],
+        },
+        "settings": settings,
+        "wall_s": {**result.wall_s, "total": total_s},
+    }
+
+
+def _qep(M: np.ndarray, D: np.ndarray, K: np.ndarray) -> dict[str, Any]:
+    try:
+        return device_qep(M, D, K).to_dict()
+    except ValueError as exc:  # identically zero polynomial: every l is an eigenvalue
+        return {"coefficients": qep_coefficients(M, D, K).tolist(), "roots": [], "error": str(exc)}
+
+
+def jsonable(obj: Any) -> Any:
+    """Plain JSON types: numpy scalars and arrays unpacked, NaN and infinities -> ``None``."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, np.ndarray)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        value = float(obj)
+        return value if math.isfinite(value) else None
+    return obj
+
+
+def to_json(summary: dict, indent: int | None = None) -> str:
+    """Strict JSON (never ``NaN``)."""
+    return json.dumps(jsonable(summary), indent=indent, allow_nan=False)
+
+
+def _num(value: Any, fmt: str = ".6g") -> str:
+    return (
+        "n/a"
+        if value is None or (isinstance(value, float) and not math.isfinite(value))
+        else format(value, fmt)
+    )
+
+
+def _damping_key(mode: dict) -> tuple[float, float]:
+    zeta = mode["damping_ratio"]
+    return (zeta if math.isfinite(zeta) else math.inf, -mode["re"])
+
+
+def _event_text(ev: dict | None) -> str:
+    if ev is None:
+        return "event: none"
+    return (
+        f"event: load step {ev['p']:+g} pu P {ev['q']:+g} pu Q (system base) "
+        f"at bus {ev['bus']}, t = {ev['time']} s"
+    )
+
+
+def render_text(s: dict) -> str:
+    """The default (human) output of ``gsc simulate``."""
+    st = s["settings"]
+    ev = st["event"]
+    lines = [
+        f"case {s['case']}: {len(s['final']['buses'])} GSC converters, preset {st['preset']}"
+        f"{' (dual ordering)' if st['dual'] else ''}, t_end = {st['t_end']} s, "
+        f"dt = {st['dt']} s{' (adaptive)' if st['adaptive'] else ''}, "
+        f"load model {st['load_model']}",
+        _event_text(ev),
+    ]
+    if st["params"]:
+        lines.append("parameters: " + ", ".join(f"{k}={v:g}" for k, v in st["params"].items()))
+    verdict = "STABLE" if s["stable"] else f"UNSTABLE ({s['failure_reason']})"
+    lines += [
+        "",
+        f"verdict: {verdict}  (paper criteria 1-3: "
+        f"{'stable' if s['paper_stable'] else 'unstable'})",
+    ]
+    for name in CRITERIA:
+        ok = s["criteria"][name]
+        lines.append(f"  {'pass' if ok else 'FAIL'}  {name:<12} {CRITERION_TEXT[name]}")
+    lines += [
+        "",
+        f"power flow ({s['power_flow']['iterations']} iterations, max mismatch "
+        f"{s['power_flow']['max_mismatch']:.1e} pu); pu system base",
+        "  bus   v [pu]   theta [deg]",
+    ]
+    lines += [
+        f"  {r['bus']:>3}  {r['v']:8.5f}  {r['theta_deg']:11.5f}" for r in s["power_flow"]["buses"]
+    ]
+    lines.append("  generator bus   p [pu]    q [pu]")
+    lines += [
+        f"  {r['bus']:>13}  {r['p']:8.5f}  {r['q']:8.5f}" for r in s["power_flow"]["generators"]
+    ]
+    lines += [
+        "",
+        f"eigenvalues: {s['n_modes']} modes"
+        f"{' (structural zero mode removed)' if s['zero_mode_removed'] else ''}, "
+        f"max Re = {_num(s['max_real_eig'], '.6g')} 1/s",
+        "  least damped:        re [1/s]      im [rad/s]  damping   f [Hz]  dominant states",
+    ]
+    shown = sorted((m for m in s["modes"] if m["im"] >= 0), key=_damping_key)[:LEAST_DAMPED_SHOWN]
+    lines += [
+        f"  {m['re']:20.6g}  {m['im']:14.6g}  {_num(m['damping_ratio'], '7.4f')}  "
+        f"{m['frequency_hz']:7.4f}  {m['dominant_states']}"
+        for m in shown
+    ]
+    mu = s["mu"]
+    lines += [
+        "",
+        "mu (post-disturbance):  " + "  ".join(f"{k} = {_num(mu[k], '.4e')}" for k in MU_KEYS),
+    ]
+    lines += [
+        f"  bus {r['bus']:>3}:  " + "  ".join(f"{k} = {_num(r[k], '.4e')}" for k in MU_KEYS)
+        for r in s["mu_per_bus"]
+    ]
+    lines += ["", "metrics:"]
+    lines += [f"  {k:<17} {_num(v)}" for k, v in s["metrics"].items()]
+    lines += ["", "final state (internal omega, terminal v):"]
+    lines += [
+        f"  bus {bus:>3}:  omega = {_num(w, '.10f')} pu  v = {_num(v, '.6f')} pu"
+        for bus, w, v in zip(s["final"]["buses"], s["final"]["omega"], s["final"]["v"], strict=True)
+    ]
+    walls = s["wall_s"]
+    lines += ["", "wall time: " + ", ".join(f"{k} {v:.3f} s" for k, v in walls.items())]
+    return "\n".join(lines) + "\n"
