@@ -17,20 +17,21 @@ import argparse
 import os
 import time
 from collections import defaultdict
+from typing import ClassVar
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core: the figure is per process
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from campaigns.presets import get_preset  # noqa: E402
-from simcore.build import GSCSpec  # noqa: E402
-from simcore.cases import load_case  # noqa: E402
-from simcore.events import LoadStep  # noqa: E402
-from simcore.integrate import IntegratorOptions  # noqa: E402
-from simcore.linsolve import DenseBatchedSolver  # noqa: E402
-from simcore.run import Scenario, simulate  # noqa: E402
-from simcore.system import DynamicSystem  # noqa: E402
+from campaigns.presets import get_preset
+from simcore.build import GSCSpec
+from simcore.cases import load_case
+from simcore.events import LoadStep
+from simcore.integrate import IntegratorOptions
+from simcore.linsolve import DenseBatchedSolver
+from simcore.run import Scenario, simulate
+from simcore.system import DynamicSystem
 
 
 def draw(B: int, seed: int = 7):
@@ -56,7 +57,7 @@ def scenario(mats, sign, t_end: float, dt: float) -> Scenario:
 class Profiler:
     """Wall time of the numerical kernels, by category (wraps the methods for this run)."""
 
-    TARGETS = {
+    TARGETS: ClassVar[dict[str, tuple[type, str]]] = {
         "residuals": (DynamicSystem, "residual"),
         "jacobian": (DynamicSystem, "jacobian_dense"),
         "factorisation": (DenseBatchedSolver, "factorize"),
@@ -111,7 +112,7 @@ def main() -> None:
     args = ap.parse_args()
     rates = {}
     for B in args.sizes:
-        res, wall, prof = run(B, args.t_end, args.dt, profile=(B == max(args.sizes)))
+        res, wall, prof = run(B, args.t_end, args.dt, profile=(max(args.sizes) == B))
         rates[B] = B / wall
         tab = res.table()
         st = res.integration.stats

@@ -35,6 +35,7 @@ def _report(message: str) -> int:
 
 
 def version() -> str:
+    """The installed distribution's version (``simcore.__version__`` from a bare source tree)."""
     try:
         return metadata.version("gsc-tuner")
     except metadata.PackageNotFoundError:  # running from a source tree without installing

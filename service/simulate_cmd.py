@@ -65,6 +65,11 @@ class SimulateRequest:
     def settings(self) -> dict:
         """The effective settings, as reported under ``settings`` in the JSON summary."""
         ev = self.event
+        event = (
+            None
+            if ev is None
+            else {"type": "load_step", "time": ev.time, "bus": ev.bus, "p": ev.p, "q": ev.q}
+        )  # s; pu system base
         return {
             "case": self.case.name,
             "case_arg": self.case_arg,
@@ -74,9 +79,7 @@ class SimulateRequest:
             "D": self.D.tolist(),
             "K": self.K.tolist(),
             "dual": self.dual,
-            "event": None
-            if ev is None
-            else {"type": "load_step", "time": ev.time, "bus": ev.bus, "p": ev.p, "q": ev.q},
+            "event": event,
             "t_end": self.integrator.t_end,
             "dt": self.integrator.dt,
             "adaptive": self.integrator.adaptive,

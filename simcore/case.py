@@ -6,6 +6,7 @@ bus numbers are the user's own and are kept in every output.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -117,6 +118,7 @@ class Case:
         return replace(self, branches=tuple(branches))
 
     def _validate(self) -> None:
+        _check_numbers(self)
         if not self.base_mva > 0:
             raise CaseError(f"case {self.name!r}: base_mva must be > 0, got {self.base_mva}")
         if not self.f_hz > 0:
@@ -128,7 +130,9 @@ class Case:
         known = set(numbers)
         for i, bus in enumerate(self.buses):
             if bus.kind not in ("slack", "pv", "pq"):
-                raise CaseError(f"buses[{i}] (bus {bus.number}): kind {bus.kind!r} is not slack/pv/pq")
+                raise CaseError(
+                    f"buses[{i}] (bus {bus.number}): kind {bus.kind!r} is not slack/pv/pq"
+                )
             if not bus.base_kv > 0:
                 raise CaseError(f"buses[{i}] (bus {bus.number}): base_kv must be > 0")
             if not bus.vm > 0:
@@ -155,10 +159,45 @@ class Case:
         for i, br in enumerate(self.branches):
             for end in ("from_bus", "to_bus"):
                 if getattr(br, end) not in known:
-                    raise CaseError(f"branches[{i}].{end}: bus {getattr(br, end)} is not in the case")
+                    raise CaseError(
+                        f"branches[{i}].{end}: bus {getattr(br, end)} is not in the case"
+                    )
             if br.from_bus == br.to_bus:
                 raise CaseError(f"branches[{i}]: from_bus and to_bus are both {br.from_bus}")
             if br.r == 0.0 and br.x == 0.0:
                 raise CaseError(f"branches[{i}]: r and x are both zero (a zero-impedance branch)")
             if br.ratio < 0:
                 raise CaseError(f"branches[{i}].ratio: must be >= 0, got {br.ratio}")
+
+
+_NUMERIC = {
+    "buses": ("base_kv", "vm", "va_deg"),
+    "loads": ("p", "q"),
+    "shunts": ("g", "b"),
+    "generators": ("p", "v_set", "mbase", "q_min", "q_max"),
+    "branches": ("r", "x", "b", "ratio", "shift_deg"),
+}
+
+
+def _check_numbers(case: Case) -> None:
+    """Every numeric field is a finite real number; bus references are integers."""
+    for name in ("base_mva", "f_hz"):
+        if not _finite(getattr(case, name)):
+            raise CaseError(f"case {case.name!r}: {name} must be a finite number, "
+                            f"got {getattr(case, name)!r}")
+    for group, fields in _NUMERIC.items():
+        for i, item in enumerate(getattr(case, group)):
+            for fld in fields:
+                if not _finite(getattr(item, fld)):
+                    raise CaseError(f"{group}[{i}].{fld}: must be a finite number, "
+                                    f"got {getattr(item, fld)!r}")
+            for fld in ("number", "bus", "from_bus", "to_bus"):
+                value = getattr(item, fld, 0)
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise CaseError(f"{group}[{i}].{fld}: must be an integer bus number, "
+                                    f"got {value!r}")
+
+
+def _finite(value: object) -> bool:
+    return (isinstance(value, int | float) and not isinstance(value, bool)
+            and math.isfinite(value))

@@ -42,8 +42,9 @@ FAIL_VFLOOR = "voltage_floor"
 FAIL_ECEIL = "internal_voltage_ceiling"
 
 REFRESH_EVERY = 4  # iterations on one matrix before it is rebuilt at the current iterate
-DIVERGED = 1e3
-GATHER_BELOW = 0.5  # below this share of pending realisations, Newton gathers them  # an update larger than this (inf-norm) counts as divergence
+DIVERGED = 1e3  # an update larger than this (inf-norm) counts as divergence
+GATHER_BELOW = 0.5  # below this share of pending realisations, Newton gathers them
+PREDICTOR_POINTS = 3  # quadratic extrapolation of the Newton guess
 SINGULAR_TOL = 1e-12  # singular values of T below this (relative to max(1, |T|)) are zero
 
 
@@ -345,12 +346,20 @@ class TrapezoidIntegrator:
         return IntegrationResult(opt.t_end, z, failed, reason, fail_time, self.stats)
 
     def _predict(self, history, t_new, alive):
-        """Guess for Newton: extrapolation through the last two points of this segment."""
-        if len(history) < 2:
-            return history[-1][1][alive].copy()
-        (t1, z1), (t2, z2) = history[-2], history[-1]
-        w = (t_new - t2) / (t2 - t1)
-        return z2[alive] + w * (z2[alive] - z1[alive])
+        """Guess for Newton: polynomial extrapolation through the last (up to) three points of
+        this segment (Lagrange form, any spacing)."""
+        pts = history[-PREDICTOR_POINTS:]
+        if len(pts) == 1:
+            return pts[0][1][alive].copy()
+        ts = [p[0] for p in pts]
+        guess = np.zeros((alive.size, pts[0][1].shape[1]))
+        for i, (ti, zi) in enumerate(pts):
+            w = 1.0
+            for j, tj in enumerate(ts):
+                if j != i:
+                    w *= (t_new - tj) / (ti - tj)
+            guess += w * zi[alive]
+        return guess
 
     def _error_estimate(self, z_corr, z_pred, sel) -> float:
         """Largest weighted local error over the batch (differential variables)."""
@@ -392,14 +401,15 @@ class TrapezoidIntegrator:
         if self.ref_col is None:
             return
         turns = np.where(self.wrap, np.round(z[:, self.ref_col] / (2 * np.pi)), 0.0)
-        turns[~np.isfinite(turns)] = 0.0
-        if not np.any(turns):
+        rows = np.nonzero(np.isfinite(turns) & (turns != 0))[0]
+        if rows.size == 0:
             return
-        shift = 2 * np.pi * turns
-        z[:, self.angle_cols] -= shift[:, None]
-        offset += shift
+        shift = 2 * np.pi * turns[rows]
+        grid = np.ix_(rows, self.angle_cols)
+        z[grid] -= shift[:, None]
+        offset[rows] += shift
         for _, zh in history:
-            zh[:, self.angle_cols] -= shift[:, None]
+            zh[grid] -= shift[:, None]
 
     def _apply_event(self, event, z, fr_n, failed, reason, fail_time, observers, offset, t):
         z_before = z.copy()

@@ -7,6 +7,7 @@ realisation) can replace :class:`DenseBatchedSolver` without touching any model.
 
 from __future__ import annotations
 
+import contextlib
 from typing import Protocol
 
 import numpy as np
@@ -29,10 +30,8 @@ class DenseBatchedSolver:
         except np.linalg.LinAlgError:
             out = np.full_like(A, np.nan)
             for k in range(A.shape[0]):
-                try:
+                with contextlib.suppress(np.linalg.LinAlgError):
                     out[k] = np.linalg.inv(A[k])
-                except np.linalg.LinAlgError:
-                    pass
             return out
 
     def solve(self, factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -127,7 +127,10 @@ class MetricsAccumulator:
             self.prev_omega[:] = np.nan
             self._extremes(t1, z1, a)
             return
-        rho = (np.log(z1[a][:, self.v_cols]) - np.log(z0[a][:, self.v_cols])) / h
+        if np.all(a):
+            a = slice(None)
+        v0, v1 = z0[a][:, self.v_cols], z1[a][:, self.v_cols]
+        rho = (np.log(v1) - np.log(v0)) / h
         omega = 1.0 + (z1[a][:, self.th_cols] - z0[a][:, self.th_cols]) / (self.omega_b * h)
         post = t0 >= self.t_d - 1e-12 * max(1.0, self.t_d)
         if post:
@@ -150,7 +153,7 @@ class MetricsAccumulator:
         self.prev_h = h
         self.omega_f[a] = omega
         self.rho_f[a] = rho
-        self.v_f[a] = z1[a][:, self.v_cols]
+        self.v_f[a] = v1
         self._extremes(t1, z1, a)
 
     def _extremes(self, t1, z1, a) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,7 +90,15 @@ def solve_power_flow(
             ],
             format="csc",
         )
-        dx = spla.spsolve(jac, -f)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", spla.MatrixRankWarning)
+            dx = spla.spsolve(jac, -f)
+        if not np.all(np.isfinite(dx)):
+            raise PowerFlowError(
+                f"power flow of {case.name!r}: singular Jacobian at iteration {iteration} "
+                f"(an island or a bus without a path to the slack?); worst mismatch: "
+                f"{_worst_equation(case, p_rows, q_rows, f)} ({mismatch:.3e} pu)"
+            )
         theta[theta_cols] += dx[: theta_cols.size]
         v[v_cols] += dx[theta_cols.size :]
     worst = _worst_equation(case, p_rows, q_rows, f) if np.isfinite(mismatch) else "NaN"

@@ -3,7 +3,8 @@
 Conventions (see docs/model.md):
 - system base ``S_b`` in MVA, nominal frequency ``f_n`` in Hz, ``Omega_b = 2 pi f_n`` in rad/s;
 - a device works on its own rating ``S_n`` (MVA) and ``V_n`` (kV, its bus's base kV);
-- voltages in pu are the same on both bases (``V_n`` is the bus base), powers scale by ``S_n / S_b``.
+- voltages in pu are the same on both bases (``V_n`` is the bus base);
+- powers scale by ``S_n / S_b``.
 """
 
 from __future__ import annotations

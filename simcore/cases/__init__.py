@@ -71,7 +71,7 @@ def case_from_dict(data: dict[str, Any], source: str = "case") -> Case:
         for group, cls in groups.items()
     }
     try:
-        return Case(name=data["name"], base_mva=float(data["base_mva"]), f_hz=float(data["f_hz"]),
+        return Case(name=str(data["name"]), base_mva=data["base_mva"], f_hz=data["f_hz"],
                     **parts)
     except CaseError as exc:
         raise CaseError(f"{source}: {exc}") from None

@@ -195,7 +195,7 @@ class GSCModel:
         status = self.status[ctx.sel]
         b = ctx.x.shape[0]
         l, delta, _, _, v, theta = self._unpack(ctx)
-        E, V, EcV, _, _ = self._powers(l, delta, v, theta)
+        _, _, EcV, _, _ = self._powers(l, delta, v, theta)
         a, e2 = self.a, np.exp(2 * l)
         # d s_int / d (l, delta, v, theta), device base
         ds_int = np.stack([a * (2 * e2 - EcV), -1j * a * EcV, -a * EcV / v, 1j * a * EcV], -1)
@@ -234,7 +234,8 @@ class GSCModel:
             blocks += bus_power_block(lay, self.bus_pos, cols, ds_bus[..., j])
         for j, cols in ((2, lay.v_col(self.bus_pos)), (3, lay.theta_col(self.bus_pos))):
             for group in self._unique_bus_groups:  # a block must not repeat a position
-                blocks += bus_power_block(lay, self.bus_pos[group], cols[group], ds_bus[:, group, j])
+                pos = self.bus_pos[group]
+                blocks += bus_power_block(lay, pos, cols[group], ds_bus[:, group, j])
         return blocks
 
     def mass_blocks(self, B: int) -> list[Block]:
