@@ -99,6 +99,17 @@ class EvalContext:
     def v(self) -> np.ndarray:
         return self.y[:, self.layout.n_bus : 2 * self.layout.n_bus]
 
+    def add_bus_power_real(self, bus_pos: np.ndarray, p: np.ndarray, q: np.ndarray,
+                           unique: bool = False) -> None:
+        """:meth:`add_bus_power` with the active and reactive parts given apart."""
+        n = self.layout.n_bus
+        if unique:
+            self.g[:, bus_pos] += p
+            self.g[:, n + bus_pos] += q
+            return
+        np.add.at(self.g, (slice(None), bus_pos), p)
+        np.add.at(self.g, (slice(None), n + bus_pos), q)
+
     def add_bus_power(self, bus_pos: np.ndarray, s: np.ndarray, unique: bool = False) -> None:
         """Add complex injections ``s`` (b, k) (pu system base) to the balances of ``bus_pos``.
 
@@ -147,6 +158,8 @@ class NetworkModel:
     def set_network(self, network: Network) -> None:
         self.network = network
         self.Y = network.dense()
+        self._GT = np.ascontiguousarray(self.Y.real.T)
+        self._BT = np.ascontiguousarray(self.Y.imag.T)
         self._diag = network.diagonal_positions
 
     def _term(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
@@ -155,10 +168,14 @@ class NetworkModel:
         return V, S
 
     def residual(self, ctx: EvalContext) -> None:
-        _, S = self._term(ctx)
+        # real arithmetic: V = Vr + j Vi, I = Y V, S = V conj(I) (faster than complex exp)
+        v, theta = ctx.v, ctx.theta
+        vr, vi = v * np.cos(theta), v * np.sin(theta)
+        ir = vr @ self._GT - vi @ self._BT
+        ii = vr @ self._BT + vi @ self._GT
         n = self.layout.n_bus
-        ctx.g[:, :n] -= S.real
-        ctx.g[:, n : 2 * n] -= S.imag
+        ctx.g[:, :n] -= vr * ir + vi * ii
+        ctx.g[:, n : 2 * n] -= vi * ir - vr * ii
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         net, lay = self.network, self.layout

@@ -32,7 +32,7 @@ class LoadStep:
     def apply(self, system: DynamicSystem) -> None:
         k = system.case.bus_index(self.bus)
         sign = np.broadcast_to(np.asarray(self.sign, dtype=float), (system.B,))
-        system.model("zip_load").extra[:, k] += sign * complex(self.p, self.q)
+        system.model("zip_load").add_extra(k, sign * complex(self.p, self.q))
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,7 @@ FAIL_NEWTON = "newton_divergence"
 FAIL_NAN = "nan"
 FAIL_VFLOOR = "voltage_floor"
 FAIL_ECEIL = "internal_voltage_ceiling"
+FAIL_SKIPPED = "not_simulated"  # excluded by the caller before the run (e.g. eigen screening)
 
 REFRESH_EVERY = 4  # iterations on one matrix before it is rebuilt at the current iterate
 DIVERGED = 1e3  # an update larger than this (inf-norm) counts as divergence
@@ -174,6 +175,7 @@ class TrapezoidIntegrator:
         B = system.B
         self.factor = np.zeros((B, self.N, self.N))
         self.factor_h = np.full(B, np.nan)  # h the stored matrix was built for
+        self.pred_order = np.full(B, PREDICTOR_POINTS - 1)  # per realisation, see _choose_guess
         self.wrap = ~system.angle_stiff()
         self.angle_vec = system.angle_vector()
         self.angle_cols = np.nonzero(self.angle_vec)[0]
@@ -282,14 +284,18 @@ class TrapezoidIntegrator:
 
     # ------------------------------------------------------------- driver
     def run(self, events: list[Event] = (), observers: list[Observer] = (),
-            z0: np.ndarray | None = None) -> IntegrationResult:
+            z0: np.ndarray | None = None, skip: np.ndarray | None = None) -> IntegrationResult:
+        """Integrate from ``z0`` (default: the system's initial point) to ``t_end``.
+
+        ``skip (B,)`` marks realisations not to integrate: they are reported failed with the
+        reason ``FAIL_SKIPPED`` and cost (almost) nothing."""
         opt, sys = self.opt, self.sys
         B = sys.B
         events = validate_events(list(events), opt.t_end)
         z = np.concatenate([sys.x0, sys.y0], axis=1) if z0 is None else z0.copy()
-        failed = np.zeros(B, dtype=bool)
-        reason = np.full(B, FAIL_NONE, dtype=object)
-        fail_time = np.full(B, np.nan)
+        failed = np.zeros(B, dtype=bool) if skip is None else np.asarray(skip, bool).copy()
+        reason = np.where(failed, FAIL_SKIPPED, FAIL_NONE).astype(object)
+        fail_time = np.where(failed, 0.0, np.nan)
         offset = np.zeros(B)
         all_idx = np.arange(B)
         f0, _ = sys.residual(z[:, : self.nx], z[:, self.nx :], all_idx)
@@ -315,13 +321,14 @@ class TrapezoidIntegrator:
                     break
                 if alive.size >= GATHER_BELOW * B:  # carry the failed ones, masked: no gathers
                     alive = all_idx
-                z_guess = self._predict(history, t + h_try, alive)
+                guesses = self._predict(history, t + h_try, alive)
+                z_guess = self._choose_guess(guesses, alive)
                 x0 = z[alive, : self.nx]
                 fterm = self._fterm(fr_n[alive], h_try, alive)
                 z_new, fr_new, ok = self._newton(z_guess, x0, fterm, h_try, alive,
                                                  skip=failed[alive])
                 if opt.adaptive:
-                    err = self._error_estimate(z_new[ok], z_guess[ok], alive[ok])
+                    err = self._error_estimate(z_new[ok], guesses[-1][ok], alive[ok])
                     if err > 1.0 and h_try > opt.dt_min:
                         h = max(opt.dt_min, h_try * max(0.2, 0.9 * err ** (-1 / 3)))
                         self.stats.rejected += 1
@@ -330,6 +337,7 @@ class TrapezoidIntegrator:
                 t_new = t + h_try
                 self._accept(z, fr_n, z_new, fr_new, ok, alive, failed, reason, fail_time,
                              t_new)
+                self._rate_guesses(guesses, z, alive)
                 z_prev = np.array(history[-1][1])
                 for ob in observers:
                     ob.step(t, t_new, z_prev, z, offset, ~failed)
@@ -345,21 +353,40 @@ class TrapezoidIntegrator:
                 ev_i += 1
         return IntegrationResult(opt.t_end, z, failed, reason, fail_time, self.stats)
 
-    def _predict(self, history, t_new, alive):
-        """Guess for Newton: polynomial extrapolation through the last (up to) three points of
-        this segment (Lagrange form, any spacing)."""
-        pts = history[-PREDICTOR_POINTS:]
-        if len(pts) == 1:
-            return pts[0][1][alive].copy()
-        ts = [p[0] for p in pts]
-        guess = np.zeros((alive.size, pts[0][1].shape[1]))
-        for i, (ti, zi) in enumerate(pts):
-            w = 1.0
-            for j, tj in enumerate(ts):
-                if j != i:
-                    w *= (t_new - tj) / (ti - tj)
-            guess += w * zi[alive]
-        return guess
+    def _predict(self, history, t_new, alive) -> list[np.ndarray]:
+        """Newton guesses by polynomial extrapolation of order 0, 1, 2 through the last points
+        of this segment (Lagrange form, any spacing), as many as the history allows."""
+        guesses = []
+        for order in range(min(PREDICTOR_POINTS, len(history))):
+            pts = history[-(order + 1):]
+            ts = [p[0] for p in pts]
+            guess = np.zeros((alive.size, pts[0][1].shape[1]))
+            for i, (ti, zi) in enumerate(pts):
+                w = 1.0
+                for j, tj in enumerate(ts):
+                    if j != i:
+                        w *= (t_new - tj) / (ti - tj)
+                guess += w * zi[alive]
+            guesses.append(guess)
+        return guesses
+
+    def _choose_guess(self, guesses: list[np.ndarray], alive: np.ndarray) -> np.ndarray:
+        """Per realisation, the predictor order that was best on its previous step (a poorly
+        resolved oscillation is better guessed by a low order)."""
+        order = np.minimum(self.pred_order[alive], len(guesses) - 1)
+        out = guesses[-1].copy()
+        for k in range(len(guesses) - 1):
+            rows = order == k
+            if np.any(rows):
+                out[rows] = guesses[k][rows]
+        return out
+
+    def _rate_guesses(self, guesses: list[np.ndarray], z: np.ndarray, alive: np.ndarray):
+        if len(guesses) < 2:
+            return
+        err = np.stack([np.max(np.abs(g - z[alive]), axis=1) for g in guesses])
+        err[~np.isfinite(err)] = np.inf
+        self.pred_order[alive] = np.argmin(err, axis=0)
 
     def _error_estimate(self, z_corr, z_pred, sel) -> float:
         """Largest weighted local error over the batch (differential variables)."""

@@ -14,7 +14,7 @@ import pandas as pd
 
 from simcore.build import GSCSpec, build_system
 from simcore.case import Case
-from simcore.criteria import CriteriaOptions, SettlingWindow, Verdict, judge
+from simcore.criteria import CriteriaOptions, SettlingWindow, Verdict, eigen_criteria, judge
 from simcore.events import Event
 from simcore.integrate import IntegrationResult, IntegratorOptions, TrapezoidIntegrator
 from simcore.metrics import MetricsAccumulator, MetricWeights
@@ -37,6 +37,7 @@ class Scenario:
     weights: MetricWeights = field(default_factory=MetricWeights)
     load_model: str = "p"
     infinite_buses: tuple[int, ...] = ()
+    screen_eigen: bool = False  # skip the time domain where criterion 2 or 3 already fails
 
     @property
     def t_disturbance(self) -> float:
@@ -56,6 +57,7 @@ class RunResult:
     gen_buses: list[int]  # bus numbers of the converters (mu per bus order)
     trajectory: Trajectory | None
     wall_s: dict[str, float]
+    simulated: np.ndarray  # (B,) bool: False where eigen screening skipped the time domain
 
     def table(self) -> pd.DataFrame:
         """One row per realisation: criteria, verdict, eigen summary, mu and metrics."""
@@ -64,9 +66,13 @@ class RunResult:
         with np.errstate(invalid="ignore"):
             fastest_decay = np.nanmax(np.where(np.isnan(lam), np.nan, -lam.real), axis=1)
             fastest_osc = np.nanmax(np.where(np.isnan(lam), np.nan, np.abs(lam.imag)), axis=1)
-        cols = {name: getattr(v, name) for name in
-                ("cf_settled", "eig_stable", "eig_fast_ok", "sim_ok", "limits_ok")}
+        cols = {name: getattr(v, name) for name in ("eig_stable", "eig_fast_ok")}
+        for name in ("cf_settled", "sim_ok", "limits_ok"):  # unknown where not simulated
+            cols[name] = pd.array(np.where(self.simulated, getattr(v, name), False),
+                                  dtype="boolean")
+            cols[name][~self.simulated] = pd.NA
         cols.update({
+            "simulated": self.simulated,
             "failure_reason": v.failure_reason.astype(str),
             "stable": v.stable,
             "paper_stable": v.paper_stable,
@@ -81,7 +87,10 @@ class RunResult:
 
 def simulate(scenario: Scenario, record: bool = True, pf: PowerFlowResult | None = None,
              ) -> RunResult:
-    """Run ``scenario``; ``record`` keeps the full trajectory (for B = 1 runs and plots)."""
+    """Run ``scenario``; ``record`` keeps the full trajectory (for B = 1 runs and plots).
+
+    With ``scenario.screen_eigen`` the realisations that fail criterion 2 or 3 are not
+    simulated: their verdict (unstable) is the same, their time-domain results are NA/NaN."""
     walls: dict[str, float] = {}
     t0 = time.perf_counter()
     pf = pf or solve_power_flow(scenario.case)
@@ -106,17 +115,24 @@ def simulate(scenario: Scenario, record: bool = True, pf: PowerFlowResult | None
         recorder = TrajectoryRecorder(np.arange(lay.n), names, system.angle_vector() > 0)
         observers.append(recorder)
     t0 = time.perf_counter()
-    integ = TrapezoidIntegrator(system, opt).run(list(scenario.events), observers)
+    simulated = np.ones(scenario.B, dtype=bool)
+    if scenario.screen_eigen:
+        eig_stable, eig_fast = eigen_criteria(ss.eigenvalues, scenario.criteria.t_min)
+        simulated = eig_stable & eig_fast
+    integ = TrapezoidIntegrator(system, opt).run(list(scenario.events), observers,
+                                                 skip=~simulated)
     walls["simulation"] = time.perf_counter() - t0
+    failed = integ.failed & simulated
     in_service = gsc.status > 0
     rho_dev, omega_dev = window.deviations()
     z = integ.z
     omega_final = z[:, gsc.x_idx[:, 3]]
     verdict = judge(scenario.criteria, rho_dev, omega_dev, in_service, ss.eigenvalues,
-                    integ.failed, integ.reason, omega_final, z[:, lay.v_col(np.arange(lay.n_bus))])
+                    failed, integ.reason, omega_final, z[:, lay.v_col(np.arange(lay.n_bus))])
     mu = acc.mu(in_service, scenario.weights)
-    nan_if_failed = lambda a: np.where(integ.failed, np.nan, a)  # noqa: E731
-    mu = {"per_bus": {k: np.where(integ.failed[:, None], np.nan, v) for k, v in
+    no_value = integ.failed  # numerically failed or not simulated
+    nan_if_failed = lambda a: np.where(no_value, np.nan, a)  # noqa: E731
+    mu = {"per_bus": {k: np.where(no_value[:, None], np.nan, v) for k, v in
                       mu["per_bus"].items()},
           "total": {k: nan_if_failed(v) for k, v in mu["total"].items()}}
     metrics = {
@@ -130,7 +146,7 @@ def simulate(scenario: Scenario, record: bool = True, pf: PowerFlowResult | None
     return RunResult(
         scenario, pf, system, ss, integ, verdict, mu, metrics,
         [scenario.case.buses[k].number for k in gsc.bus_pos],
-        recorder.result() if recorder else None, walls,
+        recorder.result() if recorder else None, walls, simulated,
     )
 
 

@@ -152,6 +152,23 @@ class GSCModel:
         s_bus = self.a * (np.conj(EcV) - v**2) + 1j * self.filt.b * v**2  # into the bus
         return E, V, EcV, s_int, s_bus
 
+    def _powers_real(self, l, delta, v, theta):
+        """``p, q`` at the internal node and ``P, Q`` into the bus (device base), in real
+        arithmetic: the same formulas as :meth:`_powers`, with ``a = 1/conj(z_f) = ar + j ai``."""
+        e = np.exp(l)
+        phi = delta - theta
+        ev = e * v
+        X, Yv = ev * np.cos(phi), ev * np.sin(phi)  # E conj(V) = X + j Yv
+        ar, ai = self.a.real, self.a.imag
+        d_int = e * e - X
+        v2 = v * v
+        d_bus = X - v2
+        p_int = ar * d_int + ai * Yv
+        q_int = ai * d_int - ar * Yv
+        p_bus = ar * d_bus + ai * Yv
+        q_bus = ai * d_bus - ar * Yv + self.filt.b * v2
+        return p_int, q_int, p_bus, q_bus
+
     def internal_power(self, ctx: EvalContext) -> np.ndarray:
         """``p + jq`` at the internal node, ``(b, n)`` pu device base (zero once tripped)."""
         l, delta, _, _, v, theta = self._unpack(ctx)
@@ -172,10 +189,10 @@ class GSCModel:
         c, status = self._coefficients(ctx)
         D11, D12, D21, D22, K11, K12, K21, K22, dual = np.moveaxis(c, -1, 0)
         l, delta, rho, omega, v, theta = self._unpack(ctx)
-        _, _, _, s_int, s_bus = self._powers(l, delta, v, theta)
+        p_int, q_int, p_bus, q_bus = self._powers_real(l, delta, v, theta)
         sp = self.setpoints
-        dp = (sp["p_o"] - s_int.real) * status
-        dq = (sp["q_o"] - s_int.imag) * status
+        dp = (sp["p_o"] - p_int) * status
+        dq = (sp["q_o"] - q_int) * status
         s1 = dq + dual * (dp - dq)
         s2 = dp + dual * (dq - dp)
         w = omega - 1.0
@@ -187,7 +204,8 @@ class GSCModel:
         fv[..., 1] = self.omega_b * w
         fv[..., 2] = s1 - D11 * rho - D12 * w - K11 * dl - K12 * dd
         fv[..., 3] = s2 - D21 * rho - D22 * w - K21 * dl - K22 * dd
-        ctx.add_bus_power(self.bus_pos, s_bus * (status * self.scale), self._buses_unique)
+        w_bus = status * self.scale
+        ctx.add_bus_power_real(self.bus_pos, p_bus * w_bus, q_bus * w_bus, self._buses_unique)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         lay = self.layout

@@ -52,6 +52,11 @@ class ZIPLoadModel:
         self.v0 = np.ones(self.bus_pos.size)
         self.extra = np.zeros((B, layout.n_bus), dtype=complex)  # constant-power steps, pu sys
         self._unique = np.unique(self.bus_pos).size == self.bus_pos.size
+        self._constant_power = self._unique and coeffs == ZIPCoefficients()
+
+    def add_extra(self, bus_pos: int, s: np.ndarray) -> None:
+        """Add a sustained constant-power demand ``s`` (B,) complex at bus position ``bus_pos``."""
+        self.extra[:, bus_pos] += s
 
     def init(self, v: np.ndarray) -> None:
         self.v0 = v[self.bus_pos].copy()
@@ -70,15 +75,18 @@ class ZIPLoadModel:
         return s, ds_dv
 
     def residual(self, ctx: EvalContext) -> None:
-        if self.coeffs.p == (0.0, 0.0, 1.0) and self.coeffs.q == (0.0, 0.0, 1.0):
-            s = np.broadcast_to(self.p0 + 1j * self.q0, (ctx.v.shape[0], self.bus_pos.size))
+        n = self.layout.n_bus
+        if self._constant_power:
+            ctx.g[:, self.bus_pos] -= self.p0
+            ctx.g[:, n + self.bus_pos] -= self.q0
         else:
             s, _ = self.demand(ctx.v)
-        ctx.add_bus_power(self.bus_pos, -s, self._unique)
-        n = self.layout.n_bus
-        extra = self.extra[ctx.sel]
-        ctx.g[:, :n] -= extra.real
-        ctx.g[:, n : 2 * n] -= extra.imag
+            ctx.add_bus_power(self.bus_pos, -s, self._unique)
+        ep, eq = self.extra.real, self.extra.imag  # views
+        if not ctx.full:
+            ep, eq = ep[ctx.sel], eq[ctx.sel]
+        ctx.g[:, :n] -= ep
+        ctx.g[:, n : 2 * n] -= eq
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         _, ds_dv = self.demand(ctx.v)

@@ -26,11 +26,12 @@ def test_exponential_magnitude_and_linear_angle_give_exact_interval_values():
     ok = h > 0
     assert not ok[2] and ok.sum() == t.size - 2
     assert np.all(np.isnan(rho[:, ~ok])) and np.all(np.isnan(omega[:, ~ok]))
-    np.testing.assert_allclose(rho[:, ok], np.broadcast_to(a[:, None, :], rho[:, ok].shape),
-                               rtol=0, atol=1e-11)
-    np.testing.assert_allclose(omega[:, ok], np.broadcast_to(1 + c[:, None, :],
-                                                             omega[:, ok].shape),
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        rho[:, ok], np.broadcast_to(a[:, None, :], rho[:, ok].shape), rtol=0, atol=1e-11
+    )
+    np.testing.assert_allclose(
+        omega[:, ok], np.broadcast_to(1 + c[:, None, :], omega[:, ok].shape), rtol=0, atol=1e-12
+    )
 
 
 def test_interval_values_are_the_mean_derivative():
@@ -39,8 +40,9 @@ def test_interval_values_are_the_mean_derivative():
     t = np.array([0.0, 0.5, 1.5])
     lnv = np.sin(t)
     theta = OMEGA_B * t**2
-    h, rho, omega = interval_complex_frequency(t, np.exp(lnv)[None, :, None],
-                                               theta[None, :, None], OMEGA_B)
+    h, rho, omega = interval_complex_frequency(
+        t, np.exp(lnv)[None, :, None], theta[None, :, None], OMEGA_B
+    )
     np.testing.assert_allclose(rho[0, :, 0], np.diff(np.sin(t)) / h, rtol=1e-13)
     np.testing.assert_allclose(omega[0, :, 0], 1 + (t[1:] + t[:-1]), rtol=1e-13)
 

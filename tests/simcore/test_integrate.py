@@ -93,8 +93,11 @@ def test_random_couplings_initial_point_is_an_equilibrium(case):
     dual = np.zeros((B, 3), dtype=bool)
     dual[3, 1] = True  # one dual device
     assert np.all(K[..., 0, 1] != 0) and np.all(D[..., 1, 0] != 0) and np.all(M[1:, :, 0, 1] != 0)
-    r = simulate(Scenario(case, GSCSpec(M=M, D=D, K=K, dual=dual), B=B,
-                          integrator=IntegratorOptions(t_end=5.0)))
+    r = simulate(
+        Scenario(
+            case, GSCSpec(M=M, D=D, K=K, dual=dual), B=B, integrator=IntegratorOptions(t_end=5.0)
+        )
+    )
     assert not r.integration.failed.any()
     vals = r.trajectory.values
     dev = np.max(np.abs(vals - vals[:, :1]), axis=(1, 2))
@@ -110,14 +113,21 @@ def test_common_frequency_without_angle_stiffness_matches_droop_sharing(lossless
     D22 = np.array([[10.0, 20.0, 40.0], [20.0, 20.0, 20.0], [40.0, 15.0, 25.0]])
     mats["D"][..., 1, 1] = D22
     dP = 0.5
-    r = simulate(Scenario(lossless, GSCSpec(**mats), B=B, events=(LoadStep(1.0, 5, dP, q),),
-                          integrator=IntegratorOptions(t_end=6.0)), record=False)
+    r = simulate(
+        Scenario(
+            lossless,
+            GSCSpec(**mats),
+            B=B,
+            events=(LoadStep(1.0, 5, dP, q),),
+            integrator=IntegratorOptions(t_end=6.0),
+        ),
+        record=False,
+    )
     assert not r.integration.failed.any()
     x, y, gsc = final_states(r)
     omega = x[:, gsc.x_idx[:, 3]]
     expected = 1.0 - dP / np.sum(D22 * S_N / S_B, axis=1)
-    np.testing.assert_allclose(omega, np.broadcast_to(expected[:, None], (B, 3)), rtol=0,
-                               atol=1e-8)
+    np.testing.assert_allclose(omega, np.broadcast_to(expected[:, None], (B, 3)), rtol=0, atol=1e-8)
     # the converters pick up exactly the step (lossless network and filter)
     s = gsc.internal_power(r.system.context(x, y, np.arange(B)))
     picked = np.sum((s.real - gsc.setpoints["p_o"]) * gsc.scale, axis=1)
@@ -127,9 +137,16 @@ def test_common_frequency_without_angle_stiffness_matches_droop_sharing(lossless
 def test_integral_frequency_control_restores_nominal_frequency(lossless):
     mats = preset("vsm_extended")
     assert mats["K"][1, 1] > 0
-    r = simulate(Scenario(lossless, GSCSpec(**mats), B=2,
-                          events=(LoadStep(1.0, 5, 0.5, 0.0, sign=np.array([1.0, -1.0])),),
-                          integrator=IntegratorOptions(t_end=12.0)), record=False)
+    r = simulate(
+        Scenario(
+            lossless,
+            GSCSpec(**mats),
+            B=2,
+            events=(LoadStep(1.0, 5, 0.5, 0.0, sign=np.array([1.0, -1.0])),),
+            integrator=IntegratorOptions(t_end=12.0),
+        ),
+        record=False,
+    )
     assert not r.integration.failed.any()
     x, _, gsc = final_states(r)
     assert np.max(np.abs(x[:, gsc.x_idx[:, 3]] - 1.0)) < 1e-6
@@ -142,9 +159,16 @@ def test_vsm_law_holds_at_steady_state(case):
     M = np.array([[[0.0, 0.0], [0.0, 2.0]], [[0.05, 0.02], [0.02, 2.0]]])[:, None]
     D = np.array([np.diag([1.0, 20.0]), np.diag([0.5, 30.0])])[:, None]
     K = np.array([np.diag([20.0, 0.0]), np.diag([10.0, 0.0])])[:, None]
-    r = simulate(Scenario(case, GSCSpec(M=M, D=D, K=K), B=2,
-                          events=(LoadStep(1.0, 5, 0.5, 0.1, sign=np.array([1.0, -1.0])),),
-                          integrator=IntegratorOptions(t_end=7.0)), record=False)
+    r = simulate(
+        Scenario(
+            case,
+            GSCSpec(M=M, D=D, K=K),
+            B=2,
+            events=(LoadStep(1.0, 5, 0.5, 0.1, sign=np.array([1.0, -1.0])),),
+            integrator=IntegratorOptions(t_end=7.0),
+        ),
+        record=False,
+    )
     assert not r.integration.failed.any()
     r1, r2 = gsc_law_residuals(r)
     assert np.max(np.abs(r1)) < 1e-8 and np.max(np.abs(r2)) < 1e-8, (r1, r2)
@@ -161,9 +185,16 @@ def test_dual_law_holds_at_steady_state(case):
     search over M11, M22, D11, D22, K11 found about 2 % linearly stable). The point below settles
     after +-0.2 pu steps; with -0.5 pu every K22 = 0 dual point tried loses synchronism."""
     mats = {"M": np.diag([0.6, 0.4]), "D": np.diag([30.0, 3.5]), "K": np.diag([500.0, 0.0])}
-    r = simulate(Scenario(case, GSCSpec(**mats, dual=True), B=2,
-                          events=(LoadStep(1.0, 5, 0.2, 0.0, sign=np.array([1.0, -1.0])),),
-                          integrator=IntegratorOptions(t_end=6.0)), record=False)
+    r = simulate(
+        Scenario(
+            case,
+            GSCSpec(**mats, dual=True),
+            B=2,
+            events=(LoadStep(1.0, 5, 0.2, 0.0, sign=np.array([1.0, -1.0])),),
+            integrator=IntegratorOptions(t_end=6.0),
+        ),
+        record=False,
+    )
     assert not r.integration.failed.any()
     assert np.all(r.small_signal.max_real < 0)
     r1, r2 = gsc_law_residuals(r)
@@ -198,9 +229,13 @@ def _batch_parameters():
 
 
 def _batch_scenario(case, M, D, K, dual, sign):
-    return Scenario(case, GSCSpec(M=M, D=D, K=K, dual=dual), B=len(sign),
-                    events=(LoadStep(1.0, 5, 0.5, 0.2, sign=sign),),
-                    integrator=IntegratorOptions(t_end=4.0))
+    return Scenario(
+        case,
+        GSCSpec(M=M, D=D, K=K, dual=dual),
+        B=len(sign),
+        events=(LoadStep(1.0, 5, 0.5, 0.2, sign=sign),),
+        integrator=IntegratorOptions(t_end=4.0),
+    )
 
 
 def test_batch_matches_single_runs_and_masks_a_diverging_realisation(case):
@@ -219,13 +254,19 @@ def test_batch_matches_single_runs_and_masks_a_diverging_realisation(case):
     other = [c for c in tab.columns if c not in num]
     for b in good:
         sl = slice(b, b + 1)
-        single = simulate(_batch_scenario(case, M[sl], D[sl], K[sl], dual[sl], sign[sl]),
-                          record=False)
+        single = simulate(
+            _batch_scenario(case, M[sl], D[sl], K[sl], dual[sl], sign[sl]), record=False
+        )
         row = single.table().loc[0]
         for c in other:
             assert tab.loc[b, c] == row[c], (b, c)
-        np.testing.assert_allclose(tab.loc[b, num].to_numpy(float), row[num].to_numpy(float),
-                                   rtol=1e-10, atol=1e-14, err_msg=f"realisation {b}")
+        np.testing.assert_allclose(
+            tab.loc[b, num].to_numpy(float),
+            row[num].to_numpy(float),
+            rtol=1e-10,
+            atol=1e-14,
+            err_msg=f"realisation {b}",
+        )
         z_b, z_1 = batch.integration.z[b], single.integration.z[0]
         assert np.all(np.abs(z_b - z_1) <= 1e-10 * np.maximum(1.0, np.abs(z_1))), b
 
@@ -233,8 +274,15 @@ def test_batch_matches_single_runs_and_masks_a_diverging_realisation(case):
 def test_single_realisation_failing_before_the_settling_window(case):
     """Regression: every realisation failed before the criteria window opened (simulate()
     used to raise ValueError from SettlingWindow.deviations)."""
-    r = simulate(Scenario(case, GSCSpec(**preset("vsm")), events=(LoadStep(1.0, 5, 10.0, 0.0),),
-                          integrator=IntegratorOptions(t_end=4.0)), record=False)
+    r = simulate(
+        Scenario(
+            case,
+            GSCSpec(**preset("vsm")),
+            events=(LoadStep(1.0, 5, 10.0, 0.0),),
+            integrator=IntegratorOptions(t_end=4.0),
+        ),
+        record=False,
+    )
     assert r.integration.failed[0] and r.integration.fail_time[0] < 3.0
     assert r.integration.reason[0] in (FAIL_VFLOOR, FAIL_NEWTON)
     assert not r.verdict.stable[0] and not r.verdict.cf_settled[0]
@@ -248,19 +296,26 @@ ORDER_STEPS = (0.02, 0.01, 0.005)
 
 
 def _order_scenario(case, **opts):
-    return Scenario(case, GSCSpec(**fast_vsm()), events=(LoadStep(T_EVENT, 5, 0.5, 0.0),),
-                    integrator=IntegratorOptions(t_end=6.0, **opts))
+    return Scenario(
+        case,
+        GSCSpec(**fast_vsm()),
+        events=(LoadStep(T_EVENT, 5, 0.5, 0.0),),
+        integrator=IntegratorOptions(t_end=6.0, **opts),
+    )
 
 
 @pytest.fixture(scope="module")
 def fixed_step_mu(case):
-    return {h: simulate(_order_scenario(case, dt=h), record=False).mu["total"]["ts"][0]
-            for h in ORDER_STEPS}
+    return {
+        h: simulate(_order_scenario(case, dt=h), record=False).mu["total"]["ts"][0]
+        for h in ORDER_STEPS
+    }
 
 
 def test_trapezoidal_rule_is_second_order_in_mu(fixed_step_mu):
-    """Smooth case that has settled by t_end (see the module notes in the report: with an
-    unsettled end the final values, taken over the last interval, add an O(h) term)."""
+    """Smooth case (M22 = 2) that has settled by t_end. With an unsettled end (the VSM preset
+    at 6 s) the ratio drifts towards 2: the final values ``omega_f, rho_f`` are the last
+    interval's, i.e. at ``t_end - h/2``, which adds an O(h) term while ``omega' != 0``."""
     a, b, c = (fixed_step_mu[h] for h in ORDER_STEPS)
     ratio = (a - b) / (b - c)
     assert 3.0 < ratio < 5.0, ratio
@@ -292,8 +347,14 @@ def test_branch_outage_removes_the_branch_flow(case):
     br = 5
     assert (case.branches[br].from_bus, case.branches[br].to_bus) == (5, 7)
     mats = fast_vsm()
-    r = simulate(Scenario(case, GSCSpec(**mats), events=(BranchOutage(1.0, br),),
-                          integrator=IntegratorOptions(t_end=3.0)))
+    r = simulate(
+        Scenario(
+            case,
+            GSCSpec(**mats),
+            events=(BranchOutage(1.0, br),),
+            integrator=IntegratorOptions(t_end=3.0),
+        )
+    )
     assert not r.integration.failed[0]
     sys_ = r.system
     assert not sys_.branch_status[br] and sys_.branch_status.sum() == len(case.branches) - 1
@@ -322,8 +383,14 @@ def test_branch_outage_removes_the_branch_flow(case):
 
 def test_device_trip_zeroes_the_converter_injection(case):
     dev, t_trip = 2, 1.0
-    r = simulate(Scenario(case, GSCSpec(**fast_vsm()), events=(DeviceTrip(t_trip, dev),),
-                          integrator=IntegratorOptions(t_end=3.0)))
+    r = simulate(
+        Scenario(
+            case,
+            GSCSpec(**fast_vsm()),
+            events=(DeviceTrip(t_trip, dev),),
+            integrator=IntegratorOptions(t_end=3.0),
+        )
+    )
     assert not r.integration.failed[0]
     gsc = r.system.model("gsc")
     bus = r.gen_buses[dev]
@@ -335,45 +402,67 @@ def test_device_trip_zeroes_the_converter_injection(case):
     # nothing flows from the converter's bus into the network after the trip (every row)
     tr = r.trajectory
     k = case.bus_index(bus)
-    v = tr.column(f"v_{bus}")[0]
-    th = tr.column(f"theta_{bus}")[0]
     vall = np.stack([tr.column(f"v_{b.number}")[0] for b in case.buses], -1)
     thall = np.stack([tr.column(f"theta_{b.number}")[0] for b in case.buses], -1)
     inj = injections(r.system.network.network, vall, thall)[:, k]
     first_after = np.nonzero(tr.t >= t_trip)[0][1]  # the post-jump row at the event
     assert np.max(np.abs(inj[first_after:])) < 1e-9
     assert np.abs(inj[0].real - 0.85) < 1e-6  # it generated 0.85 pu before
-    assert v.shape == th.shape
     # the tripped converter leaves the metric
     per_bus = r.mu["per_bus"]["ts"][0]
-    assert r.mu["total"]["ts"][0] == pytest.approx(per_bus[:dev].sum() + per_bus[dev + 1:].sum(),
-                                                   rel=1e-14)
+    assert r.mu["total"]["ts"][0] == pytest.approx(
+        per_bus[:dev].sum() + per_bus[dev + 1 :].sum(), rel=1e-14
+    )
 
 
-@pytest.mark.parametrize("event, field", [
-    (BranchOutage(0.1, 9), "branch"),
-    (BranchOutage(0.1, -1), "branch"),
-    (DeviceTrip(0.1, 3), "device"),
-    (DeviceTrip(0.1, -1), "device"),
-])
+@pytest.mark.parametrize(
+    "event, field",
+    [
+        (BranchOutage(0.1, 9), "branch"),
+        (BranchOutage(0.1, -1), "branch"),
+        (DeviceTrip(0.1, 3), "device"),
+        (DeviceTrip(0.1, -1), "device"),
+    ],
+)
 def test_invalid_event_targets_raise(case, event, field):
     with pytest.raises(EventError, match=field):
-        simulate(Scenario(case, GSCSpec(**preset("vsm")), events=(event,),
-                          integrator=IntegratorOptions(t_end=0.2)), record=False)
+        simulate(
+            Scenario(
+                case,
+                GSCSpec(**preset("vsm")),
+                events=(event,),
+                integrator=IntegratorOptions(t_end=0.2),
+            ),
+            record=False,
+        )
 
 
 @pytest.mark.parametrize("time", [0.0, -0.5, 0.2, 0.7])
 def test_event_time_outside_the_run_raises(case, time):
     with pytest.raises(EventError, match="time"):
-        simulate(Scenario(case, GSCSpec(**preset("vsm")), events=(LoadStep(time, 5, 0.1, 0.0),),
-                          integrator=IntegratorOptions(t_end=0.2)), record=False)
+        simulate(
+            Scenario(
+                case,
+                GSCSpec(**preset("vsm")),
+                events=(LoadStep(time, 5, 0.1, 0.0),),
+                integrator=IntegratorOptions(t_end=0.2),
+            ),
+            record=False,
+        )
 
 
 # ------------------------------------------------------------------ failure masking
 def test_huge_load_step_fails_while_the_normal_realisation_is_stable(case):
-    r = simulate(Scenario(case, GSCSpec(**fast_vsm()), B=2,
-                          events=(LoadStep(1.0, 5, 0.5, 0.0, sign=np.array([20.0, 1.0])),),
-                          integrator=IntegratorOptions(t_end=7.0)), record=False)
+    r = simulate(
+        Scenario(
+            case,
+            GSCSpec(**fast_vsm()),
+            B=2,
+            events=(LoadStep(1.0, 5, 0.5, 0.0, sign=np.array([20.0, 1.0])),),
+            integrator=IntegratorOptions(t_end=7.0),
+        ),
+        record=False,
+    )
     integ, v = r.integration, r.verdict
     assert list(integ.failed) == [True, False]
     assert integ.reason[0] in (FAIL_VFLOOR, FAIL_NEWTON)
@@ -385,14 +474,24 @@ def test_huge_load_step_fails_while_the_normal_realisation_is_stable(case):
     assert np.isnan(r.mu["total"]["ts"][0]) and np.isfinite(r.mu["total"]["ts"][1])
 
 
-@pytest.mark.parametrize("p, q, sign, opts, reason", [
-    (1.0, 0.5, 1.0, {"v_floor": 0.9}, FAIL_VFLOOR),
-    (0.0, 1.0, -1.0, {"e_ceiling": 1.05}, FAIL_ECEIL),
-])
+@pytest.mark.parametrize(
+    "p, q, sign, opts, reason",
+    [
+        (1.0, 0.5, 1.0, {"v_floor": 0.9}, FAIL_VFLOOR),
+        (0.0, 1.0, -1.0, {"e_ceiling": 1.05}, FAIL_ECEIL),
+    ],
+)
 def test_bounds_fail_with_their_reason(case, p, q, sign, opts, reason):
-    r = simulate(Scenario(case, GSCSpec(**fast_vsm()), B=2,
-                          events=(LoadStep(0.5, 5, p, q, sign=np.array([sign, 0.0])),),
-                          integrator=IntegratorOptions(t_end=2.0, **opts)), record=False)
+    r = simulate(
+        Scenario(
+            case,
+            GSCSpec(**fast_vsm()),
+            B=2,
+            events=(LoadStep(0.5, 5, p, q, sign=np.array([sign, 0.0])),),
+            integrator=IntegratorOptions(t_end=2.0, **opts),
+        ),
+        record=False,
+    )
     assert list(r.integration.reason) == [reason, ""]
     assert list(r.integration.failed) == [True, False]
     assert r.verdict.failure_reason[0] == reason

@@ -35,7 +35,9 @@ def match_error(lam: np.ndarray, ref: np.ndarray) -> float:
 @pytest.fixture(scope="module")
 def smib():
     case = Case(
-        "smib", 100.0, 60.0,
+        "smib",
+        100.0,
+        60.0,
         buses=(Bus(1, "slack", 20.0, 1.0), Bus(2, "pv", 20.0, 1.02)),
         generators=(Generator(1, 0.0, 1.0, 500.0), Generator(2, 0.8, 1.02, S_N)),
         branches=(Branch(1, 2, 0.0, X_LINE),),
@@ -62,10 +64,12 @@ def hand_polynomial_roots(system, pf, M, D, K) -> np.ndarray:
     # the operating point is the one of these formulas
     assert E * V * np.sin(d) / X == pytest.approx(gsc.setpoints["p_o"][0], rel=1e-10)
     assert (E**2 - E * V * np.cos(d)) / X == pytest.approx(gsc.setpoints["q_o"][0], rel=1e-10)
-    Js = np.array([
-        [(2 * E**2 - E * V * np.cos(d)) / X, E * V * np.sin(d) / X],
-        [E * V * np.sin(d) / X, E * V * np.cos(d) / X],
-    ])
+    Js = np.array(
+        [
+            [(2 * E**2 - E * V * np.cos(d)) / X, E * V * np.sin(d) / X],
+            [E * V * np.sin(d) / X, E * V * np.cos(d) / X],
+        ]
+    )
     Kt = (K + Js) @ np.diag([1.0, system.omega_b])
     P = [[np.array([M[i, j], D[i, j], Kt[i, j]]) for j in range(2)] for i in range(2)]
     det = np.polysub(np.polymul(P[0][0], P[1][1]), np.polymul(P[0][1], P[1][0]))
@@ -74,11 +78,17 @@ def hand_polynomial_roots(system, pf, M, D, K) -> np.ndarray:
 
 SMIB_PARAMS = {
     "vsm_full_M": (np.diag([0.2, 10.0]), np.diag([1.0, 20.0]), np.diag([20.0, 0.0])),
-    "coupled_full_M": (np.array([[0.3, 0.1], [0.1, 4.0]]), np.array([[1.0, 0.3], [-0.2, 12.0]]),
-                       np.array([[15.0, 0.4], [0.5, 0.8]])),
+    "coupled_full_M": (
+        np.array([[0.3, 0.1], [0.1, 4.0]]),
+        np.array([[1.0, 0.3], [-0.2, 12.0]]),
+        np.array([[15.0, 0.4], [0.5, 0.8]]),
+    ),
     "vsm_singular_M": (np.diag([0.0, 10.0]), np.diag([1.0, 20.0]), np.diag([20.0, 0.0])),
-    "coupled_singular_M": (np.diag([0.0, 4.0]), np.array([[1.0, 0.3], [-0.2, 12.0]]),
-                           np.array([[15.0, 0.4], [0.5, 0.8]])),
+    "coupled_singular_M": (
+        np.diag([0.0, 4.0]),
+        np.array([[1.0, 0.3], [-0.2, 12.0]]),
+        np.array([[15.0, 0.4], [0.5, 0.8]]),
+    ),
 }
 
 
@@ -98,13 +108,18 @@ def test_simulated_response_follows_the_dominant_mode(smib):
     """Tiny load step at the converter bus: the decay rate and the damped frequency of the
     internal omega match the least-damped oscillatory eigenvalue (-1.01 +- 9.25j; the other
     mode is real, -22.5)."""
-    case, pf = smib
+    case, _ = smib
     M, D, K = SMIB_PARAMS["vsm_singular_M"]
     dt, t_ev = 0.01, 0.5
-    r = simulate(Scenario(case, GSCSpec(M=M, D=D, K=K, filter=NO_CAP),
-                          events=(LoadStep(t_ev, 2, 1e-3, 0.0),),
-                          integrator=IntegratorOptions(t_end=6.5, dt=dt),
-                          infinite_buses=(1,)))
+    r = simulate(
+        Scenario(
+            case,
+            GSCSpec(M=M, D=D, K=K, filter=NO_CAP),
+            events=(LoadStep(t_ev, 2, 1e-3, 0.0),),
+            integrator=IntegratorOptions(t_end=6.5, dt=dt),
+            infinite_buses=(1,),
+        )
+    )
     lam = r.small_signal.valid(0)
     osc = lam[np.abs(lam.imag) > 1e-6]
     dom = osc[np.argmax(osc.real)]
@@ -193,7 +208,7 @@ def test_mixed_batch_removes_the_zero_mode_only_where_it_exists(wscc9):
     np.testing.assert_array_equal(ss.n_modes, nd - ss.zero_mode_removed)
     for b in (0, 2):
         assert np.all(np.abs(ss.valid(b)) >= 1e-6)
-        assert np.all(np.isnan(ss.eigenvalues[b, ss.n_modes[b]:]))
+        assert np.all(np.isnan(ss.eigenvalues[b, ss.n_modes[b] :]))
     # each realisation equals its own B = 1 analysis
     for b in range(B):
         one = analyse(build_system(case, GSCSpec(M=M[b], D=mats["D"], K=K[b]), pf=pf))
