@@ -8,7 +8,8 @@ pre-disturbance, ``f`` = final)::
     mu_ts  = sum_k (mu_t,k + mu_s,k)
 
 ``rho_k, omega_k`` are the bus complex frequency (simcore.cfreq); the integrals use the interval
-values (mid-point rule, second order). ``omega`` in pu, ``rho`` in 1/s, ``v`` in pu.
+values (mid-point rule, second order); ``rho_f, omega_f`` are extrapolated from the last two
+intervals to ``t_f``. ``omega`` in pu, ``rho`` in 1/s, ``v`` in pu.
 :class:`MetricsAccumulator` computes the same numbers while the integrator runs (no stored
 trajectory); :func:`mu_from_trajectory` computes them from a recorded one.
 """
@@ -37,6 +38,24 @@ class MetricWeights:
         for name in ("t_omega", "t_rho", "s_omega", "s_v"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"weights.{name}: must be >= 0, got {getattr(self, name)}")
+
+
+def extrapolate_to_end(last: np.ndarray, before: np.ndarray, h_last: float, h_before: float):
+    """Value at the end of the last step from the interval (mid-point) values of the last two
+    steps: linear extrapolation by ``h_last / 2`` (keeps ``mu`` second order on runs that have
+    not settled). ``before`` may be NaN (no earlier step in the segment): then ``last``."""
+    slope = (last - before) / (0.5 * (h_last + h_before))
+    out = last + 0.5 * h_last * slope
+    return np.where(np.isfinite(before), out, last)
+
+
+def final_value(values: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """End value ``(B, k)`` from interval values ``(B, T-1, k)`` (NaN on zero-width steps)."""
+    pos = np.nonzero(h > 0)[0]
+    last = values[:, pos[-1]]
+    if pos.size < 2 or pos[-2] != pos[-1] - 1:  # an event right before the last step
+        return last
+    return extrapolate_to_end(last, values[:, pos[-2]], h[pos[-1]], h[pos[-2]])
 
 
 def combine_mu(parts: dict[str, np.ndarray], include: np.ndarray, w: MetricWeights) -> dict:
@@ -69,8 +88,8 @@ def mu_from_trajectory(
     h, rho, omega = interval_complex_frequency(t, v, theta, omega_b)
     post = (t[:-1] >= t_d - 1e-12) & (h > 0)
     pre = (t[1:] <= t_d + 1e-12) & (h > 0)
-    last = np.nonzero(h > 0)[0][-1]
-    rho_f, omega_f = rho[:, last], omega[:, last]
+    rho_f = final_value(rho, h)
+    omega_f = final_value(omega, h)
     omega_o = omega[:, np.nonzero(pre)[0][-1]] if np.any(pre) else np.ones_like(omega_f)
     hw = h[post][None, :, None]
     i_o = int(np.searchsorted(t, t_d - 1e-12 * max(1.0, t_d)))  # the pre-disturbance point
@@ -107,7 +126,11 @@ class MetricsAccumulator:
         self.omega_f = np.ones((B, k))
         self.rho_f = np.zeros((B, k))
         self.prev_omega = np.full((B, k), np.nan)
+        self.prev_rho = np.full((B, k), np.nan)
+        self.before_omega = np.full((B, k), np.nan)  # the interval before the last one
+        self.before_rho = np.full((B, k), np.nan)
         self.prev_h = 0.0
+        self.before_h = 0.0
         self.rocof = np.zeros(B)
         self.nadir = np.ones(B)
         self.zenith = np.ones(B)
@@ -125,6 +148,7 @@ class MetricsAccumulator:
             if abs(t0 - self.t_d) <= 1e-12 * max(1.0, self.t_d):
                 self.v_o[a] = z0[a][:, self.v_cols]
             self.prev_omega[:] = np.nan
+            self.prev_rho[:] = np.nan
             self._extremes(t1, z1, a)
             return
         if np.all(a):
@@ -149,10 +173,14 @@ class MetricsAccumulator:
             self.zenith[a] = np.maximum(self.zenith[a], omega.max(axis=1))
         else:
             self.omega_o[a] = omega
+        self.before_omega[a] = self.prev_omega[a]
+        self.before_rho[a] = self.prev_rho[a]
+        self.before_h = self.prev_h
         self.prev_omega[a] = omega
+        self.prev_rho[a] = rho
         self.prev_h = h
-        self.omega_f[a] = omega
-        self.rho_f[a] = rho
+        self.omega_f[a] = extrapolate_to_end(omega, self.before_omega[a], h, self.before_h)
+        self.rho_f[a] = extrapolate_to_end(rho, self.before_rho[a], h, self.before_h)
         self.v_f[a] = v1
         self._extremes(t1, z1, a)
 
