@@ -4,11 +4,13 @@ WSCC 9-bus, every generator a GSC converter, VSM preset with the paper's four pa
 (M22, D22, D11, K11) drawn log-uniform in [0.01, 100], the paper's +-0.5 pu P+Q step at bus 5
 at t = 1 s, t_f = 20 s, h = 0.01 s, eigen check + simulation for every realisation.
 
-Prints realisations/s for each batch size, the ratios to B = 1 (measured in the same run, as the
-machines are noisy), a time profile by category for the largest batch, and whether the batched
-verdicts equal the single-realisation verdicts of the same draws.
+Prints realisations/s for each batch size (B = 1: the first ``--single`` draws run one at a
+time), the ratios to B = 1 (measured in the same run, as the machines are noisy), a time
+profile by category for the largest batch, the rate with eigen screening (realisations failing
+criterion 2 or 3 skip the time domain; verdicts identical), and whether the batched verdicts
+equal the single-realisation verdicts of the same draws.
 
-    python bench/bench_simulate.py [--sizes 1 256 1024] [--t-end 20] [--check 16]
+    python bench/bench_simulate.py [--sizes 1 256 1024] [--t-end 20] [--single 16]
 """
 
 from __future__ import annotations
@@ -46,11 +48,11 @@ def draw(B: int, seed: int = 7):
     return mats, sign
 
 
-def scenario(mats, sign, t_end: float, dt: float) -> Scenario:
+def scenario(mats, sign, t_end: float, dt: float, screen: bool = False) -> Scenario:
     return Scenario(
         load_case("wscc9"), GSCSpec(mats["M"], mats["D"], mats["K"]), B=sign.size,
         events=(LoadStep(1.0, 5, 0.5, 0.5, sign=sign),),
-        integrator=IntegratorOptions(t_end=t_end, dt=dt),
+        integrator=IntegratorOptions(t_end=t_end, dt=dt), screen_eigen=screen,
     )
 
 
@@ -89,9 +91,9 @@ class Profiler:
             setattr(cls, attr, orig)
 
 
-def run(B: int, t_end: float, dt: float, profile: bool = False):
+def run(B: int, t_end: float, dt: float, profile: bool = False, screen: bool = False):
     mats, sign = draw(B)
-    sc = scenario(mats, sign, t_end, dt)
+    sc = scenario(mats, sign, t_end, dt, screen)
     t0 = time.perf_counter()
     if profile:
         with Profiler() as prof:
@@ -103,43 +105,59 @@ def run(B: int, t_end: float, dt: float, profile: bool = False):
     return res, wall, prof
 
 
+def run_singly(n: int, B_draw: int, t_end: float, dt: float):
+    """The first ``n`` draws of the largest batch, one ``B = 1`` run each."""
+    mats, sign = draw(B_draw)
+    stable, wall = [], 0.0
+    for b in range(n):
+        one = {k: v[b : b + 1] for k, v in mats.items()}
+        t0 = time.perf_counter()
+        res = simulate(scenario(one, sign[b : b + 1], t_end, dt), record=False)
+        wall += time.perf_counter() - t0
+        stable.append(bool(res.verdict.stable[0]))
+    return np.array(stable), wall
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 256, 1024])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[256, 1024],
+                    help="batch sizes (B = 1 is always measured, see --single)")
     ap.add_argument("--t-end", type=float, default=20.0)
     ap.add_argument("--dt", type=float, default=0.01)
-    ap.add_argument("--check", type=int, default=16, help="realisations re-run with B = 1")
+    ap.add_argument("--single", type=int, default=16, help="draws run one at a time (B = 1)")
     args = ap.parse_args()
-    rates = {}
-    for B in args.sizes:
-        res, wall, prof = run(B, args.t_end, args.dt, profile=(max(args.sizes) == B))
-        rates[B] = B / wall
+    sizes = sorted(b for b in args.sizes if b > 1)
+    biggest = max(sizes)
+    single_stable, single_wall = run_singly(args.single, biggest, args.t_end, args.dt)
+    rates = {1: args.single / single_wall}
+    print(f"B =     1: {single_wall:8.2f} s for {args.single} draws  "
+          f"{rates[1]:8.2f} realisations/s")
+    for size in sizes:
+        res, wall, prof = run(size, args.t_end, args.dt, profile=(size == biggest))
+        rates[size] = size / wall
         tab = res.table()
         st = res.integration.stats
-        print(f"B = {B:5d}: {wall:8.2f} s  {rates[B]:8.2f} realisations/s  "
+        print(f"B = {size:5d}: {wall:8.2f} s  {rates[size]:8.2f} realisations/s  "
               f"stable {tab.stable.mean():6.1%}  Newton it/step/real "
-              f"{st.newton_iterations / max(st.steps, 1) / B:.2f}  matrices {st.jacobian_updates}")
+              f"{st.newton_iterations / max(st.steps, 1) / size:.2f}  "
+              f"matrices {st.jacobian_updates}")
         if prof is not None:
-            total = wall
             prof.times["eigenvalues"] = res.wall_s["eigen"]
-            rest = total - sum(prof.times.values())
-            print(f"  profile of B = {B} ({total:.2f} s):")
+            rest = wall - sum(prof.times.values())
+            print(f"  profile of B = {size} ({wall:.2f} s):")
             for name, sec in sorted(prof.times.items(), key=lambda kv: -kv[1]):
-                print(f"    {name:14s} {sec:8.2f} s  {sec / total:6.1%}")
-            print(f"    {'bookkeeping':14s} {rest:8.2f} s  {rest / total:6.1%}")
+                print(f"    {name:14s} {sec:8.2f} s  {sec / wall:6.1%}")
+            print(f"    {'bookkeeping':14s} {rest:8.2f} s  {rest / wall:6.1%}")
             big = tab
-    base = args.sizes[0]
-    for B in args.sizes[1:]:
-        print(f"ratio B={B} / B={base}: {rates[B] / rates[base]:.1f}x")
-    n = min(args.check, max(args.sizes))
-    if n:
-        mats, sign = draw(max(args.sizes))
-        same = 0
-        for b in range(n):
-            one = {k: v[b : b + 1] for k, v in mats.items()}
-            r1 = simulate(scenario(one, sign[b : b + 1], args.t_end, args.dt), record=False)
-            same += bool(r1.verdict.stable[0]) == bool(big.stable.iloc[b])
-        print(f"verdicts: {same}/{n} of the batched run equal the B = 1 runs")
+    for size in sizes:
+        print(f"ratio B={size} / B=1: {rates[size] / rates[1]:.1f}x")
+    res_s, wall_s, _ = run(biggest, args.t_end, args.dt, screen=True)
+    same_screen = int(np.sum(res_s.verdict.stable == big.stable.to_numpy()))
+    print(f"B = {biggest:5d} with eigen screening: {wall_s:8.2f} s  "
+          f"{biggest / wall_s:8.2f} realisations/s  ({res_s.simulated.mean():.1%} simulated; "
+          f"verdicts equal to the full run: {same_screen}/{biggest})")
+    same = int(np.sum(single_stable == big.stable.to_numpy()[: args.single]))
+    print(f"verdicts: {same}/{args.single} of the batched run equal the B = 1 runs")
 
 
 if __name__ == "__main__":
