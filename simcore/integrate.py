@@ -175,7 +175,6 @@ class TrapezoidIntegrator:
         B = system.B
         self.factor = np.zeros((B, self.N, self.N))
         self.factor_h = np.full(B, np.nan)  # h the stored matrix was built for
-        self.pred_order = np.full(B, PREDICTOR_POINTS - 1)  # per realisation, see _choose_guess
         self.wrap = ~system.angle_stiff()
         self.angle_vec = system.angle_vector()
         self.angle_cols = np.nonzero(self.angle_vec)[0]
@@ -223,63 +222,63 @@ class TrapezoidIntegrator:
 
     def _newton_impl(self, z_guess, x0, fterm, h, sel, skip):
         opt = self.opt
+        b = sel.size
         z = z_guess.copy()
-        fr_out = np.zeros((sel.size, self.nx))
-        ok = np.zeros(sel.size, dtype=bool)
-        skip = np.zeros(sel.size, dtype=bool) if skip is None else skip
-        pending = np.nonzero(~skip)[0]  # local positions still iterating
-        age = np.zeros(sel.size, dtype=int)  # iterations done on the current matrix
-        exact = np.zeros(sel.size, dtype=bool)  # matrix built at the current iterate
-        stale = ~(np.abs(self.factor_h[sel] - h) <= 1e-9 * max(h, 1e-300)) & ~skip
+        fr_out = np.zeros((b, self.nx))
+        ok = np.zeros(b, dtype=bool)
+        act = np.ones(b, dtype=bool) if skip is None else ~skip  # still iterating
+        age = np.zeros(b, dtype=int)  # iterations done on the current matrix
+        exact = np.zeros(b, dtype=bool)  # matrix built at the current iterate
+        stale = ~(np.abs(self.factor_h[sel] - h) <= 1e-9 * max(h, 1e-300)) & act
         if np.any(stale):
             self._refresh(z[stale], h, sel[stale])
             exact[stale] = True
-        prev = np.full(sel.size, np.inf)
-        iters = np.zeros(sel.size, dtype=int)
-        whole = sel.size == self.sys.B  # sel is the full batch (alive positions are sorted)
-        while pending.size:
-            if pending.size >= GATHER_BELOW * sel.size:
-                # evaluate everybody (no gather), apply the updates of the pending ones only
+        prev = np.full(b, np.inf)
+        iters = np.zeros(b, dtype=int)
+        whole = b == self.sys.B  # sel is the full batch (alive positions are sorted)
+        n_act = int(act.sum())
+        while n_act:
+            if n_act >= GATHER_BELOW * b:
+                # evaluate everybody (no gather), apply the updates of the active ones only
                 r, fr = self._residual(z, x0, fterm, h, sel)
-                dz_all = -self.solver.solve(self.factor if whole else self.factor[sel], r)
-                dz = dz_all[pending]
+                dz = -self.solver.solve(self.factor if whole else self.factor[sel], r)
                 norm = np.max(np.abs(dz), axis=1)
-                bad = ~np.isfinite(norm) | (norm > DIVERGED)
-                keep = np.zeros(sel.size, dtype=bool)
-                keep[pending[~bad]] = True
-                z += np.where(keep[:, None], dz_all, 0.0)
-                fr_out[pending] = fr[pending]
+                bad = ~(norm <= DIVERGED)  # also NaN
+                np.add(z, dz, out=z, where=(act & ~bad)[:, None])
+                np.copyto(fr_out, fr, where=act[:, None])
             else:
-                gsel = sel[pending]
-                r, fr = self._residual(z[pending], x0[pending], fterm[pending], h, gsel)
+                idx = np.nonzero(act)[0]
+                gsel = sel[idx]
+                r, fr = self._residual(z[idx], x0[idx], fterm[idx], h, gsel)
                 dz = -self.solver.solve(self.factor[gsel], r)
-                norm = np.max(np.abs(dz), axis=1)
-                bad = ~np.isfinite(norm) | (norm > DIVERGED)
-                z[pending] += np.where(bad[:, None], 0.0, dz)
-                fr_out[pending] = fr
-            iters[pending] += 1
-            age[pending] += 1
-            self.stats.newton_iterations += pending.size
+                norm = np.full(b, np.inf)
+                norm[idx] = np.max(np.abs(dz), axis=1)
+                bad = ~(norm <= DIVERGED)
+                z[idx] += np.where(bad[idx, None], 0.0, dz)
+                fr_out[idx] = fr
+            iters += act
+            age += act
+            self.stats.newton_iterations += n_act
             # converged when the error left after this update, estimated from the contraction
             # rate on the same matrix (theta / (1 - theta) |dz|), is below the tolerance
             with np.errstate(invalid="ignore", divide="ignore"):
-                theta = np.where(age[pending] >= 2, norm / prev[pending], np.inf)
+                theta = np.where(age >= 2, norm / prev, np.inf)
                 left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
-            conv = ((norm <= opt.newton_tol) | (left <= opt.newton_tol)) & ~bad
-            ok[pending[conv]] = True
-            give_up = ~conv & ((bad & exact[pending]) | (iters[pending] >= opt.max_newton))
-            exact[pending] &= bad  # a rejected update leaves the iterate where it was
-            refresh = ~conv & ~give_up & (
-                bad | (norm > opt.refresh_ratio * prev[pending]) | (age[pending] >= REFRESH_EVERY)
+            conv = act & ~bad & ((norm <= opt.newton_tol) | (left <= opt.newton_tol))
+            ok |= conv
+            give_up = act & ~conv & ((bad & exact) | (iters >= opt.max_newton))
+            exact &= ~act | bad  # a rejected update leaves the iterate where it was
+            refresh = act & ~conv & ~give_up & (
+                bad | (norm > opt.refresh_ratio * prev) | (age >= REFRESH_EVERY)
             )
             if np.any(refresh):
-                loc = pending[refresh]
-                self._refresh(z[loc], h, sel[loc])
-                age[loc] = 0
-                exact[loc] = True
+                self._refresh(z[refresh], h, sel[refresh])
+                age[refresh] = 0
+                exact[refresh] = True
                 norm[refresh] = np.inf
-            prev[pending] = norm
-            pending = pending[~(conv | give_up)]
+            prev = np.where(act, norm, prev)
+            act &= ~(conv | give_up)
+            n_act = int(act.sum())
         return z, fr_out, ok
 
     # ------------------------------------------------------------- driver
@@ -321,14 +320,13 @@ class TrapezoidIntegrator:
                     break
                 if alive.size >= GATHER_BELOW * B:  # carry the failed ones, masked: no gathers
                     alive = all_idx
-                guesses = self._predict(history, t + h_try, alive)
-                z_guess = self._choose_guess(guesses, alive)
+                z_guess = self._predict(history, t + h_try, alive)
                 x0 = z[alive, : self.nx]
                 fterm = self._fterm(fr_n[alive], h_try, alive)
                 z_new, fr_new, ok = self._newton(z_guess, x0, fterm, h_try, alive,
                                                  skip=failed[alive])
                 if opt.adaptive:
-                    err = self._error_estimate(z_new[ok], guesses[-1][ok], alive[ok])
+                    err = self._error_estimate(z_new[ok], z_guess[ok], alive[ok])
                     if err > 1.0 and h_try > opt.dt_min:
                         h = max(opt.dt_min, h_try * max(0.2, 0.9 * err ** (-1 / 3)))
                         self.stats.rejected += 1
@@ -337,7 +335,6 @@ class TrapezoidIntegrator:
                 t_new = t + h_try
                 self._accept(z, fr_n, z_new, fr_new, ok, alive, failed, reason, fail_time,
                              t_new)
-                self._rate_guesses(guesses, z, alive)
                 z_prev = np.array(history[-1][1])
                 for ob in observers:
                     ob.step(t, t_new, z_prev, z, offset, ~failed)
@@ -353,40 +350,20 @@ class TrapezoidIntegrator:
                 ev_i += 1
         return IntegrationResult(opt.t_end, z, failed, reason, fail_time, self.stats)
 
-    def _predict(self, history, t_new, alive) -> list[np.ndarray]:
-        """Newton guesses by polynomial extrapolation of order 0, 1, 2 through the last points
-        of this segment (Lagrange form, any spacing), as many as the history allows."""
-        guesses = []
-        for order in range(min(PREDICTOR_POINTS, len(history))):
-            pts = history[-(order + 1):]
-            ts = [p[0] for p in pts]
-            guess = np.zeros((alive.size, pts[0][1].shape[1]))
-            for i, (ti, zi) in enumerate(pts):
-                w = 1.0
-                for j, tj in enumerate(ts):
-                    if j != i:
-                        w *= (t_new - tj) / (ti - tj)
-                guess += w * zi[alive]
-            guesses.append(guess)
-        return guesses
-
-    def _choose_guess(self, guesses: list[np.ndarray], alive: np.ndarray) -> np.ndarray:
-        """Per realisation, the predictor order that was best on its previous step (a poorly
-        resolved oscillation is better guessed by a low order)."""
-        order = np.minimum(self.pred_order[alive], len(guesses) - 1)
-        out = guesses[-1].copy()
-        for k in range(len(guesses) - 1):
-            rows = order == k
-            if np.any(rows):
-                out[rows] = guesses[k][rows]
-        return out
-
-    def _rate_guesses(self, guesses: list[np.ndarray], z: np.ndarray, alive: np.ndarray):
-        if len(guesses) < 2:
-            return
-        err = np.stack([np.max(np.abs(g - z[alive]), axis=1) for g in guesses])
-        err[~np.isfinite(err)] = np.inf
-        self.pred_order[alive] = np.argmin(err, axis=0)
+    def _predict(self, history, t_new, alive) -> np.ndarray:
+        """Newton guess: polynomial extrapolation through the last (up to) three points of this
+        segment (Lagrange form, any spacing); the history restarts at each event."""
+        pts = history[-PREDICTOR_POINTS:]
+        ts = [p[0] for p in pts]
+        guess = None
+        for i, (ti, zi) in enumerate(pts):
+            w = 1.0
+            for j, tj in enumerate(ts):
+                if j != i:
+                    w *= (t_new - tj) / (ti - tj)
+            term = w * (zi if alive.size == zi.shape[0] else zi[alive])
+            guess = term if guess is None else guess + term
+        return guess
 
     def _error_estimate(self, z_corr, z_pred, sel) -> float:
         """Largest weighted local error over the batch (differential variables)."""

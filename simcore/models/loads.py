@@ -50,13 +50,24 @@ class ZIPLoadModel:
         self.q0 = np.asarray(q0, dtype=float)
         self.coeffs = coeffs
         self.v0 = np.ones(self.bus_pos.size)
-        self.extra = np.zeros((B, layout.n_bus), dtype=complex)  # constant-power steps, pu sys
+        self._extra = np.zeros((B, layout.n_bus), dtype=complex)  # constant-power steps, pu sys
         self._unique = np.unique(self.bus_pos).size == self.bus_pos.size
-        self._constant_power = self._unique and coeffs == ZIPCoefficients()
+        self._constant_power = coeffs == ZIPCoefficients()
+        self._g_const: np.ndarray | None = None  # (B, 2 n_bus) constant demand, see residual
 
-    def add_extra(self, bus_pos: int, s: np.ndarray) -> None:
-        """Add a sustained constant-power demand ``s`` (B,) complex at bus position ``bus_pos``."""
-        self.extra[:, bus_pos] += s
+    @property
+    def extra(self) -> np.ndarray:
+        """Sustained constant-power demand per realisation and bus ``(B, n_bus)``, pu system
+        (read-only: change it with :meth:`add_extra`)."""
+        view = self._extra.view()
+        view.setflags(write=False)
+        return view
+
+    def add_extra(self, bus_pos: int, s) -> None:
+        """Add a sustained constant-power demand ``s`` (scalar or ``(B,)`` complex, pu system)
+        at bus position ``bus_pos``."""
+        self._extra[:, bus_pos] += s
+        self._g_const = None
 
     def init(self, v: np.ndarray) -> None:
         self.v0 = v[self.bus_pos].copy()
@@ -74,19 +85,24 @@ class ZIPLoadModel:
         ds_dv = (self.p0 * dfp + 1j * self.q0 * dfq) / self.v0
         return s, ds_dv
 
+    def _constant_demand(self) -> np.ndarray:
+        """``(B, 2 n_bus)``: the voltage-independent demand (steps, and constant-power loads)
+        as it enters the P and Q balances."""
+        if self._g_const is None:
+            n = self.layout.n_bus
+            s = self._extra.copy()
+            if self._constant_power:
+                np.add.at(s, (slice(None), self.bus_pos), self.p0 + 1j * self.q0)
+            self._g_const = np.concatenate([s.real, s.imag], axis=1)
+            assert self._g_const.shape[1] == 2 * n
+        return self._g_const
+
     def residual(self, ctx: EvalContext) -> None:
-        n = self.layout.n_bus
-        if self._constant_power:
-            ctx.g[:, self.bus_pos] -= self.p0
-            ctx.g[:, n + self.bus_pos] -= self.q0
-        else:
+        if not self._constant_power:
             s, _ = self.demand(ctx.v)
             ctx.add_bus_power(self.bus_pos, -s, self._unique)
-        ep, eq = self.extra.real, self.extra.imag  # views
-        if not ctx.full:
-            ep, eq = ep[ctx.sel], eq[ctx.sel]
-        ctx.g[:, :n] -= ep
-        ctx.g[:, n : 2 * n] -= eq
+        const = self._constant_demand()
+        ctx.g[:, : 2 * self.layout.n_bus] -= const if ctx.full else const[ctx.sel]
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         _, ds_dv = self.demand(ctx.v)
@@ -100,7 +116,7 @@ class ZIPLoadModel:
         return []
 
     def angle_stiff(self) -> np.ndarray:
-        return np.zeros(self.extra.shape[0], dtype=bool)
+        return np.zeros(self._extra.shape[0], dtype=bool)
 
 
 def _unique_groups(bus_pos: np.ndarray) -> list[np.ndarray]:

@@ -72,7 +72,9 @@ def test_load_step_enters_the_balances(case, pf):
     system = build_system(case, random_gsc_spec(rng, 2), B=2, pf=pf)
     loads = system.model("zip_load")
     i5 = case.bus_index(5)
-    loads.extra[1, i5] = 0.2 + 0.05j  # realisation 1 only
+    loads.add_extra(i5, np.array([0.0, 0.2 + 0.05j]))  # realisation 1 only
+    with pytest.raises(ValueError):
+        loads.extra[0, i5] = 1.0  # read-only: a write would bypass the cached demand
     f, g = system.residual(system.x0, system.y0, np.arange(2))
     assert np.abs(f).max() < 1e-12  # a load step acts on the network only
     n = case.n_bus
