@@ -21,18 +21,29 @@ class EventError(ValueError):
 class LoadStep:
     """Sustained constant-power step ``sign * (p + jq)`` (pu system base) at bus ``bus``.
 
-    ``sign`` is a scalar or one value per realisation ``(B,)`` (the paper draws it at random)."""
+    ``p``, ``q`` and ``sign`` are scalars or one value per realisation ``(B,)`` (the paper draws
+    the sign at random and keeps the size)."""
 
     time: float
     bus: int
-    p: float
-    q: float
+    p: float | np.ndarray
+    q: float | np.ndarray
     sign: float | np.ndarray = 1.0
 
     def apply(self, system: DynamicSystem) -> None:
         k = system.case.bus_index(self.bus)
-        sign = np.broadcast_to(np.asarray(self.sign, dtype=float), (system.B,))
-        system.model("zip_load").add_extra(k, sign * complex(self.p, self.q))
+        parts = {}
+        for name in ("p", "q", "sign"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            try:
+                parts[name] = np.broadcast_to(value, (system.B,))
+            except ValueError:
+                raise EventError(f"{name}: shape {value.shape} is neither scalar nor "
+                                 f"(B,) = ({system.B},)") from None
+            if not np.all(np.isfinite(parts[name])):
+                raise EventError(f"{name}: must be finite")
+        step = parts["sign"] * (parts["p"] + 1j * parts["q"])
+        system.model("zip_load").add_extra(k, step)
 
 
 @dataclass(frozen=True)

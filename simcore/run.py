@@ -85,9 +85,11 @@ class RunResult:
         return pd.DataFrame(cols)
 
 
-def simulate(scenario: Scenario, record: bool = True, pf: PowerFlowResult | None = None,
-             ) -> RunResult:
-    """Run ``scenario``; ``record`` keeps the full trajectory (for B = 1 runs and plots).
+def simulate(scenario: Scenario, record: bool | list[str] = True,
+             pf: PowerFlowResult | None = None) -> RunResult:
+    """Run ``scenario``. ``record``: ``True`` keeps the trajectory of every variable, a list of
+    names (``layout.state_names`` / ``algeb_names``, e.g. ``["v_5", "gsc_1.omega"]``) keeps
+    those, ``False`` none (campaigns: the metrics are computed on the fly).
 
     With ``scenario.screen_eigen`` the realisations that fail criterion 2 or 3 are not
     simulated: their verdict (unstable) is the same, their time-domain results are NA/NaN."""
@@ -111,8 +113,13 @@ def simulate(scenario: Scenario, record: bool = True, pf: PowerFlowResult | None
     observers = [acc, window]
     recorder = None
     if record:
-        names = lay.state_names + lay.algeb_names
-        recorder = TrajectoryRecorder(np.arange(lay.n), names, system.angle_vector() > 0)
+        all_names = lay.state_names + lay.algeb_names
+        names = all_names if record is True else list(record)
+        unknown = [n for n in names if n not in all_names]
+        if unknown:
+            raise ValueError(f"record: unknown variables {unknown} (known: {all_names})")
+        cols = np.array([all_names.index(n) for n in names], dtype=int)
+        recorder = TrajectoryRecorder(cols, names, system.angle_vector() > 0)
         observers.append(recorder)
     t0 = time.perf_counter()
     simulated = np.ones(scenario.B, dtype=bool)

@@ -495,3 +495,26 @@ def test_bounds_fail_with_their_reason(case, p, q, sign, opts, reason):
     assert list(r.integration.reason) == [reason, ""]
     assert list(r.integration.failed) == [True, False]
     assert r.verdict.failure_reason[0] == reason
+
+
+def test_load_step_size_per_realisation_and_chosen_recording():
+    """Size and sign of the step may differ per realisation; only chosen variables recorded."""
+    mats = get_preset("vsm").matrices()
+    case = load_case("wscc9").lossless()
+    p = np.array([0.2, 0.4])
+    step = LoadStep(0.5, 5, p=p, q=0.0, sign=np.array([1.0, -1.0]))
+    sc = Scenario(case, GSCSpec(mats["M"], mats["D"], mats["K"]), B=2, events=(step,),
+                  integrator=IntegratorOptions(t_end=12.0))
+    r = simulate(sc, record=["gsc_1.omega", "v_5"])
+    assert r.trajectory.names == ["gsc_1.omega", "v_5"]
+    assert r.trajectory.values.shape[2] == 2
+    d_total = sum(20.0 * mb / 100.0 for mb in (247.5, 192.0, 128.0))
+    expected = 1.0 - np.array([0.2, -0.4]) / d_total
+    np.testing.assert_allclose(r.trajectory.column("gsc_1.omega")[:, -1], expected, atol=1e-8)
+    with pytest.raises(ValueError, match="record"):
+        simulate(sc, record=["no_such_variable"])
+    bad = Scenario(case, GSCSpec(mats["M"], mats["D"], mats["K"]), B=2,
+                   events=(LoadStep(0.5, 5, p=np.ones(3), q=0.0),),
+                   integrator=IntegratorOptions(t_end=1.0))
+    with pytest.raises(EventError, match="p"):
+        simulate(bad, record=False)
