@@ -26,6 +26,7 @@ class Block:
     rows: np.ndarray  # (k,) int
     cols: np.ndarray  # (k,) int
     values: np.ndarray  # (b, k) float
+    flat: np.ndarray | None = None  # (k,) rows * N + cols, when the model keeps it precomputed
 
 
 @dataclass
@@ -161,6 +162,7 @@ class NetworkModel:
         self._GT = np.ascontiguousarray(self.Y.real.T)
         self._BT = np.ascontiguousarray(self.Y.imag.T)
         self._diag = network.diagonal_positions
+        self._pattern: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def _term(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
         V = ctx.v * np.exp(1j * ctx.theta)
@@ -185,6 +187,9 @@ class NetworkModel:
         d_v = term / ctx.v[:, net.cols]
         d_theta[:, self._diag] += 1j * S
         d_v[:, self._diag] += S / ctx.v
-        return bus_power_block(lay, net.rows, lay.theta_col(net.cols), -d_theta) + bus_power_block(
-            lay, net.rows, lay.v_col(net.cols), -d_v
-        )
+        if self._pattern is None:  # P and Q rows x theta and v columns, over Y's pattern
+            rows = np.concatenate([lay.p_row(net.rows), lay.q_row(net.rows)] * 2)
+            cols = np.concatenate([lay.theta_col(net.cols)] * 2 + [lay.v_col(net.cols)] * 2)
+            self._pattern = (rows, cols, rows * lay.n + cols)
+        vals = -np.concatenate([d_theta.real, d_theta.imag, d_v.real, d_v.imag], axis=1)
+        return [Block(*self._pattern[:2], vals, self._pattern[2])]

@@ -99,5 +99,5 @@ class DynamicSystem:
 def assemble_dense(blocks: list[Block], b: int, n: int) -> np.ndarray:
     J = np.zeros((b, n * n))
     for blk in blocks:
-        J[:, blk.rows * n + blk.cols] += blk.values
+        J[:, blk.rows * n + blk.cols if blk.flat is None else blk.flat] += blk.values
     return J.reshape(b, n, n)

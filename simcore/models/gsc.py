@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from simcore.dae import Block, EvalContext, Layout, bus_power_block
+from simcore.dae import Block, EvalContext, Layout
 
 STATES = ("l", "delta", "rho", "omega")
 
@@ -112,6 +112,7 @@ class GSCModel:
         self._unique_bus_groups = _groups_with_unique_buses(self.bus_pos)
         self._buses_unique = len(self._unique_bus_groups) == 1
         self._packed: np.ndarray | None = None  # parameters are fixed for the model's life
+        self._pattern: dict | None = None  # static Jacobian positions
 
     # ---------------------------------------------------------------- initialisation
     def init(self, v: np.ndarray, theta: np.ndarray, s_gen_sys: np.ndarray) -> np.ndarray:
@@ -208,7 +209,6 @@ class GSCModel:
         ctx.add_bus_power_real(self.bus_pos, p_bus * w_bus, q_bus * w_bus, self._buses_unique)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
-        lay = self.layout
         prm = self.params.take(ctx.sel)
         status = self.status[ctx.sel]
         b = ctx.x.shape[0]
@@ -226,35 +226,57 @@ class GSCModel:
         dual = prm.dual[..., None]
         dsig1 = np.where(dual, -ds_int.real, -ds_int.imag) * status[..., None]
         dsig2 = np.where(dual, -ds_int.imag, -ds_int.real) * status[..., None]
-        cols_x = self.x_idx  # (n, 4)
-        cols_vt = np.stack([lay.v_col(self.bus_pos), lay.theta_col(self.bus_pos)], -1)
-        blocks: list[Block] = []
         ones = np.ones((b, self.n))
-        blocks.append(Block(cols_x[:, 0], cols_x[:, 2], ones))  # l' = rho
-        blocks.append(Block(cols_x[:, 1], cols_x[:, 3], self.omega_b * ones))
-        for row, dsig, k in ((2, dsig1, 0), (3, dsig2, 1)):
-            rows = np.repeat(cols_x[:, row], 6)
-            cols = np.concatenate([cols_x, cols_vt], axis=1).reshape(-1)
-            vals = np.stack(
-                [
-                    dsig[..., 0] - prm.K[:, :, k, 0],  # d/dl
-                    dsig[..., 1] - prm.K[:, :, k, 1],  # d/ddelta
-                    -prm.D[:, :, k, 0],  # d/drho
-                    -prm.D[:, :, k, 1],  # d/domega
-                    dsig[..., 2],  # d/dv
-                    dsig[..., 3],  # d/dtheta
-                ],
-                -1,
-            ).reshape(b, -1)
-            blocks.append(Block(rows, cols, vals))
-        # bus injections w.r.t. l, delta (per device) and v, theta (may repeat per bus)
-        for j, cols in enumerate((cols_x[:, 0], cols_x[:, 1])):
-            blocks += bus_power_block(lay, self.bus_pos, cols, ds_bus[..., j])
-        for j, cols in ((2, lay.v_col(self.bus_pos)), (3, lay.theta_col(self.bus_pos))):
-            for group in self._unique_bus_groups:  # a block must not repeat a position
-                pos = self.bus_pos[group]
-                blocks += bus_power_block(lay, pos, cols[group], ds_bus[:, group, j])
-        return blocks
+        D, K = prm.D, prm.K
+        # per device, in the order of _jacobian_pattern
+        vals = np.stack(
+            [
+                ones, self.omega_b * ones,
+                dsig1[..., 0] - K[:, :, 0, 0], dsig1[..., 1] - K[:, :, 0, 1],
+                -D[:, :, 0, 0], -D[:, :, 0, 1], dsig1[..., 2], dsig1[..., 3],
+                dsig2[..., 0] - K[:, :, 1, 0], dsig2[..., 1] - K[:, :, 1, 1],
+                -D[:, :, 1, 0], -D[:, :, 1, 1], dsig2[..., 2], dsig2[..., 3],
+                ds_bus[..., 0].real, ds_bus[..., 0].imag, ds_bus[..., 1].real, ds_bus[..., 1].imag,
+                ds_bus[..., 2].real, ds_bus[..., 2].imag, ds_bus[..., 3].real, ds_bus[..., 3].imag,
+            ],
+            -1,
+        )  # (b, n, 22)
+        pattern = self._jacobian_pattern()
+        out = [Block(pattern["rows"], pattern["cols"], vals[:, :, :18].reshape(b, -1),
+                     pattern["flat"])]
+        for grp in pattern["groups"]:  # bus v/theta entries: a block must not repeat a position
+            out.append(Block(grp["rows"], grp["cols"], vals[:, grp["devices"], 18:].reshape(b, -1),
+                             grp["flat"]))
+        return out
+
+    def _jacobian_pattern(self) -> dict:
+        """Static positions of the Jacobian entries (built once): per device 14 ``f`` entries
+        and 4 bus entries in ``l, delta``, then per group of distinct buses the 4 bus entries in
+        ``v, theta``."""
+        if self._pattern is not None:
+            return self._pattern
+        lay = self.layout
+        n_all = lay.n
+        cx = self.x_idx
+        vc, tc = lay.v_col(self.bus_pos), lay.theta_col(self.bus_pos)
+        pr, qr = lay.p_row(self.bus_pos), lay.q_row(self.bus_pos)
+        rows, cols = [], []
+        for i in range(self.n):
+            six = [cx[i, 0], cx[i, 1], cx[i, 2], cx[i, 3], vc[i], tc[i]]
+            rows += [cx[i, 0], cx[i, 1]] + [cx[i, 2]] * 6 + [cx[i, 3]] * 6
+            cols += [cx[i, 2], cx[i, 3], *six, *six]
+            rows += [pr[i], qr[i], pr[i], qr[i]]
+            cols += [cx[i, 0], cx[i, 0], cx[i, 1], cx[i, 1]]
+        rows_a, cols_a = np.array(rows), np.array(cols)
+        groups = []
+        for devices in self._unique_bus_groups:
+            g_rows = np.stack([pr[devices], qr[devices], pr[devices], qr[devices]], -1).ravel()
+            g_cols = np.stack([vc[devices], vc[devices], tc[devices], tc[devices]], -1).ravel()
+            groups.append({"devices": devices, "rows": g_rows, "cols": g_cols,
+                           "flat": g_rows * n_all + g_cols})
+        self._pattern = {"rows": rows_a, "cols": cols_a, "flat": rows_a * n_all + cols_a,
+                         "groups": groups}
+        return self._pattern
 
     def mass_blocks(self, B: int) -> list[Block]:
         """Mass-matrix entries: 1 on the ``l, delta`` rows, ``M`` on the ``rho, omega`` rows."""

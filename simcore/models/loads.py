@@ -105,6 +105,8 @@ class ZIPLoadModel:
         ctx.g[:, : 2 * self.layout.n_bus] -= const if ctx.full else const[ctx.sel]
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
+        if self._constant_power:
+            return []
         _, ds_dv = self.demand(ctx.v)
         blocks: list[Block] = []
         for group in _unique_groups(self.bus_pos):
