@@ -37,6 +37,7 @@ class SmallSignalResult:
 
     eigenvalues: np.ndarray  # (B, n_modes) complex, 1/s
     participation: np.ndarray  # (B, n_states, n_modes) in [0, 1], columns sum to 1
+    state_matrix: np.ndarray  # (B, n_modes, n_modes) reduced A (after deflation), NaN-padded
     state_names: list[str]
     zero_mode_removed: np.ndarray  # (B,) bool
     n_modes: np.ndarray  # (B,) valid modes per realisation
@@ -94,6 +95,7 @@ def analyse(system: DynamicSystem, z: np.ndarray | None = None) -> SmallSignalRe
     null_full = system.angle_vector()
     eig = np.full((B, nx), np.nan + 0j)
     part = np.zeros((B, nx, nx))
+    amat = np.full((B, nx, nx), np.nan)
     removed = np.zeros(B, dtype=bool)
     n_modes = np.zeros(B, dtype=int)
     # realisations sharing a rank pattern and a deflation choice are reduced together
@@ -104,15 +106,16 @@ def analyse(system: DynamicSystem, z: np.ndarray | None = None) -> SmallSignalRe
         a = np.nonzero(~key[:nx])[0]
         A, Vd = _reduce(J[grp], U[grp], s[grp], Vt[grp], d, a, nx)
         n_xi = np.einsum("bij,j->bi", np.swapaxes(Vd, 1, 2), null_full[:nx])  # V_d^T n
-        lam, pf, rem = _modes(A, Vd, n_xi, bool(key[nx]))
+        lam, pf, rem, Ared = _modes(A, Vd, n_xi, bool(key[nx]))
         m = lam.shape[1]
         eig[grp, :m] = lam
         part[grp, :, :m] = pf
+        amat[grp, :m, :m] = Ared
         removed[grp] = rem
         n_modes[grp] = m
     width = int(n_modes.max()) if B else 0
-    return SmallSignalResult(eig[:, :width], part[:, :, :width], list(lay.state_names), removed,
-                             n_modes)
+    return SmallSignalResult(eig[:, :width], part[:, :, :width], amat[:, :width, :width],
+                             list(lay.state_names), removed, n_modes)
 
 
 def _reduce(J, U, s, Vt, d, a, nx):
@@ -147,16 +150,19 @@ def _modes(A, Vd, n_xi, deflate):
         removed = ok.copy()
     if not np.any(removed):
         lam, R = np.linalg.eig(A)
-        return lam, _participation(R, Vd), removed
+        return lam, _participation(R, Vd), removed, A
     if not np.all(removed):  # mixed group: split
         lam = np.full((b, n), np.nan + 0j)
         pf = np.zeros((b, Vd.shape[1], n))
+        Aout = np.full((b, n, n), np.nan)
         for mask, flag in ((removed, True), (~removed, False)):
             if np.any(mask):
-                l_, p_, _ = _modes(A[mask], Vd[mask], n_xi[mask], flag)
-                lam[mask, : l_.shape[1]] = l_
-                pf[mask, :, : l_.shape[1]] = p_
-        return lam, pf, removed
+                l_, p_, _, a_ = _modes(A[mask], Vd[mask], n_xi[mask], flag)
+                m = l_.shape[1]
+                lam[mask, :m] = l_
+                pf[mask, :, :m] = p_
+                Aout[np.ix_(np.nonzero(mask)[0], np.arange(m), np.arange(m))] = a_
+        return lam, pf, removed, Aout
     # Householder H = I - 2 u u^T / (u^T u), u = nh + sign(nh_0) e_0, maps nh to -sign e_0
     u = nh.copy()
     sgn = np.where(nh[:, 0] >= 0, 1.0, -1.0)
@@ -169,7 +175,7 @@ def _modes(A, Vd, n_xi, deflate):
         first = np.einsum("bj,bjk->bk", Ah[:, 0, 1:], R22) / lam[:, None, :].squeeze(1)
     first = np.where(np.isfinite(first), first, 0.0)
     R = H @ np.concatenate([first[:, None, :], R22], axis=1)
-    return lam, _participation(R, Vd), removed
+    return lam, _participation(R, Vd), removed, Ah[:, 1:, 1:]
 
 
 def _participation(R: np.ndarray, Vd: np.ndarray) -> np.ndarray:

@@ -255,3 +255,19 @@ def test_non_diagonal_singular_M_matches_the_descriptor_pencil(wscc9):
     assert ss.zero_mode_removed[0]
     assert ss.n_modes[0] == ref.size == 8
     assert match_error(ss.valid(0), ref) < 1e-6
+
+
+def test_state_matrix_is_returned_and_gives_the_eigenvalues():
+    """The reduced (and deflated) state matrix is part of the result; a mixed batch pads it."""
+    mats = get_preset("vsm").matrices()
+    K = np.broadcast_to(mats["K"], (2, 3, 2, 2)).copy()
+    K[1, :, 1, 1] = 0.1  # realisation 1 has angle stiffness: one mode more
+    res = analyse(build_system(load_case("wscc9"), GSCSpec(mats["M"], mats["D"], K), B=2))
+    assert list(res.n_modes) == [8, 9]
+    for b in range(2):
+        m = res.n_modes[b]
+        A = res.state_matrix[b, :m, :m]
+        assert np.all(np.isfinite(A))
+        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(A)),
+                                   np.sort_complex(res.valid(b)), rtol=1e-10, atol=1e-10)
+    assert np.all(np.isnan(res.state_matrix[0, 8, :]))
