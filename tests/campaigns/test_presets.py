@@ -14,14 +14,8 @@ from campaigns.presets import (
     set_parameter,
 )
 from simcore.build import GSCSpec
-from simcore.cases import load_case
 from simcore.events import LoadStep
 from simcore.run import Scenario, simulate
-
-
-@pytest.fixture(scope="module")
-def case():
-    return load_case("wscc9")
 
 
 @pytest.mark.parametrize("name", sorted(PRESETS))

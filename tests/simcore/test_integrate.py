@@ -24,11 +24,6 @@ S_B = 100.0
 
 
 @pytest.fixture(scope="module")
-def case():
-    return load_case("wscc9")
-
-
-@pytest.fixture(scope="module")
 def lossless(case):
     return case.lossless()
 

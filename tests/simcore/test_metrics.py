@@ -7,7 +7,6 @@ import pytest
 
 from campaigns.presets import get_preset
 from simcore.build import GSCSpec
-from simcore.cases import load_case
 from simcore.events import DeviceTrip, LoadStep
 from simcore.integrate import IntegratorOptions
 from simcore.metrics import MU_KEYS, MetricWeights, combine_mu, mu_from_trajectory
@@ -15,11 +14,6 @@ from simcore.run import Scenario, simulate
 from simcore.units import omega_base
 
 OMEGA_B = omega_base(60.0)
-
-
-@pytest.fixture(scope="module")
-def case():
-    return load_case("wscc9")
 
 
 def _recorded_mu(r, weights):

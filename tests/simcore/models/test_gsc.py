@@ -9,22 +9,10 @@ import pytest
 
 from simcore.build import FilterSpec, GSCSpec, build_system
 from simcore.case import Generator, Load
-from simcore.cases import load_case
 from simcore.models.gsc import GSCParams, ModelError
-from simcore.powerflow import solve_power_flow
 from tests.helpers import assert_jacobian_matches_fd, perturbed_state, random_gsc_spec
 
 B = 3
-
-
-@pytest.fixture(scope="module")
-def case():
-    return load_case("wscc9")
-
-
-@pytest.fixture(scope="module")
-def pf(case):
-    return solve_power_flow(case)
 
 
 @pytest.mark.parametrize("singular_M", [False, True])

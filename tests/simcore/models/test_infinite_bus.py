@@ -9,21 +9,9 @@ import pytest
 
 from simcore.build import build_system
 from simcore.case import CaseError
-from simcore.cases import load_case
-from simcore.powerflow import solve_power_flow
 from tests.helpers import assert_jacobian_matches_fd, perturbed_state, random_gsc_spec
 
 B = 3
-
-
-@pytest.fixture(scope="module")
-def case():
-    return load_case("wscc9")
-
-
-@pytest.fixture(scope="module")
-def pf(case):
-    return solve_power_flow(case)
 
 
 def _system(case, pf, seed, B=B, **kw):

@@ -6,23 +6,11 @@ import numpy as np
 import pytest
 
 from simcore.build import build_system
-from simcore.cases import load_case
 from simcore.models.gsc import ModelError
 from simcore.models.loads import ZIPCoefficients
-from simcore.powerflow import solve_power_flow
 from tests.helpers import assert_jacobian_matches_fd, perturbed_state, random_gsc_spec
 
 B = 3
-
-
-@pytest.fixture(scope="module")
-def case():
-    return load_case("wscc9")
-
-
-@pytest.fixture(scope="module")
-def pf(case):
-    return solve_power_flow(case)
 
 
 MIXED = ZIPCoefficients(p=(0.2, 0.3, 0.5), q=(0.6, 0.1, 0.3))
