@@ -58,18 +58,14 @@ def branch_admittances(case: Case, in_service: np.ndarray | None = None) -> tupl
     return f, t, yff, yft, ytf, ytt
 
 
-def build_network(
-    case: Case, in_service: np.ndarray | None = None, extra_shunt: np.ndarray | None = None
-) -> Network:
-    """Ybus of ``case``; ``extra_shunt`` (n_bus,) complex adds admittance at buses (pu system)."""
+def build_network(case: Case, in_service: np.ndarray | None = None) -> Network:
+    """Ybus of ``case`` over a fixed pattern; ``in_service (n_branch,)`` overrides the status."""
     n = case.n_bus
     f, t, yff, yft, ytf, ytt = branch_admittances(case, in_service)
     diag = np.arange(n)
     shunt = np.zeros(n, dtype=complex)
     for sh in case.shunts:
         shunt[case.bus_index(sh.bus)] += complex(sh.g, sh.b)
-    if extra_shunt is not None:
-        shunt = shunt + extra_shunt
     rows = np.concatenate([diag, f, t, f, t])
     cols = np.concatenate([diag, f, t, t, f])
     vals = np.concatenate([shunt, yff, ytt, yft, ytf])

@@ -23,7 +23,6 @@ class DynamicSystem:
     x0: np.ndarray  # (B, nx) initial states
     y0: np.ndarray  # (B, ny) initial algebraic variables
     branch_status: np.ndarray = field(default=None)  # (n_branch,) bool
-    extra_shunt: np.ndarray = field(default=None)  # (n_bus,) complex, pu system (filters)
 
     @property
     def omega_b(self) -> float:
@@ -92,7 +91,7 @@ class DynamicSystem:
     def set_branch_status(self, status: np.ndarray) -> None:
         self.branch_status = np.asarray(status, dtype=bool)
         self.network.set_network(
-            build_network(self.case, in_service=self.branch_status, extra_shunt=self.extra_shunt)
+            build_network(self.case, in_service=self.branch_status)
         )
 
 

@@ -78,10 +78,9 @@ def test_out_of_service_branch_keeps_the_pattern():
     np.testing.assert_allclose(forced.dense(), off.dense())
 
 
-def test_extra_shunt_and_sparse_form():
-    extra = np.array([0.5j, 0.0])
-    net = build_network(_two_bus(), extra_shunt=extra)
-    np.testing.assert_allclose(net.dense(), _hand_ybus() + np.diag(extra))
+def test_sparse_form_and_diagonal_positions():
+    net = build_network(_two_bus())
+    np.testing.assert_allclose(net.dense(), _hand_ybus())
     np.testing.assert_allclose(net.sparse().toarray(), net.dense())
     pos = net.diagonal_positions
     np.testing.assert_array_equal(net.rows[pos], [0, 1])
