@@ -115,22 +115,27 @@ def judge(
     fail_reason: np.ndarray,
     omega_final: np.ndarray,
     v_final: np.ndarray,
+    simulated: np.ndarray | None = None,
 ) -> Verdict:
     """Combine the criteria. ``rho_dev, omega_dev, in_service, omega_final`` are ``(B, n_gsc)``,
-    ``v_final`` ``(B, n_bus)``, ``failed``/``fail_reason`` ``(B,)``."""
+    ``v_final`` ``(B, n_bus)``, ``failed``/``fail_reason``/``simulated`` ``(B,)``. Where the time
+    domain was not simulated (eigen screening) its criteria are False and the reason comes from
+    the eigenvalues alone."""
+    simulated = np.ones(failed.shape, dtype=bool) if simulated is None else simulated
     ok_dev = (rho_dev <= opt.eps.real) & (omega_dev <= opt.eps.imag)
-    cf = np.all(ok_dev | ~in_service, axis=1) & ~failed
+    cf = np.all(ok_dev | ~in_service, axis=1) & ~failed & simulated
     eig_stable, eig_fast = eigen_criteria(eigenvalues, opt.t_min)
     sim_ok = ~failed
     with np.errstate(invalid="ignore"):
         f_ok = np.all((np.abs(omega_final - 1.0) <= opt.freq_band) | ~in_service, axis=1)
         v_ok = np.all((v_final >= opt.v_range[0]) & (v_final <= opt.v_range[1]), axis=1)
-    limits = f_ok & v_ok & sim_ok
+    limits = f_ok & v_ok & sim_ok & simulated
     paper = cf & eig_stable & eig_fast & sim_ok
     stable = paper & (limits if opt.check_limits else True)
     reason = np.full(failed.shape, "", dtype=object)
-    for name, ok in (("limits", limits if opt.check_limits else np.ones_like(limits)),
-                     ("eig_fast", eig_fast), ("cf_not_settled", cf), ("eig_unstable", eig_stable)):
-        reason = np.where(~ok, name, reason)
+    for name, ok in (("limits", limits | ~simulated if opt.check_limits else True),
+                     ("eig_fast", eig_fast), ("cf_not_settled", cf | ~simulated),
+                     ("eig_unstable", eig_stable)):
+        reason = np.where(~np.asarray(ok), name, reason)
     reason = np.where(failed, fail_reason, reason)
     return Verdict(cf, eig_stable, eig_fast, sim_ok, limits, paper, stable, reason)

@@ -135,7 +135,8 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
     z = integ.z
     omega_final = z[:, gsc.x_idx[:, 3]]
     verdict = judge(scenario.criteria, rho_dev, omega_dev, in_service, ss.eigenvalues,
-                    failed, integ.reason, omega_final, z[:, lay.v_col(np.arange(lay.n_bus))])
+                    failed, integ.reason, omega_final, z[:, lay.v_col(np.arange(lay.n_bus))],
+                    simulated)
     mu = acc.mu(in_service, scenario.weights)
     no_value = integ.failed  # numerically failed or not simulated
     nan_if_failed = lambda a: np.where(no_value, np.nan, a)  # noqa: E731

@@ -1,0 +1,39 @@
+"""Campaign storage: SQLite (SQLAlchemy 2.0, WAL) for campaigns and chunks, Parquet for results.
+
+Nothing else in the product touches files or the database. Entry point: :class:`Store`
+(``Store.open(data_dir)``); :mod:`storage.parquet` holds the file layer it uses.
+"""
+
+from storage.db import StorageError, create_schema, make_engine, session_factory
+from storage.parquet import InvalidCampaignIdError, ResultsError, validate_campaign_id
+from storage.repository import (
+    MAX_ATTEMPTS,
+    TRANSITIONS,
+    CampaignBusyError,
+    CampaignRecord,
+    ChunkRecord,
+    InvalidTransition,
+    NotFound,
+    Store,
+)
+from storage.tables import CAMPAIGN_STATES, CHUNK_STATES
+
+__all__ = [
+    "CAMPAIGN_STATES",
+    "CHUNK_STATES",
+    "MAX_ATTEMPTS",
+    "TRANSITIONS",
+    "CampaignBusyError",
+    "CampaignRecord",
+    "ChunkRecord",
+    "InvalidCampaignIdError",
+    "InvalidTransition",
+    "NotFound",
+    "ResultsError",
+    "StorageError",
+    "Store",
+    "create_schema",
+    "make_engine",
+    "session_factory",
+    "validate_campaign_id",
+]

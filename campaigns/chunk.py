@@ -1,0 +1,244 @@
+"""One chunk of a campaign: the draws of some realisations, run as one batched simulation.
+
+:func:`prepare` loads the grid, solves its power flow and resolves the base matrices once per
+campaign; the :class:`GridContext` it returns is picklable (shipped to the workers once).
+:func:`run_chunk` is pure: the same ``(spec, indices)`` give the same table, whatever the
+chunking and order (``wall_time_s`` aside), as long as the fixed step is used
+(``simulation.adaptive = False``: an adaptive step is shared by the batch).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from campaigns.sampling import check_indices, draw, parameter_arrays
+from campaigns.spec import (
+    BaseResolver,
+    BranchOutageSpec,
+    CampaignSpec,
+    DeviceTripSpec,
+    LoadStepSpec,
+    grid_case,
+    resolve_base,
+)
+from simcore.build import GSCSpec
+from simcore.case import Case
+from simcore.criteria import CriteriaOptions
+from simcore.events import BranchOutage, DeviceTrip, Event, LoadStep
+from simcore.integrate import IntegratorOptions
+from simcore.metrics import MetricWeights
+from simcore.powerflow import PowerFlowResult, solve_power_flow
+from simcore.run import Scenario, simulate
+
+__all__ = [
+    "INVALID_PARAMETERS",
+    "RESULT_COLUMNS",
+    "GridContext",
+    "build_events",
+    "prepare",
+    "run_chunk",
+    "scenario_options",
+]
+
+# RunResult.table() columns, in the order run_chunk writes them
+RESULT_COLUMNS = (
+    "cf_settled",
+    "eig_stable",
+    "eig_fast_ok",
+    "sim_ok",
+    "limits_ok",
+    "simulated",
+    "failure_reason",
+    "stable",
+    "paper_stable",
+    "max_real_eig",
+    "fastest_decay",
+    "fastest_oscillation",
+    "mu_t_rho",
+    "mu_t_omega",
+    "mu_s_omega",
+    "mu_s_v",
+    "mu_ts",
+    "final_frequency",
+    "frequency_nadir",
+    "frequency_zenith",
+    "max_rocof_hz_s",
+    "min_voltage",
+    "max_voltage",
+)
+# failure_reason of draws the simulator cannot take (M not positive semi-definite)
+INVALID_PARAMETERS = "invalid_parameters"
+
+
+@dataclass(frozen=True)
+class GridContext:
+    """What every chunk of one campaign shares: computed once by :func:`prepare`."""
+
+    case: Case
+    pf: PowerFlowResult
+    gsc_buses: tuple[int, ...]  # terminal bus of each converter, in model order
+    M: np.ndarray  # (n_gsc, 2, 2) base matrices before sampling
+    D: np.ndarray
+    K: np.ndarray
+    dual: np.ndarray  # (n_gsc,) bool
+    key: str  # canonical JSON of the spec's grid and gsc sections it was built for
+
+    @property
+    def n_gsc(self) -> int:
+        return len(self.gsc_buses)
+
+    @property
+    def base(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return self.M, self.D, self.K, self.dual
+
+
+def _key(spec: CampaignSpec) -> str:
+    return json.dumps(
+        {"grid": spec.grid.model_dump(mode="json"), "gsc": spec.gsc.model_dump(mode="json")},
+        sort_keys=True,
+    )
+
+
+def prepare(spec: CampaignSpec, resolver: BaseResolver | None = None) -> GridContext:
+    """Grid, operating point and base matrices of ``spec`` (``resolver``: for
+    ``gsc.base_from``, see :func:`campaigns.spec.resolve_base`)."""
+    case = grid_case(spec)
+    pf = solve_power_flow(case)
+    buses = tuple(g.bus for g in case.generators)  # replace_generators: all become GSCs
+    n = len(buses)
+    M, D, K, dual = resolve_base(spec, resolver)
+
+    def per_device(name, value, shape, dtype):
+        arr = np.asarray(value, dtype)
+        try:
+            out = np.broadcast_to(arr, shape).copy()
+        except ValueError:
+            raise ValueError(
+                f"gsc.{name}: base of shape {arr.shape} does not fit {n} converters"
+            ) from None
+        out.setflags(write=False)
+        return out
+
+    return GridContext(
+        case=case,
+        pf=pf,
+        gsc_buses=buses,
+        M=per_device("M", M, (n, 2, 2), float),
+        D=per_device("D", D, (n, 2, 2), float),
+        K=per_device("K", K, (n, 2, 2), float),
+        dual=per_device("dual", dual, (n,), bool),
+        key=_key(spec),
+    )
+
+
+def build_events(spec: CampaignSpec, context: GridContext, draws: pd.DataFrame) -> tuple:
+    """simcore events of ``spec.contingency`` for the rows of ``draws`` (signs per row)."""
+    events: list[Event] = []
+    step_cols = iter(spec.sign_columns)
+    for ev in spec.contingency:
+        if isinstance(ev, LoadStepSpec):
+            sign = draws[next(step_cols)].to_numpy(dtype=float)
+            events.append(LoadStep(ev.time, ev.bus, ev.p, ev.q, sign=sign))
+        elif isinstance(ev, BranchOutageSpec):
+            events.append(BranchOutage(ev.time, ev.branch))
+        elif isinstance(ev, DeviceTripSpec):
+            events.append(DeviceTrip(ev.time, context.gsc_buses.index(ev.device)))
+    return tuple(events)
+
+
+def scenario_options(spec: CampaignSpec) -> dict:
+    """``integrator``, ``criteria``, ``weights`` and ``screen_eigen`` of a simcore Scenario."""
+    s, c, w = spec.simulation, spec.criteria, spec.weights
+    return {
+        "integrator": IntegratorOptions(t_end=s.t_end, dt=s.dt, adaptive=s.adaptive),
+        "criteria": CriteriaOptions(
+            eps=complex(c.eps_rho, c.eps_omega),
+            window_s=c.window_s,
+            t_min=c.t_min,
+            check_limits=c.check_limits,
+        ),
+        "weights": MetricWeights(t_omega=w.t_omega, t_rho=w.t_rho, s_omega=w.s_omega, s_v=w.s_v),
+        "screen_eigen": s.screen_eigen,
+    }
+
+
+def _psd(M: np.ndarray) -> np.ndarray:
+    """(B,) True where every converter's M has a positive semi-definite symmetric part
+    (the simulator's own test)."""
+    sym = 0.5 * (M + np.swapaxes(M, -1, -2))
+    tol = 1e-12 * np.maximum(1.0, np.abs(M).max(axis=(1, 2, 3)))
+    return np.all(np.linalg.eigvalsh(sym).min(axis=-1) >= -tol[:, None], axis=1)
+
+
+def run_chunk(spec: CampaignSpec, context: GridContext, indices) -> pd.DataFrame:
+    """Simulate realisations ``indices`` of ``spec`` as one batch; one row each, by index.
+
+    Columns: ``index``, the draw columns (see :func:`campaigns.sampling.draw`), ``sign``,
+    :data:`RESULT_COLUMNS` and ``wall_time_s`` (the chunk's wall time over its size).
+    Draws the simulator cannot take (``M`` not positive semi-definite, possible when
+    off-diagonal entries are sampled) are not simulated: ``failure_reason`` is
+    ``"invalid_parameters"``, unstable, criteria False/NA, numbers NaN."""
+    t0 = time.perf_counter()
+    if context.key != _key(spec):
+        raise ValueError("context: prepared for another grid/gsc configuration than spec")
+    idx = check_indices(spec, indices)
+    if idx.size == 0:
+        raise ValueError("indices: empty chunk")
+    draws = draw(spec, idx)
+    M, D, K, dual = parameter_arrays(
+        spec, draws, context.n_gsc, context.gsc_buses, base=context.base
+    )
+    valid = _psd(M)
+    if not valid.all():
+        M[~valid] = context.M  # placeholder rows, overwritten below
+    scenario = Scenario(
+        context.case,
+        GSCSpec(M, D, K, dual),
+        B=idx.size,
+        events=build_events(spec, context, draws),
+        **scenario_options(spec),
+    )
+    table = simulate(scenario, record=False, pf=context.pf).table()
+    extra = [c for c in table.columns if c not in RESULT_COLUMNS]
+    table = table[[c for c in RESULT_COLUMNS if c in table.columns] + extra]
+    _screened_reasons(table)
+    if not valid.all():
+        _mark_invalid(table, ~valid)
+    out = pd.concat([draws.reset_index(drop=True), table.reset_index(drop=True)], axis=1)
+    out["wall_time_s"] = (time.perf_counter() - t0) / idx.size
+    return out
+
+
+def _screened_reasons(table: pd.DataFrame) -> None:
+    """The failure reason of realisations the eigen screening kept out of the time domain,
+    from the eigen criteria alone. (simcore's ``judge`` also reads the settling window of those
+    rows, which was never integrated and whose content depends on the batch.)"""
+    skipped = ~table["simulated"].to_numpy(dtype=bool)
+    if not skipped.any():
+        return
+    eig_ok = table["eig_stable"].to_numpy(dtype=bool)
+    fast_ok = table["eig_fast_ok"].to_numpy(dtype=bool)
+    reason = table["failure_reason"].to_numpy(dtype=object).copy()
+    reason[skipped & ~fast_ok] = "eig_fast"
+    reason[skipped & ~eig_ok] = "eig_unstable"
+    table["failure_reason"] = pd.Series(
+        reason, index=table.index, dtype=table["failure_reason"].dtype
+    )
+
+
+def _mark_invalid(table: pd.DataFrame, bad: np.ndarray) -> None:
+    for col in table.columns:
+        dtype = table[col].dtype
+        if col == "failure_reason":
+            table.loc[bad, col] = INVALID_PARAMETERS
+        elif isinstance(dtype, pd.BooleanDtype):
+            table.loc[bad, col] = pd.NA
+        elif dtype == np.dtype(bool):
+            table.loc[bad, col] = False
+        elif isinstance(dtype, np.dtype) and np.issubdtype(dtype, np.floating):
+            table.loc[bad, col] = np.nan

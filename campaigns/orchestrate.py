@@ -1,0 +1,174 @@
+"""Running a campaign on dask.distributed: one task per chunk, results written by this process.
+
+- :func:`connect` gives a ``distributed.Client``: an embedded ``LocalCluster`` (processes, one
+  thread each, as many workers as cores) by default, or any scheduler address
+  (``ClusterSettings.scheduler`` / the ``GSC_SCHEDULER`` environment variable).
+- :func:`run_campaign` computes the grid and operating point once (:func:`campaigns.chunk.prepare`)
+  and ships it to the workers once (``scatter(broadcast=True)``), submits one task per missing
+  chunk and collects them with ``as_completed``. A task that raises is retried once by dask
+  (``retries=1``); a chunk whose task failed twice is recorded with its error and the campaign goes
+  on. A lost worker is handled by dask itself (the task is rescheduled; not counted as a try).
+- Only this process writes: the Parquet file of a chunk first, then its record in SQLite, so a
+  crash loses at most the chunks in flight. :func:`run_campaign` on an interrupted campaign
+  (resume) runs only the chunks that are not done.
+- Cancel is cooperative: ``cancel`` (a ``threading.Event``) or the campaign's state set to
+  ``cancelling`` in the database stops the submission of results; finished chunks are kept.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+from distributed import Client, LocalCluster, as_completed
+
+from campaigns.chunk import prepare, run_chunk
+from campaigns.spec import CampaignSpec, load_spec, spec_hash
+from storage import Store
+from storage.repository import CampaignRecord
+
+logger = logging.getLogger(__name__)
+
+SCHEDULER_ENV = "GSC_SCHEDULER"
+TASK_RETRIES = 1  # a chunk whose task raised twice is recorded as failed
+
+
+@dataclass(frozen=True)
+class ClusterSettings:
+    """Where chunks run: ``scheduler`` address, or an embedded cluster of ``workers`` processes."""
+
+    scheduler: str | None = None
+    workers: int | None = None  # embedded cluster size; default: os.cpu_count()
+
+    @classmethod
+    def from_env(cls, scheduler: str | None = None, workers: int | None = None):
+        return cls(scheduler=scheduler or os.environ.get(SCHEDULER_ENV) or None, workers=workers)
+
+    def __post_init__(self) -> None:
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"workers: must be >= 1, got {self.workers}")
+
+
+@contextmanager
+def connect(settings: ClusterSettings) -> Iterator[Client]:
+    """A client for ``settings``; an embedded cluster lives as long as the context."""
+    if settings.scheduler:
+        client = Client(settings.scheduler)
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n = settings.workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None, host="127.0.0.1")
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+@dataclass(frozen=True)
+class Progress:
+    """What a progress display needs, after each finished chunk."""
+
+    total: int
+    done: int
+    stable: int
+    unstable: int
+    failed: int
+    chunks_failed: int
+    rate: float  # realisations/s in this run
+    eta_s: float | None
+
+
+def submit_campaign(store: Store, spec: CampaignSpec, *, code_version: str) -> CampaignRecord:
+    """Store ``spec`` verbatim as a new queued campaign with its chunks."""
+    return store.create_campaign(
+        name=spec.name, spec_json=spec.to_json(), spec_hash=spec_hash(spec),
+        code_version=code_version, total=spec.n_realisations, chunk_size=spec.chunk_size,
+    )
+
+
+def _chunk_counts(df) -> dict[str, int]:
+    rows = len(df)
+    stable = int(df["stable"].sum())
+    failed = int((df["sim_ok"] == False).sum())  # noqa: E712 (nullable boolean: NA is not failed)
+    return {"rows": rows, "stable": stable, "failed": failed, "unstable": rows - stable - failed}
+
+
+def run_campaign(
+    store: Store,
+    campaign_id: str,
+    client: Client,
+    *,
+    progress: Callable[[Progress], None] | None = None,
+    cancel: threading.Event | None = None,
+    resolver=None,
+) -> CampaignRecord:
+    """Run (or resume) campaign ``campaign_id`` to its end; returns its final record."""
+    rec = store.get_campaign(campaign_id)
+    spec = load_spec(rec.spec_json)
+    pending = store.pending_chunks(campaign_id)
+    store.set_state(campaign_id, "running")
+    if not pending:
+        return store.set_state(campaign_id, "completed")
+    try:
+        context = prepare(spec, resolver)
+    except Exception as exc:
+        store.set_state(campaign_id, "failed", error=f"preparing the grid: {exc}")
+        raise
+    shared = client.scatter(context, broadcast=True, hash=False)
+    run_id = uuid.uuid4().hex[:8]
+    futures = {}
+    for index in pending:
+        indices = list(rec.chunk_range(index))
+        fut = client.submit(run_chunk, spec, shared, indices, key=f"chunk-{campaign_id[:8]}-"
+                            f"{index}-{run_id}", retries=TASK_RETRIES, pure=False)
+        futures[fut] = index
+    t0 = time.perf_counter()
+    done_now = 0
+    cancelled = False
+    try:
+        for fut in as_completed(futures):
+            index = futures[fut]
+            if fut.status == "error":
+                exc = fut.exception()
+                logger.warning("chunk %d of %s failed twice: %r", index, campaign_id, exc)
+                rec = store.record_chunk_failure(campaign_id, index, repr(exc),
+                                                 attempts=TASK_RETRIES + 1)
+            elif fut.status == "finished":
+                df = fut.result()
+                store.write_chunk(campaign_id, index, df)
+                counts = _chunk_counts(df)
+                rec = store.record_chunk(campaign_id, index, wall_s=float(
+                    df["wall_time_s"].sum()), **counts)
+                done_now += counts["rows"]
+            fut.release()
+            if progress is not None:
+                rate = done_now / max(time.perf_counter() - t0, 1e-9)
+                left = rec.total - rec.done
+                progress(Progress(rec.total, rec.done, rec.stable, rec.unstable, rec.failed,
+                                  rec.chunks_failed, rate, left / rate if rate > 0 else None))
+            if (cancel is not None and cancel.is_set()) or store.get_campaign(
+                    campaign_id).state == "cancelling":
+                cancelled = True
+                break
+    except KeyboardInterrupt:
+        cancelled = True
+    finally:
+        if cancelled:
+            client.cancel(list(futures))
+    if cancelled:
+        if store.get_campaign(campaign_id).state == "running":
+            store.request_cancel(campaign_id)
+        return store.set_state(campaign_id, "cancelled")
+    return store.set_state(campaign_id, "completed")

@@ -1,0 +1,502 @@
+"""A campaign's self-contained HTML report: provenance, counts, the paper's figure types and the
+tables, in one file with no external asset (figures are base64 PNG, the CSS is inline).
+
+Figures (matplotlib, Agg canvas, no pyplot state):
+
+- per parameter, the *unstable simulation rate* against the parameter in the campaign's bins
+  (log-spaced on a log axis for a log-scale parameter): bars stacked by primary failure reason
+  (exclusive groups, so they add up to the rate) and black markers at the rate with its Wilson
+  confidence interval as error bars;
+- per parameter, ``mu_ts`` of the stable realisations against the parameter with the top-N
+  configurations highlighted and numbered by rank;
+- with ``resimulation``, the best configuration's frequency and voltage trajectories.
+
+Every piece of user text (spec, provenance, parameter names) is escaped with ``html.escape``.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from campaigns import analysis
+
+REASON_COLOURS = {
+    "eig_unstable": "#d62728",
+    "eig_fast": "#ff7f0e",
+    "cf_not_settled": "#1f77b4",
+    "limits": "#9467bd",
+    "numeric": "#7f7f7f",
+    "invalid_parameters": "#8c564b",
+    "other": "#bcbd22",
+}
+
+TOP_COLUMNS = (
+    "rank",
+    "index",
+    "sign",
+    "mu_ts",
+    "mu_t_rho",
+    "mu_t_omega",
+    "mu_s_omega",
+    "mu_s_v",
+    "final_frequency",
+    "frequency_nadir",
+    "max_rocof_hz_s",
+    "min_voltage",
+    "max_voltage",
+)
+
+CSS = """
+body { font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; margin: 2em auto;
+       max-width: 1100px; color: #222; line-height: 1.4; padding: 0 1em; }
+h1 { font-size: 1.6em; border-bottom: 2px solid #444; padding-bottom: .2em; }
+h2 { font-size: 1.25em; margin-top: 2em; border-bottom: 1px solid #bbb; }
+h3 { font-size: 1.05em; }
+table { border-collapse: collapse; margin: .5em 0 1em; font-size: .9em; }
+th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: right; }
+th { background: #f0f0f0; }
+td.k, th.k { text-align: left; }
+pre { background: #f7f7f7; border: 1px solid #ddd; padding: .8em; overflow-x: auto;
+      font-size: .85em; }
+figure { margin: 1em 0; }
+figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
+figcaption { font-size: .85em; color: #555; }
+.note { font-size: .85em; color: #555; }
+details summary { cursor: pointer; color: #335; }
+"""
+
+
+# ----------------------------------------------------------------------------- formatting
+
+
+def _esc(value: Any) -> str:
+    return html.escape(str(value), quote=True)
+
+
+def _fmt(value: Any) -> str:
+    """A cell's text: 4 significant digits for floats, '—' for missing values."""
+    if value is None or value is pd.NA:
+        return "—"
+    if isinstance(value, bool | np.bool_):
+        return str(bool(value))
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        if not math.isfinite(value):
+            return "—"
+        return f"{value:.4g}"
+    if isinstance(value, Mapping | list | tuple):
+        return json.dumps(analysis.jsonable(value))
+    try:
+        if pd.isna(value):
+            return "—"
+    except (TypeError, ValueError):
+        pass
+    return str(value)
+
+
+def _table(
+    rows: Sequence[Sequence[Any]], header: Sequence[str] | None = None, key_column: bool = True
+) -> str:
+    out = ["<table>"]
+    if header:
+        out.append(
+            "<tr>"
+            + "".join(
+                f'<th class="k">{_esc(h)}</th>' if i == 0 and key_column else f"<th>{_esc(h)}</th>"
+                for i, h in enumerate(header)
+            )
+            + "</tr>"
+        )
+    for row in rows:
+        cells = []
+        for i, v in enumerate(row):
+            cls = ' class="k"' if i == 0 and key_column else ""
+            cells.append(f"<td{cls}>{_esc(_fmt(v))}</td>")
+        out.append("<tr>" + "".join(cells) + "</tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def _png(fig: Figure) -> str:
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _img(fig: Figure, alt: str, caption: str) -> str:
+    return (
+        f'<figure><img alt="{_esc(alt)}" src="data:image/png;base64,{_png(fig)}">'
+        f"<figcaption>{_esc(caption)}</figcaption></figure>"
+    )
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _centres(low: np.ndarray, high: np.ndarray, scale: str) -> np.ndarray:
+    return np.sqrt(low * high) if scale == "log" else (low + high) / 2
+
+
+def unstable_rate_figure(
+    df: pd.DataFrame,
+    param: str,
+    low: float,
+    high: float,
+    scale: str,
+    bins: int = 20,
+    confidence: float = 0.95,
+) -> Figure:
+    """Unstable rate (%) of ``param`` per bin: bars stacked by primary failure reason, markers
+    at the rate with its Wilson interval."""
+    fig = Figure(figsize=(7.0, 3.6))
+    ax = fig.add_subplot()
+    if not (np.isfinite(low) and np.isfinite(high)):
+        ax.text(0.5, 0.5, "no finite values", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xlabel(param)
+        return fig
+    rate = analysis.unstable_rate_bins(df, param, bins, low, high, scale, confidence)
+    parts = analysis.primary_reason_bins(df, param, bins, low, high, scale)
+    lo, hi = rate["low"].to_numpy(), rate["high"].to_numpy()
+    n = np.maximum(rate["n"].to_numpy(), 1)
+    width = hi - lo
+    if np.all(width == 0):  # a fixed value: one bar of visible width
+        width = np.full_like(lo, max(abs(lo[0]) * 0.1, 1e-3))
+        lo = lo - width / 2
+    bottom = np.zeros(len(rate))
+    for name in analysis.PRIMARY_REASONS:
+        share = 100 * parts[name].to_numpy() / n
+        if not share.any():
+            continue
+        ax.bar(
+            lo,
+            share,
+            width=width,
+            bottom=bottom,
+            align="edge",
+            color=REASON_COLOURS[name],
+            alpha=0.75,
+            edgecolor="white",
+            linewidth=0.5,
+            label=name,
+        )
+        bottom += share
+    x = _centres(rate["low"].to_numpy(), rate["high"].to_numpy(), scale)
+    r = 100 * rate["rate"].to_numpy()
+    yerr = np.clip(
+        np.vstack([r - 100 * rate["ci_low"].to_numpy(), 100 * rate["ci_high"].to_numpy() - r]),
+        0,
+        None,
+    )
+    ok = np.isfinite(r)
+    ax.errorbar(
+        x[ok],
+        r[ok],
+        yerr=yerr[:, ok],
+        fmt="o-",
+        color="black",
+        ms=3.5,
+        lw=1,
+        capsize=2.5,
+        label=f"unstable rate ({confidence:.0%} CI)",
+    )
+    if scale == "log" and low > 0 and high > low:
+        ax.set_xscale("log")
+    ax.set_ylim(0, 105)
+    ax.set_xlabel(param)
+    ax.set_ylabel("unstable simulations (%)")
+    ax.set_title(f"Unstable simulation rate vs {param}")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+    fig.subplots_adjust(left=0.09, right=0.74, bottom=0.14, top=0.9)
+    return fig
+
+
+def mu_ts_figure(
+    df: pd.DataFrame, param: str, top: pd.DataFrame, scale: str, by: str = "mu_ts"
+) -> Figure:
+    """``by`` of the stable realisations against ``param``, the ``top`` rows highlighted."""
+    fig = Figure(figsize=(7.0, 3.6))
+    ax = fig.add_subplot()
+    stable = ~analysis.unstable_mask(df)
+    x = df[param].to_numpy(dtype=float)
+    y = df[by].to_numpy(dtype=float) if by in df else np.full(len(df), np.nan)
+    ok = stable & np.isfinite(x) & np.isfinite(y)
+    if not ok.any():
+        ax.text(
+            0.5,
+            0.5,
+            "no stable realisation with a finite " + by,
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+        )
+    else:
+        ax.scatter(
+            x[ok],
+            y[ok],
+            s=6,
+            color="#1f77b4",
+            alpha=0.35,
+            linewidths=0,
+            label=f"stable ({int(ok.sum())})",
+            rasterized=True,
+        )
+        if len(top):
+            tx, ty = top[param].to_numpy(dtype=float), top[by].to_numpy(dtype=float)
+            ax.scatter(
+                tx,
+                ty,
+                s=70,
+                marker="*",
+                color="#d62728",
+                edgecolors="black",
+                linewidths=0.5,
+                zorder=3,
+                label=f"top {len(top)}",
+            )
+            for rank, xi, yi in zip(top["rank"], tx, ty, strict=True):
+                ax.annotate(
+                    str(rank),
+                    (xi, yi),
+                    textcoords="offset points",
+                    xytext=(4, 4),
+                    fontsize=7,
+                    color="#d62728",
+                )
+        if scale == "log" and np.all(x[ok] > 0):
+            ax.set_xscale("log")
+        if np.all(y[ok] > 0) and y[ok].max() / y[ok].min() > 100:
+            ax.set_yscale("log")
+        ax.legend(fontsize=7, loc="best", markerscale=2)
+    ax.set_xlabel(param)
+    ax.set_ylabel(by)
+    ax.set_title(f"{by} vs {param} (stable realisations)")
+    ax.grid(True, which="major", alpha=0.3)
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.14, top=0.9)
+    return fig
+
+
+def trajectory_figure(resimulation: Mapping[str, Any]) -> Figure:
+    """Frequency and voltage against time, one line per bus."""
+    fig = Figure(figsize=(7.0, 5.2))
+    ax_w, ax_v = fig.subplots(2, 1, sharex=True)
+    t = np.asarray(resimulation.get("t", []), dtype=float)
+    for ax, key, label in ((ax_w, "omega", "frequency ω (pu)"), (ax_v, "v", "voltage v (pu)")):
+        series = resimulation.get(key) or {}
+        for bus, values in series.items():
+            y = np.asarray([np.nan if v is None else v for v in values], dtype=float)
+            m = min(len(t), len(y))
+            ax.plot(t[:m], y[:m], lw=1, label=f"bus {bus}")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        if series:
+            ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+    ax_w.set_title("Best configuration: re-simulation")
+    ax_v.set_xlabel("time (s)")
+    fig.subplots_adjust(left=0.11, right=0.84, bottom=0.1, top=0.93, hspace=0.12)
+    return fig
+
+
+# ----------------------------------------------------------------------------- page
+
+
+def _provenance_rows(df: pd.DataFrame, provenance: Mapping[str, Any]) -> list[tuple[str, Any]]:
+    rows = [(str(k), v) for k, v in provenance.items()]
+    keys = {k for k, _ in rows}
+    if not any("per_s" in k or "per_second" in k for k in keys):
+        for k in ("wall_time_s", "wall_s", "wall_time"):
+            wall = provenance.get(k)
+            if isinstance(wall, int | float) and wall > 0 and len(df):
+                rows.append(("realisations_per_s (derived)", len(df) / wall))
+                break
+    rows.append(("realisations in table", len(df)))
+    return rows
+
+
+def render_report(
+    df: pd.DataFrame,
+    spec_json: str,
+    provenance: Mapping[str, Any],
+    *,
+    ranges: Mapping[str, Sequence] | None = None,
+    resimulation: Mapping[str, Any] | None = None,
+    bins: int = 20,
+    top_n: int = 5,
+    threshold: float = 0.05,
+    confidence: float = 0.95,
+    title: str | None = None,
+) -> str:
+    """The report as one HTML string. ``ranges``: ``{param: (low, high[, scale])}`` (default:
+    the data's min/max, log when every value is > 0); ``resimulation``: ``{"t": [...],
+    "omega": {bus: [...]}, "v": {bus: [...]}}`` (optional ``"configuration"``: a dict shown as
+    a table). Figures: two per parameter, plus one with ``resimulation``."""
+    resolved = analysis.resolve_ranges(df, ranges)
+    summary = analysis.summarise(
+        df,
+        ranges={p: r for p, r in resolved.items() if np.isfinite(r[0]) and np.isfinite(r[1])},
+        bins=bins,
+        top_n=top_n,
+        threshold=threshold,
+        confidence=confidence,
+    )
+    top = analysis.top_configurations(df, top_n) if "mu_ts" in df else df.iloc[:0]
+    name = (
+        provenance.get("campaign_name")
+        or provenance.get("name")
+        or provenance.get("campaign_id")
+        or provenance.get("campaign")
+    )
+    title = title or ("Campaign report" + (f": {name}" if name else ""))
+    params = list(resolved)
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{_esc(title)}</title><style>{CSS}</style></head><body>",
+        f"<h1>{_esc(title)}</h1>",
+        "<h2>Provenance</h2>",
+        _table(_provenance_rows(df, provenance), ["key", "value"]),
+    ]
+
+    c = summary["counts"]
+    parts += [
+        "<h2>Counts</h2>",
+        _table(
+            [
+                ("total", c["total"]),
+                ("stable", c["stable"]),
+                ("unstable", c["unstable"]),
+                ("unstable rate", c["unstable_rate"]),
+                ("numeric failures (sim_ok False)", c["failed_numeric"]),
+                ("not simulated (eigen screening)", c["not_simulated"]),
+            ],
+            ["", "realisations"],
+        ),
+        "<h3>Unstable realisations by failed criterion</h3>",
+        '<p class="note">A realisation fails one or more criteria, so it may count in several '
+        "rows.</p>",
+        _table([(k, v) for k, v in summary["by_criterion"].items()], ["criterion", "count"]),
+    ]
+
+    parts.append("<h2>Unstable simulation rate per parameter</h2>")
+    parts.append(
+        f'<p class="note">{bins} bins per parameter (log-spaced for log-scale '
+        "parameters). Bars: share of the bin's realisations that are unstable, split by "
+        "primary failure reason (the simulator's failure_reason: numeric failure "
+        "first, then eig_unstable, cf_not_settled, eig_fast, limits; invalid parameters "
+        "apart); markers: the "
+        f"unstable rate with its {confidence:.0%} Wilson score interval.</p>"
+    )
+    for p in params:
+        low, high, scale = resolved[p]
+        fig = unstable_rate_figure(df, p, low, high, scale, bins, confidence)
+        parts.append(f"<h3>{_esc(p)}</h3>")
+        parts.append(
+            _img(
+                fig,
+                f"unstable rate vs {p}",
+                f"Unstable simulation rate vs {p} ({scale} scale, range "
+                f"[{_fmt(low)}, {_fmt(high)}]).",
+            )
+        )
+        rows = [
+            (
+                f"[{_fmt(b['low'])}, {_fmt(b['high'])}]",
+                b["n"],
+                b["unstable"],
+                b["rate"],
+                b["ci_low"],
+                b["ci_high"],
+                *b["by_criterion"].values(),
+            )
+            for b in summary["parameters"][p]["bins"]
+        ]
+        parts.append(
+            "<details><summary>bins</summary>"
+            + _table(
+                rows,
+                ["bin", "n", "unstable", "rate", "ci_low", "ci_high", *analysis.FAILURE_NAMES],
+            )
+            + "</details>"
+        )
+
+    parts.append(f"<h2>mu_ts of the stable realisations, top {top_n} highlighted</h2>")
+    for p in params:
+        fig = mu_ts_figure(df, p, top, resolved[p][2])
+        parts.append(
+            _img(
+                fig,
+                f"mu_ts vs {p}",
+                f"mu_ts vs {p}: stable realisations (blue), the top {len(top)} "
+                "configurations (red stars, numbered by rank).",
+            )
+        )
+
+    parts.append(f"<h2>Top {top_n} configurations (lowest mu_ts)</h2>")
+    if len(top):
+        cols = [col for col in TOP_COLUMNS[:2] if col in top]
+        cols += params + [col for col in TOP_COLUMNS[2:] if col in top]
+        parts.append(_table(top[cols].itertuples(index=False, name=None), cols))
+    else:
+        parts.append("<p>No stable realisation.</p>")
+
+    parts.append("<h2>Recommended ranges</h2>")
+    parts.append(
+        f'<p class="note">Runs of adjacent bins whose upper {confidence:.0%} '
+        f"confidence bound on the unstable rate is at most {threshold:g}.</p>"
+    )
+    rec_rows = []
+    for p in params:
+        rec = summary["parameters"][p]["recommended"]
+        text = ", ".join(f"[{_fmt(lo)}, {_fmt(hi)}]" for lo, hi in rec) if rec else "none"
+        rec_rows.append((p, text))
+    parts.append(_table(rec_rows, ["parameter", "recommended ranges"]))
+
+    if resimulation is not None:
+        parts.append("<h2>Best configuration: trajectories</h2>")
+        conf = resimulation.get("configuration")
+        if isinstance(conf, Mapping):
+            parts.append(_table(list(conf.items()), ["parameter", "value"]))
+        parts.append(
+            _img(
+                trajectory_figure(resimulation),
+                "trajectories of the best configuration",
+                "Frequency (top) and voltage magnitude (bottom) "
+                "of the re-simulated best configuration.",
+            )
+        )
+
+    parts += ["<h2>Campaign spec</h2>", f"<pre>{_esc(spec_json)}</pre>", "</body></html>"]
+    return "\n".join(parts) + "\n"
+
+
+def write_report(path: str | os.PathLike, html_text: str) -> Path:
+    """Write ``html_text`` to ``path`` (UTF-8) through a temporary file and an atomic rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(html_text)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a report is meant to be shared
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

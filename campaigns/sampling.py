@@ -1,0 +1,170 @@
+"""Parameter draws of a campaign, reproducible per realisation.
+
+Realisation ``i`` takes its values from ``(seed, i)`` alone: a generator
+``np.random.default_rng([seed, i])`` gives one uniform number per draw column (spec order), then
+one per random load-step sign. With ``sampling.method`` ``"sobol"`` or ``"lhs"`` the
+``log_uniform``/``uniform`` columns come instead from a joint ``scipy.stats.qmc`` design over
+those columns (point ``i`` of a scrambled Sobol' sequence, or row ``i`` of one Latin hypercube
+of ``n_realisations`` points), seeded by ``seed``; ``values`` columns and signs still come from
+the per-realisation generator. So any subset of indices, in any order and any chunking, gets
+the same values as the whole run. (Sobol' and LHS designs depend on the SciPy version.)
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+import numpy as np
+import pandas as pd
+from scipy.stats import qmc
+
+from campaigns.presets import parse_parameter
+from campaigns.spec import CampaignSpec, ParameterSpec, resolve_base
+
+__all__ = ["check_indices", "draw", "parameter_arrays", "unit_design"]
+
+
+def check_indices(spec: CampaignSpec, indices) -> np.ndarray:
+    """``indices`` as a sorted int64 array; rejects repeats and values outside
+    ``[0, n_realisations)``."""
+    idx = np.asarray(indices)
+    if idx.ndim != 1:
+        raise ValueError(f"indices: expected a 1-D sequence, got shape {idx.shape}")
+    if idx.size and not np.issubdtype(idx.dtype, np.integer) and np.any(np.mod(idx, 1) != 0):
+        raise ValueError("indices: must be integers")
+    idx = np.sort(idx.astype(np.int64))
+    if idx.size and (idx[0] < 0 or idx[-1] >= spec.n_realisations):
+        raise ValueError(
+            f"indices: must lie in [0, n_realisations={spec.n_realisations}), "
+            f"got {idx[0]}..{idx[-1]}"
+        )
+    if np.any(np.diff(idx) == 0):
+        raise ValueError("indices: repeated realisation indices")
+    return idx
+
+
+def _engine(cls, d: int, seed: int):
+    gen = np.random.default_rng(seed)
+    try:
+        return cls(d, scramble=True, rng=gen)
+    except TypeError:  # SciPy < 1.15
+        return cls(d, scramble=True, seed=gen)
+
+
+@functools.lru_cache(maxsize=8)
+def _lhs(d: int, seed: int, n: int) -> np.ndarray:
+    pts = _engine(qmc.LatinHypercube, d, seed).random(n)
+    pts.setflags(write=False)
+    return pts
+
+
+def _sobol(d: int, seed: int, idx: np.ndarray) -> np.ndarray:
+    engine = _engine(qmc.Sobol, d, seed)
+    lo, hi = int(idx[0]), int(idx[-1])
+    if lo:
+        engine.fast_forward(lo)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*balance properties.*")
+        pts = engine.random(hi - lo + 1)
+    return pts[idx - lo]
+
+
+def unit_design(spec: CampaignSpec, indices) -> np.ndarray:
+    """``(n, k)`` uniform numbers in [0, 1) for the sorted ``indices``: one per draw column
+    (spec order) then one per random load-step sign, before mapping to the ranges."""
+    idx = check_indices(spec, indices)
+    cols = [(p, c) for p in spec.parameters for c in p.columns]
+    n_sign = sum(1 for ev in spec.load_steps if ev.sign == "random")
+    k = len(cols) + n_sign
+    u = np.empty((idx.size, k))
+    for row, i in enumerate(idx):
+        u[row] = np.random.default_rng([spec.seed, int(i)]).random(k)
+    cont = [j for j, (p, _) in enumerate(cols) if p.continuous]
+    method = spec.sampling.method
+    if cont and idx.size and method != "random":
+        if method == "sobol":
+            u[:, cont] = _sobol(len(cont), spec.seed, idx)
+        else:
+            u[:, cont] = _lhs(len(cont), spec.seed, spec.n_realisations)[idx]
+    return u
+
+
+def _map(p: ParameterSpec, u: np.ndarray) -> np.ndarray:
+    if p.distribution == "log_uniform":
+        lo, hi = np.log(p.low), np.log(p.high)
+        return np.clip(np.exp(lo + u * (hi - lo)), p.low, p.high)
+    if p.distribution == "uniform":
+        return np.clip(p.low + u * (p.high - p.low), p.low, p.high)
+    vals = np.asarray(p.values, dtype=float)
+    return vals[np.minimum((u * vals.size).astype(int), vals.size - 1)]
+
+
+def draw(spec: CampaignSpec, indices) -> pd.DataFrame:
+    """The draws of realisations ``indices`` (sorted), one row each.
+
+    Columns: ``index``; the sampled columns in spec order (``"M22"``, or ``"M22@bus3"`` for
+    per-device parameters); tied followers (``"D21"``, copies of their leader); ``sign`` (and
+    ``sign_2``, ... for further load steps): +-1.0, drawn when the step's sign is random, else
+    the fixed sign; NaN when the contingency has no load step."""
+    idx = check_indices(spec, indices)
+    u = unit_design(spec, idx)
+    out: dict[str, np.ndarray] = {"index": idx}
+    j = 0
+    for p in spec.parameters:
+        for col in p.columns:
+            out[col] = _map(p, u[:, j])
+            j += 1
+    for follower, leader in spec.follower_columns.items():
+        out[follower] = out[leader].copy()
+    steps = spec.load_steps
+    if not steps:
+        out["sign"] = np.full(idx.size, np.nan)
+    for col, ev in zip(spec.sign_columns, steps, strict=False):
+        if ev.sign == "random":
+            out[col] = np.where(u[:, j] < 0.5, 1.0, -1.0)
+            j += 1
+        else:
+            out[col] = np.full(idx.size, float(ev.sign))
+    return pd.DataFrame(out)
+
+
+def _targets(column: str, gsc_buses) -> tuple[str, np.ndarray]:
+    """``"M22@bus3"`` -> ``("M22", mask of the converters at bus 3)``."""
+    name, _, bus = column.partition("@bus")
+    buses = np.asarray(gsc_buses)
+    if not bus:
+        return name, np.ones(buses.size, dtype=bool)
+    mask = buses == int(bus)
+    if not mask.any():
+        raise ValueError(f"{column}: no converter at bus {bus} (converter buses {buses.tolist()})")
+    return name, mask
+
+
+def parameter_arrays(spec: CampaignSpec, draws: pd.DataFrame, n_gsc: int, gsc_buses, base=None):
+    """``(M, D, K, dual)`` for the rows of ``draws``: ``M, D, K`` float ``(B, n_gsc, 2, 2)``,
+    ``dual`` bool ``(B, n_gsc)``.
+
+    Starts from ``base`` (``(M, D, K, dual)`` broadcastable to ``(n_gsc, 2, 2)`` / ``(n_gsc,)``;
+    default :func:`campaigns.spec.resolve_base`), sets every sampled column on its devices
+    (plain columns on all converters), then the tied followers from their leaders."""
+    if len(gsc_buses) != n_gsc:
+        raise ValueError(f"gsc_buses: {len(gsc_buses)} buses for n_gsc = {n_gsc}")
+    M0, D0, K0, dual0 = resolve_base(spec) if base is None else base
+    B = len(draws)
+    mats = {
+        m: np.broadcast_to(np.asarray(v, float), (B, n_gsc, 2, 2)).copy()
+        for m, v in zip("MDK", (M0, D0, K0), strict=True)
+    }
+    dual = np.broadcast_to(np.asarray(dual0, bool), (B, n_gsc)).copy()
+    followers = spec.follower_columns
+    order = [*spec.draw_columns, *followers]
+    for col in order:
+        source = followers.get(col, col)
+        if source not in draws:
+            raise ValueError(f"draws: missing column {source!r}")
+        name, mask = _targets(col, gsc_buses)
+        m, i, j = parse_parameter(name)
+        values = draws[source].to_numpy(dtype=float)
+        mats[m][:, mask, i, j] = values[:, None]
+    return mats["M"], mats["D"], mats["K"], dual

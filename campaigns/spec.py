@@ -1,0 +1,593 @@
+"""Campaign specs: what a Monte Carlo campaign runs, validated (pydantic v2), YAML or JSON.
+
+A spec is stored verbatim with every campaign; :func:`spec_hash` identifies it (sha256 of the
+canonical JSON: defaults filled in, keys sorted). Every wrong field is rejected with a message
+that names it (pydantic's ``loc``, or ``field: ...`` at the start of the message for the
+checks that need the grid).
+
+Semantics worth knowing:
+
+- ``gsc``: the base matrices come from ``preset`` (or, with ``base_from``, from the resolver the
+  orchestrator passes to :func:`resolve_base`); explicit ``M``/``D``/``K``/``dual`` override them.
+- ``parameters``: each entry samples one of the 12 entries of ``M``, ``D``, ``K``. Without
+  ``devices`` one value per realisation applies to every converter (column ``"M22"``); with
+  ``devices`` (terminal bus numbers) every listed device gets its own draw (columns
+  ``"M22@bus3"``). A name may appear in several entries only with disjoint ``devices``.
+- ``ties``: ``{follower: leader}`` by parameter name; the follower copies the leader's value on
+  every device the leader covers (per device for per-device leaders).
+- ``contingency``: ``load_step`` (bus number, ``p``/``q`` pu system base, ``sign`` random or
+  fixed), ``branch_outage`` (0-based position in the case's branch list), ``device_trip``
+  (terminal bus number of the converter, like ``parameters.devices``).
+- ``simulation.adaptive``: the adaptive step is shared by the batch, so results then depend
+  on the chunk composition; campaigns that need determinism keep the fixed step (default).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import hashlib
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from campaigns.presets import PARAMETER_NAMES, PresetError, get_preset
+from simcore.case import Case, CaseError
+from simcore.cases import builtin_cases, load_case
+
+__all__ = [
+    "BaseFrom",
+    "BaseResolver",
+    "BranchOutageSpec",
+    "CampaignSpec",
+    "CriteriaSpec",
+    "DeviceTripSpec",
+    "GSCConfig",
+    "GridSpec",
+    "LoadStepSpec",
+    "ParameterSpec",
+    "SamplingSpec",
+    "SimulationSpec",
+    "SpecError",
+    "WeightsSpec",
+    "format_validation_error",
+    "grid_case",
+    "load_spec",
+    "preset_spec_names",
+    "resolve_base",
+    "spec_from_preset",
+    "spec_hash",
+]
+
+
+class SpecError(ValueError):
+    """A spec that cannot be read or resolved; the message names the field or the file."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _matrix(value: list[list[float]]) -> list[list[float]]:
+    if len(value) != 2 or any(len(row) != 2 for row in value):
+        raise ValueError("expected a 2x2 matrix [[a, b], [c, d]]")
+    if not all(np.isfinite(x) for row in value for x in row):
+        raise ValueError("entries must be finite")
+    return value
+
+
+Matrix2 = list[list[float]]  # 2x2, rows first
+
+
+# ----------------------------------------------------------------------------- grid and GSC
+class GridSpec(_Model):
+    case: str = "wscc9"  # built-in case name or case file path
+    replace_generators: bool = True
+
+    @field_validator("replace_generators")
+    @classmethod
+    def _only_gsc(cls, v: bool) -> bool:
+        if not v:
+            raise ValueError(
+                "only True is supported: every generator becomes a GSC converter "
+                "(synchronous machines come with a later release)"
+            )
+        return v
+
+
+class BaseFrom(_Model):
+    campaign: str = Field(min_length=1)
+    rank: int = Field(1, ge=1)
+
+
+class GSCConfig(_Model):
+    preset: str | None = "vsm"
+    M: Matrix2 | None = None
+    D: Matrix2 | None = None
+    K: Matrix2 | None = None
+    dual: bool | None = None
+    base_from: BaseFrom | None = None
+
+    @field_validator("preset")
+    @classmethod
+    def _known_preset(cls, v: str | None) -> str | None:
+        if v is not None:
+            try:
+                get_preset(v)
+            except PresetError as exc:
+                raise ValueError(str(exc)) from None
+        return v
+
+    @field_validator("M", "D", "K")
+    @classmethod
+    def _two_by_two(cls, v):
+        return None if v is None else _matrix(v)
+
+    @model_validator(mode="after")
+    def _base_given(self) -> GSCConfig:
+        if self.preset is None and self.base_from is None:
+            missing = [m for m in "MDK" if getattr(self, m) is None]
+            if missing:
+                raise ValueError(
+                    f"gsc.{missing[0]}: required when neither gsc.preset nor "
+                    "gsc.base_from gives the base matrices"
+                )
+        if self.M is not None:
+            m = np.array(self.M)
+            if np.linalg.eigvalsh(0.5 * (m + m.T)).min() < -1e-12 * max(1.0, np.abs(m).max()):
+                raise ValueError("gsc.M: must be positive semi-definite (symmetric part)")
+        return self
+
+
+# ----------------------------------------------------------------------------- parameters
+class ParameterSpec(_Model):
+    name: str
+    distribution: Literal["log_uniform", "uniform", "values"] = "log_uniform"
+    low: float | None = None
+    high: float | None = None
+    values: list[float] | None = None
+    devices: list[int] | None = None
+
+    @field_validator("name")
+    @classmethod
+    def _known_name(cls, v: str) -> str:
+        if v not in PARAMETER_NAMES:
+            raise ValueError(f"{v!r} is not one of {', '.join(PARAMETER_NAMES)}")
+        return v
+
+    @field_validator("low", "high")
+    @classmethod
+    def _finite(cls, v):
+        if v is not None and not np.isfinite(v):
+            raise ValueError("must be finite")
+        return v
+
+    @field_validator("values")
+    @classmethod
+    def _values(cls, v):
+        if v is not None:
+            if not v:
+                raise ValueError("must not be empty")
+            if not all(np.isfinite(x) for x in v):
+                raise ValueError("entries must be finite")
+        return v
+
+    @field_validator("devices")
+    @classmethod
+    def _devices(cls, v):
+        if v is not None:
+            if not v:
+                raise ValueError("must not be empty (leave it out for every converter)")
+            if len(set(v)) != len(v):
+                raise ValueError(f"repeated bus numbers in {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _range(self) -> ParameterSpec:
+        if self.distribution == "values":
+            if self.values is None:
+                raise ValueError("values: required for distribution 'values'")
+            for f in ("low", "high"):
+                if getattr(self, f) is not None:
+                    raise ValueError(f"{f}: not used by distribution 'values' (give values)")
+            return self
+        for f in ("low", "high"):
+            if getattr(self, f) is None:
+                raise ValueError(f"{f}: required for distribution {self.distribution!r}")
+        if self.values is not None:
+            raise ValueError(f"values: not used by distribution {self.distribution!r}")
+        if not self.low < self.high:
+            raise ValueError(f"low: must be < high, got low={self.low}, high={self.high}")
+        if self.distribution == "log_uniform" and self.low <= 0:
+            raise ValueError(f"low: must be > 0 for log_uniform, got {self.low}")
+        return self
+
+    @property
+    def columns(self) -> list[str]:
+        """Draw columns: ``["M22"]``, or ``["M22@bus2", "M22@bus3"]`` per device."""
+        if self.devices is None:
+            return [self.name]
+        return [f"{self.name}@bus{b}" for b in self.devices]
+
+    @property
+    def continuous(self) -> bool:
+        return self.distribution in ("log_uniform", "uniform")
+
+
+class SamplingSpec(_Model):
+    method: Literal["random", "sobol", "lhs"] = "random"
+
+
+# ----------------------------------------------------------------------------- contingencies
+class LoadStepSpec(_Model):
+    type: Literal["load_step"] = "load_step"
+    bus: int = 5
+    p: float = 0.5
+    q: float = 0.5
+    sign: Literal["random", 1, -1] = "random"
+    time: float = 1.0
+
+    @field_validator("sign", mode="before")
+    @classmethod
+    def _sign(cls, v):
+        if isinstance(v, bool):
+            raise ValueError("expected 'random', 1 or -1")
+        if isinstance(v, int | float) and v in (1, -1):
+            return int(v)
+        return v
+
+    @field_validator("p", "q", "time")
+    @classmethod
+    def _finite(cls, v: float) -> float:
+        if not np.isfinite(v):
+            raise ValueError("must be finite")
+        return v
+
+
+class BranchOutageSpec(_Model):
+    type: Literal["branch_outage"]
+    branch: int = Field(ge=0)  # 0-based position in the case's branch list
+    time: float = 1.0
+
+
+class DeviceTripSpec(_Model):
+    type: Literal["device_trip"]
+    device: int  # terminal bus number of the converter
+    time: float = 1.0
+
+
+ContingencySpec = Annotated[
+    LoadStepSpec | BranchOutageSpec | DeviceTripSpec, Field(discriminator="type")
+]
+
+
+def _paper_event() -> list:
+    return [LoadStepSpec()]
+
+
+# ----------------------------------------------------------------------------- settings
+class SimulationSpec(_Model):
+    t_end: float = Field(20.0, gt=0)
+    dt: float = Field(0.01, gt=0)
+    adaptive: bool = False
+    screen_eigen: bool = True
+
+    @model_validator(mode="after")
+    def _step(self) -> SimulationSpec:
+        if self.dt > self.t_end:
+            raise ValueError(f"simulation.dt: {self.dt} must be <= t_end={self.t_end}")
+        return self
+
+
+class CriteriaSpec(_Model):
+    eps_rho: float = Field(1e-10, gt=0)
+    eps_omega: float = Field(1e-10, gt=0)
+    window_s: float = Field(1.0, gt=0)
+    t_min: float = Field(0.01, gt=0)
+    check_limits: bool = True
+
+
+class WeightsSpec(_Model):
+    t_omega: float = Field(1.0, ge=0)
+    t_rho: float = Field(1.0, ge=0)
+    s_omega: float = Field(1.0, ge=0)
+    s_v: float = Field(1.0, ge=0)
+
+
+# ----------------------------------------------------------------------------- the campaign
+class CampaignSpec(_Model):
+    name: str = Field(min_length=1)
+    grid: GridSpec = Field(default_factory=GridSpec)
+    gsc: GSCConfig = Field(default_factory=GSCConfig)
+    parameters: list[ParameterSpec] = Field(default_factory=list)
+    ties: dict[str, str] = Field(default_factory=dict)
+    sampling: SamplingSpec = Field(default_factory=SamplingSpec)
+    contingency: list[ContingencySpec] = Field(default_factory=_paper_event)
+    simulation: SimulationSpec = Field(default_factory=SimulationSpec)
+    criteria: CriteriaSpec = Field(default_factory=CriteriaSpec)
+    weights: WeightsSpec = Field(default_factory=WeightsSpec)
+    n_realisations: int = Field(ge=1)
+    seed: int = Field(ge=0)
+    chunk_size: int = Field(256, ge=1)
+
+    @field_validator("ties")
+    @classmethod
+    def _tie_names(cls, v: dict[str, str]) -> dict[str, str]:
+        for follower, leader in v.items():
+            for role, name in (("follower", follower), ("leader", leader)):
+                if name not in PARAMETER_NAMES:
+                    raise ValueError(
+                        f"ties.{follower}: {role} {name!r} is not one of "
+                        f"{', '.join(PARAMETER_NAMES)}"
+                    )
+            if follower == leader:
+                raise ValueError(f"ties.{follower}: a parameter cannot follow itself")
+        return v
+
+    @model_validator(mode="after")
+    def _consistent(self) -> CampaignSpec:
+        self._check_parameters()
+        self._check_ties()
+        t_end = self.simulation.t_end
+        for i, ev in enumerate(self.contingency):
+            if not 0.0 < ev.time < t_end:
+                raise ValueError(
+                    f"contingency[{i}].time: {ev.time} s must lie in (0, t_end={t_end})"
+                )
+        if self.criteria.window_s > t_end:
+            raise ValueError(
+                f"criteria.window_s: {self.criteria.window_s} s must be <= simulation.t_end={t_end}"
+            )
+        self._check_grid()
+        return self
+
+    def _check_parameters(self) -> None:
+        covered: dict[str, list[int | None]] = {}
+        for i, p in enumerate(self.parameters):
+            prev = covered.setdefault(p.name, [])
+            mine = [None] if p.devices is None else p.devices
+            if prev and (None in prev or None in mine or set(prev) & set(mine)):
+                raise ValueError(
+                    f"parameters[{i}].devices: {p.name} is already sampled for "
+                    "these devices by an earlier entry"
+                )
+            prev.extend(mine)
+
+    def _check_ties(self) -> None:
+        sampled = {p.name for p in self.parameters}
+        for follower, leader in self.ties.items():
+            if leader not in sampled:
+                raise ValueError(f"ties.{follower}: leader {leader!r} is not a sampled parameter")
+            if follower in sampled:
+                raise ValueError(
+                    f"ties.{follower}: {follower!r} is sampled; a follower takes its leader's value"
+                )
+            if leader in self.ties:
+                raise ValueError(
+                    f"ties.{follower}: leader {leader!r} is itself a follower (no chains or cycles)"
+                )
+
+    def _check_grid(self) -> None:
+        try:
+            case = _case(self.grid.case)
+        except CaseError as exc:
+            raise ValueError(f"grid.case: {exc}") from None
+        buses = set(case.bus_numbers)
+        gen_buses = [g.bus for g in case.generators]
+        for i, p in enumerate(self.parameters):
+            for b in p.devices or ():
+                if b not in gen_buses:
+                    raise ValueError(
+                        f"parameters[{i}].devices: bus {b} has no converter in "
+                        f"case {case.name!r} (generator buses {gen_buses})"
+                    )
+        for i, ev in enumerate(self.contingency):
+            if isinstance(ev, LoadStepSpec) and ev.bus not in buses:
+                raise ValueError(
+                    f"contingency[{i}].bus: {ev.bus} is not a bus of case "
+                    f"{case.name!r} (buses {sorted(buses)})"
+                )
+            if isinstance(ev, BranchOutageSpec) and ev.branch >= len(case.branches):
+                raise ValueError(
+                    f"contingency[{i}].branch: {ev.branch} is not a branch "
+                    f"position of case {case.name!r} (0..{len(case.branches) - 1})"
+                )
+            if isinstance(ev, DeviceTripSpec):
+                n_at = gen_buses.count(ev.device)
+                if n_at != 1:
+                    why = "no converter" if n_at == 0 else f"{n_at} converters (ambiguous)"
+                    raise ValueError(
+                        f"contingency[{i}].device: bus {ev.device} has {why} in "
+                        f"case {case.name!r} (generator buses {gen_buses})"
+                    )
+
+    # ------------------------------------------------------------------ derived views
+    @property
+    def draw_columns(self) -> list[str]:
+        """The sampled columns, in spec order."""
+        return [c for p in self.parameters for c in p.columns]
+
+    @property
+    def follower_columns(self) -> dict[str, str]:
+        """``{follower column: leader column}``, e.g. ``{"D21@bus2": "D12@bus2"}``."""
+        out = {}
+        for follower, leader in self.ties.items():
+            for p in self.parameters:
+                if p.name == leader:
+                    for col in p.columns:
+                        out[follower + col[len(leader) :]] = col
+        return out
+
+    @property
+    def load_steps(self) -> list[LoadStepSpec]:
+        return [ev for ev in self.contingency if isinstance(ev, LoadStepSpec)]
+
+    @property
+    def sign_columns(self) -> list[str]:
+        """``"sign"`` for the first load step, ``"sign_2"``, ... for later ones."""
+        n = max(1, len(self.load_steps))
+        return ["sign"] + [f"sign_{k}" for k in range(2, n + 1)]
+
+    def to_json(self) -> str:
+        """Canonical JSON: every field (defaults included), keys sorted, no spaces."""
+        return json.dumps(
+            self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"), allow_nan=False
+        )
+
+
+@functools.lru_cache(maxsize=16)
+def _builtin_case(name: str) -> Case:
+    return load_case(name)
+
+
+def grid_case(spec: CampaignSpec) -> Case:
+    """The case of ``spec.grid`` (built-in cases loaded once per process)."""
+    return _case(spec.grid.case)
+
+
+def _case(name_or_path: str) -> Case:
+    if name_or_path in builtin_cases():
+        return _builtin_case(name_or_path)
+    return load_case(name_or_path)
+
+
+# ----------------------------------------------------------------------------- functions
+def spec_hash(spec: CampaignSpec) -> str:
+    """sha256 (hex) of :meth:`CampaignSpec.to_json`."""
+    return hashlib.sha256(spec.to_json().encode()).hexdigest()
+
+
+def _parse_text(text: str, source: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        pass
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise SpecError(f"{source}: neither JSON nor YAML ({exc})") from None
+
+
+_SUFFIXES = (".yaml", ".yml", ".json")
+
+
+def _is_file(text: str) -> bool:
+    if "\n" in text or text.lstrip().startswith(("{", "[")):
+        return False
+    try:
+        return Path(text).is_file()
+    except (OSError, ValueError):  # too long a name, NUL bytes
+        return False
+
+
+def load_spec(path_or_text: str | Path | dict) -> CampaignSpec:
+    """A spec from a YAML or JSON file, a YAML/JSON string, or an already parsed mapping.
+
+    Raises :class:`pydantic.ValidationError` (a ``ValueError``) for invalid fields and
+    :class:`SpecError` for unreadable input."""
+    if isinstance(path_or_text, dict):
+        data, source = path_or_text, "spec"
+    elif isinstance(path_or_text, Path) or _is_file(path_or_text):
+        path = Path(path_or_text)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise SpecError(f"{path}: cannot read ({exc})") from None
+        data, source = _parse_text(text, str(path)), str(path)
+    elif "\n" not in path_or_text and path_or_text.strip().lower().endswith(_SUFFIXES):
+        raise SpecError(f"{path_or_text}: no such spec file")
+    else:
+        data, source = _parse_text(path_or_text, "spec text"), "spec text"
+    if not isinstance(data, dict):
+        raise SpecError(f"{source}: expected a mapping of fields, got {type(data).__name__}")
+    return CampaignSpec.model_validate(data)
+
+
+_SPECS = Path(__file__).resolve().parent / "specs"  # shipped as package data
+
+
+def preset_spec_names() -> list[str]:
+    """Names of the spec files shipped in ``campaigns/specs``."""
+    return sorted(p.stem for p in _SPECS.glob("*.yaml"))
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, BaseModel):
+            value = value.model_dump(mode="json")
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def spec_from_preset(name: str, **overrides: Any) -> CampaignSpec:
+    """The shipped spec ``campaigns/specs/<name>.yaml`` with top-level ``overrides`` applied
+    (e.g. ``n_realisations=2000, seed=3``); mapping values merge into the mapping they
+    replace (``simulation={"t_end": 5.0}`` keeps ``dt``), anything else replaces it."""
+    names = preset_spec_names()
+    if name not in names:
+        raise SpecError(f"preset: {name!r} is not one of {names}")
+    text = (_SPECS / f"{name}.yaml").read_text()
+    data = yaml.safe_load(text)
+    return CampaignSpec.model_validate(_merge(data, overrides))
+
+
+BaseResolver = Callable[[BaseFrom], tuple[Any, Any, Any, Any]]
+
+
+def resolve_base(spec: CampaignSpec, resolver: BaseResolver | None = None):
+    """Base ``(M, D, K, dual)`` of the converters before sampling.
+
+    ``M, D, K``: float arrays ``(2, 2)`` (or ``(n_gsc, 2, 2)`` when a resolver returns
+    per-device values), ``dual``: bool (or ``(n_gsc,)``). Order: the preset, or the resolver's
+    answer for ``gsc.base_from``; then the explicit ``gsc.M/D/K/dual``."""
+    g = spec.gsc
+    if g.base_from is not None:
+        if resolver is None:
+            raise SpecError(
+                f"gsc.base_from: campaign {g.base_from.campaign!r} rank "
+                f"{g.base_from.rank} needs a resolver (the orchestrator's); none "
+                "given"
+            )
+        M, D, K, dual = resolver(g.base_from)
+        mats = {"M": np.array(M, float), "D": np.array(D, float), "K": np.array(K, float)}
+        base_dual = np.array(dual, bool)
+    elif g.preset is not None:
+        p = get_preset(g.preset)
+        mats, base_dual = p.matrices(), np.array(p.dual)
+    else:
+        mats = {m: np.zeros((2, 2)) for m in "MDK"}
+        base_dual = np.array(False)
+    for m in "MDK":
+        explicit = getattr(g, m)
+        if explicit is not None:
+            mats[m] = np.broadcast_to(np.array(explicit, float), mats[m].shape).copy()
+    if g.dual is not None:
+        base_dual = np.broadcast_to(np.array(g.dual), base_dual.shape).copy()
+    dual_out = bool(base_dual) if base_dual.ndim == 0 else base_dual
+    return mats["M"], mats["D"], mats["K"], dual_out
+
+
+def format_validation_error(exc: ValidationError) -> str:
+    """One line per error, ``loc: message`` (for command lines)."""
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(x) for x in err["loc"])
+        msg = err["msg"].removeprefix("Value error, ")
+        lines.append(f"{loc}: {msg}" if loc else msg)
+    return "\n".join(lines)

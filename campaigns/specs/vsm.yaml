@@ -1,0 +1,35 @@
+# The paper's VSM study on the WSCC 9-bus system (Sec. III-A): every synchronous generator is
+# replaced by a GSC converter of the same rating, four VSM parameters are sampled log-uniformly
+# over [0.01, 100] and a sustained +-0.5 pu (P and Q) load step hits bus 5 at t = 1 s.
+#
+# Base point (preset "vsm", campaigns/presets.py; pu of the device base). The sampled entries
+# are replaced by the draws, the others are documented choices kept fixed:
+#   M = [[0, 0], [0, 10]]   M22 = 2H with H = 5 s (sampled); M11 = M12 = M21 = 0
+#   D = [[1, 0], [0, 20]]   D11 = 1 (sampled), D22 = 20, 5 % frequency droop (sampled);
+#                           D12 = D21 = 0
+#   K = [[20, 0], [0, 0]]   K11 = 20, 5 % voltage droop, D11 / K11 = 0.05 s (sampled);
+#                           K22 = 0: no integral frequency control; K12 = K21 = 0
+#   dual = false            (the frequency is driven by the active power)
+name: vsm
+grid:
+  case: wscc9
+  replace_generators: true
+gsc:
+  preset: vsm
+parameters:
+  - {name: M22, distribution: log_uniform, low: 0.01, high: 100}
+  - {name: D22, distribution: log_uniform, low: 0.01, high: 100}
+  - {name: D11, distribution: log_uniform, low: 0.01, high: 100}
+  - {name: K11, distribution: log_uniform, low: 0.01, high: 100}
+ties: {}
+sampling:
+  method: random
+contingency:
+  # the paper's event: sign(+-1) * (0.5 + 0.5j) pu system base at bus 5, sign drawn per run
+  - {type: load_step, bus: 5, p: 0.5, q: 0.5, sign: random, time: 1.0}
+simulation: {t_end: 20.0, dt: 0.01, adaptive: false, screen_eigen: true}
+criteria: {eps_rho: 1.0e-10, eps_omega: 1.0e-10, window_s: 1.0, t_min: 0.01, check_limits: true}
+weights: {t_omega: 1.0, t_rho: 1.0, s_omega: 1.0, s_v: 1.0}
+n_realisations: 20000
+seed: 1
+chunk_size: 256
