@@ -28,10 +28,12 @@ from dataclasses import dataclass
 
 from distributed import Client, LocalCluster, as_completed
 
+from campaigns.analysis import top_configurations
 from campaigns.chunk import prepare, run_chunk
-from campaigns.spec import CampaignSpec, load_spec, spec_hash
+from campaigns.sampling import parameter_arrays
+from campaigns.spec import CampaignSpec, SpecError, load_spec, spec_hash
 from storage import Store
-from storage.repository import CampaignRecord
+from storage.repository import CampaignRecord, NotFound
 
 logger = logging.getLogger(__name__)
 
@@ -98,6 +100,30 @@ def submit_campaign(store: Store, spec: CampaignSpec, *, code_version: str) -> C
     )
 
 
+def store_resolver(store: Store):
+    """Resolver of ``gsc.base_from: {campaign, rank}``: the ``rank``-th best stable configuration
+    (lowest ``mu_ts``) of that stored campaign, as per-device ``(M, D, K, dual)``."""
+
+    def resolve(ref) -> tuple:
+        try:
+            earlier = store.get_campaign(ref.campaign)
+        except (NotFound, ValueError) as exc:
+            raise SpecError(f"gsc.base_from.campaign: {exc}") from None
+        df = store.read_results(earlier.id)
+        top = top_configurations(df, n=ref.rank)
+        if len(top) < ref.rank:
+            raise SpecError(f"gsc.base_from.rank: campaign {earlier.id} has only {len(top)} "
+                            f"stable realisations with a finite mu_ts")
+        spec = load_spec(earlier.spec_json)
+        row = df[df["index"] == int(top.iloc[ref.rank - 1]["index"])]
+        context = prepare(spec, store_resolver(store))
+        M, D, K, dual = parameter_arrays(spec, row, context.n_gsc, context.gsc_buses,
+                                         base=context.base)
+        return M[0], D[0], K[0], dual[0]
+
+    return resolve
+
+
 def _chunk_counts(df) -> dict[str, int]:
     rows = len(df)
     stable = int(df["stable"].sum())
@@ -114,7 +140,10 @@ def run_campaign(
     cancel: threading.Event | None = None,
     resolver=None,
 ) -> CampaignRecord:
-    """Run (or resume) campaign ``campaign_id`` to its end; returns its final record."""
+    """Run (or resume) campaign ``campaign_id`` to its end; returns its final record.
+
+    ``resolver`` answers ``gsc.base_from`` (default: :func:`store_resolver` of ``store``)."""
+    resolver = resolver or store_resolver(store)
     rec = store.get_campaign(campaign_id)
     spec = load_spec(rec.spec_json)
     pending = store.pending_chunks(campaign_id)
