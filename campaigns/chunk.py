@@ -136,6 +136,11 @@ def prepare(spec: CampaignSpec, resolver: BaseResolver | None = None) -> GridCon
     )
 
 
+def pass_context(context: GridContext) -> GridContext:
+    """The task that carries the context to the workers (see campaigns.orchestrate)."""
+    return context
+
+
 def build_events(spec: CampaignSpec, context: GridContext, draws: pd.DataFrame) -> tuple:
     """simcore events of ``spec.contingency`` for the rows of ``draws`` (signs per row)."""
     events: list[Event] = []

@@ -4,10 +4,15 @@
   thread each, as many workers as cores) by default, or any scheduler address
   (``ClusterSettings.scheduler`` / the ``GSC_SCHEDULER`` environment variable).
 - :func:`run_campaign` computes the grid and operating point once (:func:`campaigns.chunk.prepare`)
-  and ships it to the workers once (``scatter(broadcast=True)``), submits one task per missing
+  and ships it to the scheduler once (a task whose result the workers fetch once each, and that
+  dask recomputes if the workers holding it die), submits one task per missing
   chunk and collects them with ``as_completed``. A task that raises is retried once by dask
   (``retries=1``); a chunk whose task failed twice is recorded with its error and the campaign goes
-  on. A lost worker is handled by dask itself (the task is rescheduled; not counted as a try).
+  on. A lost worker is handled by dask itself (the task is rescheduled; not counted as a try);
+  a chunk the cluster cancels is submitted again (``MAX_RESUBMITS``).
+- Worker processes import only ``campaigns.chunk`` and what it needs, never ``storage``: dask
+  puts each worker's scratch folder, which holds a ``storage`` folder of its own, first on the
+  worker's ``sys.path``, where it would shadow our package.
 - Only this process writes: the Parquet file of a chunk first, then its record in SQLite, so a
   crash loses at most the chunks in flight. :func:`run_campaign` on an interrupted campaign
   (resume) runs only the chunks that are not done.
@@ -29,7 +34,7 @@ from dataclasses import dataclass
 from distributed import Client, LocalCluster, as_completed
 
 from campaigns.analysis import top_configurations
-from campaigns.chunk import prepare, run_chunk
+from campaigns.chunk import pass_context, prepare, run_chunk
 from campaigns.sampling import parameter_arrays
 from campaigns.spec import CampaignSpec, SpecError, load_spec, spec_hash
 from storage import Store
@@ -39,6 +44,8 @@ logger = logging.getLogger(__name__)
 
 SCHEDULER_ENV = "GSC_SCHEDULER"
 TASK_RETRIES = 1  # a chunk whose task raised twice is recorded as failed
+MAX_RESUBMITS = 3  # a chunk lost by the cluster (not raised) is submitted again this often
+
 
 
 @dataclass(frozen=True)
@@ -50,7 +57,10 @@ class ClusterSettings:
 
     @classmethod
     def from_env(cls, scheduler: str | None = None, workers: int | None = None):
-        return cls(scheduler=scheduler or os.environ.get(SCHEDULER_ENV) or None, workers=workers)
+        """Explicit arguments first; ``$GSC_SCHEDULER`` only when neither is given."""
+        if scheduler is None and workers is None:
+            scheduler = os.environ.get(SCHEDULER_ENV) or None
+        return cls(scheduler=scheduler, workers=workers)
 
     def __post_init__(self) -> None:
         if self.workers is not None and self.workers < 1:
@@ -147,9 +157,88 @@ def run_campaign(
     rec = store.get_campaign(campaign_id)
     spec = load_spec(rec.spec_json)
     pending = store.pending_chunks(campaign_id)
+    if rec.state == "cancelling":  # its orchestrator died while cancelling: settle, then resume
+        store.set_state(campaign_id, "cancelled")
     store.set_state(campaign_id, "running")
     if not pending:
         return store.set_state(campaign_id, "completed")
+    try:
+        context = prepare(spec, resolver)
+    except Exception as exc:
+        store.set_state(campaign_id, "failed", error=f"preparing the grid: {exc}")
+        raise
+    run_id = uuid.uuid4().hex[:8]
+    # the context as a task result rather than scattered data: dask moves it to each worker once
+    # and can recompute it if every worker holding it dies (scattered data would be lost)
+    shared = client.submit(pass_context, context, key=f"context-{campaign_id[:8]}-{run_id}",
+                           pure=False)
+    futures: dict = {}
+    resubmits = dict.fromkeys(pending, 0)
+
+    def submit(index: int):
+        fut = client.submit(run_chunk, spec, shared, list(rec.chunk_range(index)),
+                            key=f"chunk-{campaign_id[:8]}-{index}-{run_id}-{resubmits[index]}",
+                            retries=TASK_RETRIES, pure=False)
+        futures[fut] = index
+        return fut
+
+    for index in pending:
+        store.mark_chunk_running(campaign_id, index)
+        submit(index)
+    t0 = time.perf_counter()
+    done_now = 0
+    cancelled = False
+    queue = as_completed(list(futures))
+    try:
+        for fut in queue:
+            index = futures.pop(fut)
+            if fut.status == "finished":
+                df = fut.result()
+                store.write_chunk(campaign_id, index, df)
+                counts = _chunk_counts(df)
+                rec = store.record_chunk(campaign_id, index, wall_s=float(
+                    df["wall_time_s"].sum()), **counts)
+                done_now += counts["rows"]
+            elif fut.status == "error":
+                exc = fut.exception()
+                logger.warning("chunk %d of %s failed twice: %r", index, campaign_id, exc)
+                rec = store.record_chunk_failure(campaign_id, index, repr(exc),
+                                                 attempts=TASK_RETRIES + 1)
+            elif resubmits[index] < MAX_RESUBMITS:  # lost (cancelled by the cluster): again
+                resubmits[index] += 1
+                logger.warning("chunk %d of %s was %s; resubmitting", index, campaign_id,
+                               fut.status)
+                queue.add(submit(index))
+                continue
+            else:
+                rec = store.record_chunk_failure(
+                    campaign_id, index, f"task {fut.status} {MAX_RESUBMITS + 1} times",
+                    attempts=TASK_RETRIES + 1)
+            fut.release()
+            if progress is not None:
+                rate = done_now / max(time.perf_counter() - t0, 1e-9)
+                left = rec.total - rec.done
+                progress(Progress(rec.total, rec.done, rec.stable, rec.unstable, rec.failed,
+                                  rec.chunks_failed, rate, left / rate if rate > 0 else None))
+            if (cancel is not None and cancel.is_set()) or store.get_campaign(
+                    campaign_id).state == "cancelling":
+                cancelled = True
+                break
+    except KeyboardInterrupt:
+        cancelled = True
+    finally:
+        if cancelled:
+            client.cancel([*futures, shared])
+    if cancelled:
+        if store.get_campaign(campaign_id).state == "running":
+            store.request_cancel(campaign_id)
+        return store.set_state(campaign_id, "cancelled")
+    unfinished = [i for i in store.pending_chunks(campaign_id)
+                  if store.get_chunk(campaign_id, i).state != "failed"]
+    if unfinished:
+        return store.set_state(campaign_id, "failed",
+                               error=f"{len(unfinished)} chunk(s) did not finish: {unfinished}")
+    return store.set_state(campaign_id, "completed")
     try:
         context = prepare(spec, resolver)
     except Exception as exc:

@@ -16,8 +16,16 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from campaigns.analysis import summarise
-from campaigns.orchestrate import ClusterSettings, Progress, connect, run_campaign, submit_campaign
+from campaigns.orchestrate import (
+    ClusterSettings,
+    Progress,
+    connect,
+    run_campaign,
+    store_resolver,
+    submit_campaign,
+)
 from campaigns.report import render_report, write_report
+from campaigns.resimulate import resimulate_best
 from campaigns.spec import (
     CampaignSpec,
     SpecError,
@@ -128,6 +136,10 @@ def _bar(p: Progress) -> None:
 
 
 def cmd_run(args) -> int:
+    try:
+        settings = ClusterSettings.from_env(scheduler=args.scheduler, workers=args.workers)
+    except ValueError as exc:
+        raise CLIError("--workers", str(exc)) from None
     store = _store(args)
     if args.resume:
         rec = _pick(store, args.resume, RESUMABLE)
@@ -141,7 +153,6 @@ def cmd_run(args) -> int:
         rec = submit_campaign(store, spec, code_version=version())
         print(f"campaign {rec.id} ({rec.name}): {rec.total} realisations in {rec.n_chunks} "
               f"chunks, data in {store.data_dir}")
-    settings = ClusterSettings.from_env(scheduler=args.scheduler, workers=args.workers)
     t0 = time.perf_counter()
     with connect(settings) as client:
         rec = run_campaign(store, rec.id, client, progress=None if args.quiet else _bar)
@@ -157,17 +168,20 @@ def cmd_run(args) -> int:
 
 
 def _ranges(spec: CampaignSpec) -> dict:
+    """``{column: (low, high, scale)}`` of every sampled column (per-device ones included)."""
     out = {}
     for prm in spec.parameters:
         if prm.distribution in ("log_uniform", "uniform"):
-            out[prm.name] = (prm.low, prm.high,
-                             "log" if prm.distribution == "log_uniform" else "linear")
+            scale = "log" if prm.distribution == "log_uniform" else "linear"
+            for col in prm.columns:
+                out[col] = (prm.low, prm.high, scale)
     return out
 
 
 def _write_outputs(store: Store, rec: CampaignRecord, folder: Path, wall: float | None) -> None:
-    df = store.read_results(rec.id)
     spec = load_spec(rec.spec_json)
+    # tied followers repeat their leader: analysed once, under the leader's name
+    df = store.read_results(rec.id).drop(columns=list(spec.follower_columns), errors="ignore")
     summary = summarise(df, ranges=_ranges(spec))
     summary["campaign"] = {"id": rec.id, "name": rec.name, "state": rec.state,
                            "seed": spec.seed, "code_version": rec.code_version}
@@ -182,7 +196,8 @@ def _write_outputs(store: Store, rec: CampaignRecord, folder: Path, wall: float 
         provenance["wall time (this run)"] = f"{wall:.1f} s"
     if rec.wall_s:
         provenance["realisations/s"] = f"{rec.done / rec.wall_s:.1f}"
-    html = render_report(df, rec.spec_json, provenance, ranges=_ranges(spec))
+    best = resimulate_best(spec, df, store_resolver(store))
+    html = render_report(df, rec.spec_json, provenance, ranges=_ranges(spec), resimulation=best)
     write_report(folder / "report.html", html)
     print(f"wrote {folder / 'report.html'} and {folder / 'summary.json'}")
 

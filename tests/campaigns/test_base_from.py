@@ -5,6 +5,7 @@ import pytest
 
 from campaigns.chunk import prepare, run_chunk
 from campaigns.orchestrate import _chunk_counts, store_resolver, submit_campaign
+from campaigns.resimulate import resimulate_best
 from campaigns.spec import SpecError, load_spec, spec_from_preset
 from storage import Store
 
@@ -55,3 +56,16 @@ def test_base_from_errors_name_the_field(tmp_path):
     raw["gsc"] = {"base_from": {"campaign": "0" * 32, "rank": 1}}
     with pytest.raises(SpecError, match=r"base_from\.campaign"):
         prepare(load_spec(raw), store_resolver(store))
+
+
+def test_resimulation_of_the_best_configuration_matches_its_row(tmp_path):
+    """The report's trajectories re-run the best stored realisation: same mu_ts, same verdict."""
+    store, spec, rec = _stored_campaign(tmp_path)
+    df = store.read_results(rec.id)
+    best = resimulate_best(spec, df)
+    row = df[df["index"] == best["configuration"]["index"]].iloc[0]
+    assert best["configuration"]["stable"] and bool(row["stable"])
+    np.testing.assert_allclose(best["configuration"]["mu_ts"], row["mu_ts"], rtol=1e-9)
+    assert set(best["omega"]) == {1, 2, 3} and set(best["v"]) == {1, 2, 3}
+    assert len(best["t"]) == len(best["omega"][1]) == len(best["v"][3])
+    assert best["t"][-1] == spec.simulation.t_end
