@@ -37,4 +37,4 @@ criteria: {eps_rho: 1.0e-10, eps_omega: 1.0e-10, window_s: 1.0, t_min: 0.01, che
 weights: {t_omega: 1.0, t_rho: 1.0, s_omega: 1.0, s_v: 1.0}
 n_realisations: 20000
 seed: 1
-chunk_size: 256
+chunk_size: 1000
