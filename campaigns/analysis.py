@@ -78,35 +78,10 @@ import numpy as np
 import pandas as pd
 from scipy.stats import norm
 
-#: The fixed (non-parameter) columns of a results table.
-RESULT_COLUMNS = (
-    "index",
-    "sign",
-    "cf_settled",
-    "eig_stable",
-    "eig_fast_ok",
-    "sim_ok",
-    "limits_ok",
-    "simulated",
-    "failure_reason",
-    "stable",
-    "paper_stable",
-    "max_real_eig",
-    "fastest_decay",
-    "fastest_oscillation",
-    "mu_t_rho",
-    "mu_t_omega",
-    "mu_s_omega",
-    "mu_s_v",
-    "mu_ts",
-    "final_frequency",
-    "frequency_nadir",
-    "frequency_zenith",
-    "max_rocof_hz_s",
-    "min_voltage",
-    "max_voltage",
-    "wall_time_s",
-)
+from campaigns.chunk import RESULT_COLUMNS as CHUNK_RESULT_COLUMNS
+
+#: The fixed (non-parameter) columns of a results table (see campaigns.chunk.run_chunk).
+RESULT_COLUMNS = ("index", "sign", *CHUNK_RESULT_COLUMNS, "wall_time_s")
 
 #: Failure name -> the criterion column that is False when it fails.
 CRITERIA_FAILURES = {
