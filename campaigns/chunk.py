@@ -211,29 +211,11 @@ def run_chunk(spec: CampaignSpec, context: GridContext, indices) -> pd.DataFrame
     table = simulate(scenario, record=False, pf=context.pf).table()
     extra = [c for c in table.columns if c not in RESULT_COLUMNS]
     table = table[[c for c in RESULT_COLUMNS if c in table.columns] + extra]
-    _screened_reasons(table)
     if not valid.all():
         _mark_invalid(table, ~valid)
     out = pd.concat([draws.reset_index(drop=True), table.reset_index(drop=True)], axis=1)
     out["wall_time_s"] = (time.perf_counter() - t0) / idx.size
     return out
-
-
-def _screened_reasons(table: pd.DataFrame) -> None:
-    """The failure reason of realisations the eigen screening kept out of the time domain,
-    from the eigen criteria alone. (simcore's ``judge`` also reads the settling window of those
-    rows, which was never integrated and whose content depends on the batch.)"""
-    skipped = ~table["simulated"].to_numpy(dtype=bool)
-    if not skipped.any():
-        return
-    eig_ok = table["eig_stable"].to_numpy(dtype=bool)
-    fast_ok = table["eig_fast_ok"].to_numpy(dtype=bool)
-    reason = table["failure_reason"].to_numpy(dtype=object).copy()
-    reason[skipped & ~fast_ok] = "eig_fast"
-    reason[skipped & ~eig_ok] = "eig_unstable"
-    table["failure_reason"] = pd.Series(
-        reason, index=table.index, dtype=table["failure_reason"].dtype
-    )
 
 
 def _mark_invalid(table: pd.DataFrame, bad: np.ndarray) -> None:
