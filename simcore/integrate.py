@@ -14,10 +14,13 @@ Newton. Each realisation keeps the inverse of its iteration matrix and refreshes
 the contraction slows (ratio above ``refresh_ratio``), after ``REFRESH_EVERY`` iterations on
 one matrix, when ``h`` changes, or after an event.
 Iterations stop when the update, or the error left after it (estimated from the contraction
-rate, ``theta / (1 - theta) |dz|``), is below ``newton_tol`` (inf-norm), after at least one
-update; a realisation that
-does not converge with a fresh matrix, produces NaN, or leaves the voltage bounds is masked as
-failed with a reason, and the others go on.
+rate, ``theta / (1 - theta) |dz|``), is below the tolerance (inf-norm), after at least one
+update. The tolerance is absolute and tight: the interval frequencies ``(u1 - u0) / h`` and
+the settling test see Newton errors amplified by ``1 / h`` (a relative tolerance, even at 1e-7
+of the step's correction, changes ``mu`` more than halving ``h`` does). A realisation that
+does not converge with a fresh matrix, is not converged after ``max_refresh`` fresh matrices in one
+step, produces NaN, or leaves the voltage bounds is masked as failed with a reason, and the
+others go on.
 
 Angles. Where nothing fixes the angle reference, every angle (device and bus) is shifted by the
 same ``2 pi k`` after each step (an exact symmetry) to keep precision; recorded angles are
@@ -45,6 +48,7 @@ FAIL_SKIPPED = "not_simulated"  # excluded by the caller before the run (e.g. ei
 REFRESH_EVERY = 4  # iterations on one matrix before it is rebuilt at the current iterate
 DIVERGED = 1e3  # an update larger than this (inf-norm) counts as divergence
 GATHER_BELOW = 0.5  # below this share of pending realisations, Newton gathers them
+COMPACT_ABOVE = 0.1  # above this share of failed members, the working set is compacted
 PREDICTOR_POINTS = 3  # quadratic extrapolation of the Newton guess
 SINGULAR_TOL = 1e-12  # singular values of T below this (relative to max(1, |T|)) are zero
 
@@ -60,6 +64,7 @@ class IntegratorOptions:
     dt_max: float = 0.05
     newton_tol: float = 1e-12  # on |dz|_inf
     max_newton: int = 25  # iterations per step before the realisation fails
+    max_refresh: int = 4  # fresh matrices in one step without convergence: the realisation fails
     refresh_ratio: float = 0.25
     v_floor: float = 0.2  # pu: any bus voltage below fails the realisation
     e_ceiling: float = 10.0  # pu: any GSC internal voltage above fails it
@@ -69,6 +74,7 @@ class IntegratorOptions:
             "t_end": self.t_end > 0,
             "dt": 0 < self.dt <= self.t_end,
             "newton_tol": self.newton_tol > 0,
+            "max_refresh": self.max_refresh >= 1,
             "max_newton": self.max_newton >= 1,
             "rtol": self.rtol > 0,
             "atol": self.atol > 0,
@@ -173,8 +179,11 @@ class TrapezoidIntegrator:
         self.mass = MassRows(system.mass_matrix())
         self.stats = IntegrationStats()
         B = system.B
+        # matrices of the working set (see _working_set): row slot[i] belongs to realisation i
+        self.members = np.arange(B)
+        self.slot = np.arange(B)
         self.factor = np.zeros((B, self.N, self.N))
-        self.factor_h = np.full(B, np.nan)  # h the stored matrix was built for
+        self.factor_h = np.full(B, np.nan)  # h the stored matrix was built for (per realisation)
         self.wrap = ~system.angle_stiff()
         self.angle_vec = system.angle_vector()
         self.angle_cols = np.nonzero(self.angle_vec)[0]
@@ -207,7 +216,7 @@ class TrapezoidIntegrator:
         top = -cf * self.mass.rotate(J[:, :nx, :], sel)
         top[:, :, :nx] += self.mass.t_matrix(sel)
         J[:, :nx, :] = top
-        self.factor[sel] = self.solver.factorize(J)
+        self.factor[self.slot[sel]] = self.solver.factorize(J)
         self.factor_h[sel] = h
         self.stats.jacobian_updates += sel.size
 
@@ -235,13 +244,15 @@ class TrapezoidIntegrator:
             exact[stale] = True
         prev = np.full(b, np.inf)
         iters = np.zeros(b, dtype=int)
-        whole = b == self.sys.B  # sel is the full batch (alive positions are sorted)
+        refreshes = np.zeros(b, dtype=int)  # fresh matrices in this step (stale ones excluded)
+        whole = b == self.members.size  # sel is the working set (alive positions are sorted)
         n_act = int(act.sum())
         while n_act:
             if n_act >= GATHER_BELOW * b:
                 # evaluate everybody (no gather), apply the updates of the active ones only
                 r, fr = self._residual(z, x0, fterm, h, sel)
-                dz = -self.solver.solve(self.factor if whole else self.factor[sel], r)
+                dz = -self.solver.solve(self.factor if whole else self.factor[self.slot[sel]],
+                                        r)
                 norm = np.max(np.abs(dz), axis=1)
                 bad = ~(norm <= DIVERGED)  # also NaN
                 np.add(z, dz, out=z, where=(act & ~bad)[:, None])
@@ -250,7 +261,7 @@ class TrapezoidIntegrator:
                 idx = np.nonzero(act)[0]
                 gsel = sel[idx]
                 r, fr = self._residual(z[idx], x0[idx], fterm[idx], h, gsel)
-                dz = -self.solver.solve(self.factor[gsel], r)
+                dz = -self.solver.solve(self.factor[self.slot[gsel]], r)
                 norm = np.full(b, np.inf)
                 norm[idx] = np.max(np.abs(dz), axis=1)
                 bad = ~(norm <= DIVERGED)
@@ -266,13 +277,15 @@ class TrapezoidIntegrator:
                 left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
             conv = act & ~bad & ((norm <= opt.newton_tol) | (left <= opt.newton_tol))
             ok |= conv
-            give_up = act & ~conv & ((bad & exact) | (iters >= opt.max_newton))
+            give_up = act & ~conv & ((bad & exact) | (iters >= opt.max_newton)
+                                     | (refreshes >= opt.max_refresh))
             exact &= ~act | bad  # a rejected update leaves the iterate where it was
             refresh = act & ~conv & ~give_up & (
                 bad | (norm > opt.refresh_ratio * prev) | (age >= REFRESH_EVERY)
             )
             if np.any(refresh):
                 self._refresh(z[refresh], h, sel[refresh])
+                refreshes += refresh
                 age[refresh] = 0
                 exact[refresh] = True
                 norm[refresh] = np.inf
@@ -292,6 +305,10 @@ class TrapezoidIntegrator:
         B = sys.B
         events = validate_events(list(events), opt.t_end)
         z = np.concatenate([sys.x0, sys.y0], axis=1) if z0 is None else z0.copy()
+        if self.members.size != B:  # a previous run compacted the working set
+            self.members, self.slot = np.arange(B), np.arange(B)
+            self.factor = np.zeros((B, self.N, self.N))
+            self.factor_h[:] = np.nan
         failed = np.zeros(B, dtype=bool) if skip is None else np.asarray(skip, bool).copy()
         reason = np.where(failed, FAIL_SKIPPED, FAIL_NONE).astype(object)
         fail_time = np.where(failed, 0.0, np.nan)
@@ -318,8 +335,7 @@ class TrapezoidIntegrator:
                 if alive.size == 0:
                     t = t_stop
                     break
-                if alive.size >= GATHER_BELOW * B:  # carry the failed ones, masked: no gathers
-                    alive = all_idx
+                alive = self._working_set(alive)  # failed members are carried, masked
                 z_guess = self._predict(history, t + h_try, alive)
                 x0 = z[alive, : self.nx]
                 fterm = self._fterm(fr_n[alive], h_try, alive)
@@ -349,6 +365,18 @@ class TrapezoidIntegrator:
                 history = [(t, z.copy())]
                 ev_i += 1
         return IntegrationResult(opt.t_end, z, failed, reason, fail_time, self.stats)
+
+    def _working_set(self, alive: np.ndarray) -> np.ndarray:
+        """The realisations a step works on: the members of the working set, which holds the
+        alive ones and, masked, those that failed since it was last compacted (carrying them
+        costs less than gathering every array at every iteration). It is compacted to ``alive``
+        when more than ``COMPACT_ABOVE`` of it has failed; the matrices move with it."""
+        if alive.size < (1.0 - COMPACT_ABOVE) * self.members.size:
+            self.factor = self.factor[self.slot[alive]]
+            self.slot[:] = -1
+            self.slot[alive] = np.arange(alive.size)
+            self.members = alive
+        return self.members
 
     def _predict(self, history, t_new, alive) -> np.ndarray:
         """Newton guess: polynomial extrapolation through the last (up to) three points of this

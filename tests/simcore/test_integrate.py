@@ -15,6 +15,7 @@ from simcore.integrate import (
     FAIL_NEWTON,
     FAIL_VFLOOR,
     IntegratorOptions,
+    TrapezoidIntegrator,
 )
 from simcore.network import branch_admittances, build_network, injections
 from simcore.run import Scenario, simulate
@@ -513,3 +514,28 @@ def test_load_step_size_per_realisation_and_chosen_recording():
                    integrator=IntegratorOptions(t_end=1.0))
     with pytest.raises(EventError, match="p"):
         simulate(bad, record=False)
+
+
+@pytest.mark.parametrize("max_refresh", [1, 3])
+def test_newton_gives_up_after_max_refresh_fresh_matrices(case, max_refresh):
+    """A hopeless guess (voltages near collapse, scrambled angles) for realisation 0 fails
+    after ``max_refresh`` matrices refreshed in the step; realisation 1 (the equilibrium)
+    converges. Without the cap the same guess wanders until ``max_newton``."""
+    system = build_system(case, GSCSpec(**preset("vsm")), B=2)
+    z = np.concatenate([system.x0, system.y0], axis=1)
+    guess = z.copy()
+    lay = system.layout
+    guess[0, lay.v_col(np.arange(lay.n_bus))] = 0.05
+    guess[0, lay.theta_col(np.arange(lay.n_bus))] += np.random.default_rng(0).uniform(-3, 3, 9)
+
+    def solve(**opts):
+        integ = TrapezoidIntegrator(system, IntegratorOptions(**opts))
+        nx = integ.nx
+        _, _, ok = integ._newton(guess, z[:, :nx], np.zeros((2, nx)), 0.01, np.arange(2))
+        return ok, integ.stats
+
+    ok, stats = solve(max_refresh=max_refresh)
+    assert list(ok) == [False, True]
+    assert stats.jacobian_updates == 2 + max_refresh  # the two initial matrices, then the cap
+    ok, stats = solve(max_refresh=100, max_newton=25)
+    assert list(ok) == [False, True] and stats.newton_iterations > 25
