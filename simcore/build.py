@@ -93,11 +93,13 @@ def build_system(
         models.append(model)
     coeffs = load_model if isinstance(load_model, ZIPCoefficients) else ZIPCoefficients.named(
         load_model)
+    # the demand at the power-flow voltage (RAW loads may have current/impedance parts)
+    s_load = [ld.demand(pf.v[case.bus_index(ld.bus)]) for ld in case.loads]
     loads = ZIPLoadModel(
         layout,
         [case.bus_index(ld.bus) for ld in case.loads],
-        [ld.p for ld in case.loads],
-        [ld.q for ld in case.loads],
+        [s.real for s in s_load],
+        [s.imag for s in s_load],
         coeffs,
         B,
     )

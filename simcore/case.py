@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
+
+if TYPE_CHECKING:
+    from simcore.cases.psse_dyr import DyrData
 
 BusKind = Literal["slack", "pv", "pq"]
 
@@ -29,9 +32,26 @@ class Bus:
 
 @dataclass(frozen=True)
 class Load:
+    """Load demand, pu system base, drawn from the bus (positive = consumed).
+
+    ``p, q`` are the constant-power part; ``p_i, q_i`` the constant-current part and
+    ``p_z, q_z`` the constant-impedance part, each given as its power at 1 pu voltage, so the
+    power-flow demand is ``p + p_i v + p_z v**2`` (same for ``q``). Only the PSS/E importer sets
+    the current and impedance parts (RAW ``IP, IQ, YP, -YQ``).
+    """
+
     bus: int
     p: float
     q: float
+    p_i: float = 0.0
+    q_i: float = 0.0
+    p_z: float = 0.0
+    q_z: float = 0.0
+
+    def demand(self, v: float) -> complex:
+        """Demand ``P + jQ`` (pu system base) at voltage magnitude ``v`` (pu)."""
+        return complex(self.p + self.p_i * v + self.p_z * v * v,
+                       self.q + self.q_i * v + self.q_z * v * v)
 
 
 @dataclass(frozen=True)
@@ -43,6 +63,14 @@ class Shunt:
 
 @dataclass(frozen=True)
 class Generator:
+    """Generator: ``p``, ``q``, limits pu system base; ``mbase`` MVA; ``v_set`` pu.
+
+    ``q`` is the scheduled reactive output: it counts only at a PQ bus (at PV and slack buses
+    the power flow sets it). ``machine_id`` is the PSS/E machine ID (``""`` where the format has
+    none; DYR records refer to a machine by bus and ID). ``r_source, x_source`` are the PSS/E
+    ``ZSORCE`` (pu on ``mbase``; 0 = not given).
+    """
+
     bus: int
     p: float
     v_set: float
@@ -50,6 +78,10 @@ class Generator:
     q_min: float = -99.0
     q_max: float = 99.0
     name: str = ""
+    q: float = 0.0
+    machine_id: str = ""
+    r_source: float = 0.0
+    x_source: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -81,6 +113,10 @@ class Case:
     shunts: tuple[Shunt, ...] = ()
     generators: tuple[Generator, ...] = ()
     branches: tuple[Branch, ...] = ()
+    notes: tuple[str, ...] = field(default=(), compare=False)
+    """What an importer skipped, converted or assumed (one sentence each, file and line)."""
+    dynamics: DyrData | None = field(default=None, compare=False, repr=False)
+    """Dynamic data read from a PSS/E DYR file (``load_case(path, dyr=...)``), else None."""
     _index: dict[int, int] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -172,9 +208,9 @@ class Case:
 
 _NUMERIC = {
     "buses": ("base_kv", "vm", "va_deg"),
-    "loads": ("p", "q"),
+    "loads": ("p", "q", "p_i", "q_i", "p_z", "q_z"),
     "shunts": ("g", "b"),
-    "generators": ("p", "v_set", "mbase", "q_min", "q_max"),
+    "generators": ("p", "v_set", "mbase", "q_min", "q_max", "q", "r_source", "x_source"),
     "branches": ("r", "x", "b", "ratio", "shift_deg"),
 }
 

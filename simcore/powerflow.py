@@ -41,13 +41,20 @@ class PowerFlowResult:
         )
 
 
-def _specified_injections(case: Case) -> np.ndarray:
+def _specified_injections(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per bus: constant injection (generation less constant-power load), and the
+    constant-current and constant-impedance load at 1 pu (drawn: ``s = s0 - cur v - imp v^2``)."""
     s = np.zeros(case.n_bus, dtype=complex)
+    cur = np.zeros(case.n_bus, dtype=complex)
+    imp = np.zeros(case.n_bus, dtype=complex)
     for gen in case.generators:
-        s[case.bus_index(gen.bus)] += gen.p
+        s[case.bus_index(gen.bus)] += complex(gen.p, gen.q)
     for load in case.loads:
-        s[case.bus_index(load.bus)] -= complex(load.p, load.q)
-    return s
+        i = case.bus_index(load.bus)
+        s[i] -= complex(load.p, load.q)
+        cur[i] += complex(load.p_i, load.q_i)
+        imp[i] += complex(load.p_z, load.q_z)
+    return s, cur, imp
 
 
 def solve_power_flow(
@@ -64,13 +71,17 @@ def solve_power_flow(
         i = case.bus_index(gen.bus)
         if pv_or_slack[i]:
             v[i] = gen.v_set
-    s_spec = _specified_injections(case)
+    s_const, s_cur, s_imp = _specified_injections(case)
+    voltage_dependent = bool(np.any(s_cur) or np.any(s_imp))
+    s_spec = s_const
     p_rows = np.nonzero(kinds != "slack")[0]
     q_rows = np.nonzero(kinds == "pq")[0]
     theta_cols, v_cols = p_rows, q_rows
     mismatch = np.inf
     for iteration in range(max_iter + 1):
         s_calc = injections(net, v, theta)
+        if voltage_dependent:
+            s_spec = s_const - s_cur * v - s_imp * v**2
         ds = s_calc - s_spec
         f = np.concatenate([ds.real[p_rows], ds.imag[q_rows]])
         mismatch = float(np.max(np.abs(f))) if f.size else 0.0
@@ -83,6 +94,8 @@ def solve_power_flow(
         d_theta, d_v, _ = injection_jacobian(net, v, theta)
         jt = sp.csr_matrix((d_theta, (net.rows, net.cols)), shape=(n, n))
         jv = sp.csr_matrix((d_v, (net.rows, net.cols)), shape=(n, n))
+        if voltage_dependent:
+            jv = jv + sp.diags(s_cur + 2.0 * s_imp * v, format="csr")
         jac = sp.bmat(
             [
                 [jt.real[p_rows][:, theta_cols], jv.real[p_rows][:, v_cols]],
@@ -119,7 +132,8 @@ def _result(case: Case, net: Network, v, theta, iterations: int, mismatch: float
     s_calc = injections(net, v, theta)
     load = np.zeros(case.n_bus, dtype=complex)
     for ld in case.loads:
-        load[case.bus_index(ld.bus)] += complex(ld.p, ld.q)
+        i = case.bus_index(ld.bus)
+        load[i] += ld.demand(v[i])
     s_gen_bus = s_calc + load
     gen_p = np.zeros(len(case.generators))
     gen_q = np.zeros(len(case.generators))

@@ -1,4 +1,9 @@
-"""Case loaders: built-in cases shipped as JSON, and a registry that later formats extend."""
+"""Case loaders: built-in cases shipped as JSON, and a registry of file formats by suffix.
+
+Registered: ``.json`` (the layout of the built-in cases), ``.m`` (MATPOWER, see
+:mod:`simcore.cases.matpower`) and ``.raw`` (PSS/E RAW, see :mod:`simcore.cases.psse_raw`).
+A PSS/E DYR file (:mod:`simcore.cases.psse_dyr`) may come with any of them.
+"""
 
 from __future__ import annotations
 
@@ -25,8 +30,21 @@ def builtin_cases() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
 
 
-def load_case(name_or_path: str | Path) -> Case:
-    """Load a built-in case by name, or a case file by path (format chosen by suffix)."""
+def load_case(name_or_path: str | Path, dyr: str | Path | None = None) -> Case:
+    """Load a built-in case by name, or a case file by path (format chosen by suffix).
+
+    With ``dyr``, the PSS/E DYR file is read too: its records land in ``case.dynamics`` and
+    its warnings (unknown models, records without a machine) in ``case.notes``.
+    """
+    case = _load_steady(name_or_path)
+    if dyr is None:
+        return case
+    from simcore.cases.psse_dyr import attach_dyr
+
+    return attach_dyr(case, dyr)
+
+
+def _load_steady(name_or_path: str | Path) -> Case:
     text = str(name_or_path)
     if text in builtin_cases():
         raw = resources.files("simcore.cases").joinpath(f"{text}.json").read_text()
@@ -77,4 +95,13 @@ def case_from_dict(data: dict[str, Any], source: str = "case") -> Case:
         raise CaseError(f"{source}: {exc}") from None
 
 
-register_loader(".json", _load_json)
+def _register_builtin_formats() -> None:
+    from simcore.cases.matpower import read_matpower
+    from simcore.cases.psse_raw import read_raw
+
+    register_loader(".json", _load_json)
+    register_loader(".m", read_matpower)
+    register_loader(".raw", read_raw)
+
+
+_register_builtin_formats()

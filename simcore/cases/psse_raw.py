@@ -1,0 +1,540 @@
+"""PSS/E RAW power-flow files (revisions 32, 33 and 34) -> :class:`~simcore.case.Case`.
+
+Read: the case identification (``IC, SBASE, REV, XFRRAT, NXFRAT, BASFRQ`` and two title
+lines), then bus, load, fixed shunt, generator, non-transformer branch and two-winding
+transformer data, and switched shunts (held at their initial susceptance ``BINIT``). Each
+section ends with a record whose first field is ``0`` (``0 / END OF ... DATA``); the file ends
+with ``Q`` (or its end). Sections that do not change the power flow (areas, zones, owners,
+inter-area transfers, impedance correction tables, multi-section line groupings) are skipped
+with a note; sections with devices simcore cannot model (DC lines, FACTS, GNE, induction
+machines, three-winding transformers, v34 switching devices) are errors.
+
+Conventions: powers in MW/Mvar are divided by ``SBASE``; impedances are pu on the system base
+(transformers with ``CZ = 2`` are converted); the transformer tap at the winding-1 side is
+``t1 / t2`` and its impedance, referred there, ``Z t2^2``; loads keep their constant-current
+``IP, IQ`` and constant-admittance ``YP, YQ`` parts (``q_z = -YQ``: PSS/E enters an inductive
+admittance load as negative ``YQ``). Record layout per revision: see ``docs/cases.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from simcore.case import Branch, Bus, Case, CaseError, Generator, Load, Shunt
+from simcore.cases.errors import CaseFileError, parse_float, parse_int
+
+SUPPORTED_REVISIONS = (32, 33, 34)
+_KINDS = {1: "pq", 2: "pv", 3: "slack"}
+
+_SECTIONS_33 = ("bus", "load", "fixed shunt", "generator", "branch", "transformer", "area",
+                "two-terminal dc", "vsc dc", "impedance correction", "multi-terminal dc",
+                "multi-section line", "zone", "inter-area transfer", "owner", "facts",
+                "switched shunt", "gne", "induction machine")
+_SECTIONS_34 = ("bus", "load", "fixed shunt", "generator", "branch", "switching device",
+                "transformer", "area", "two-terminal dc", "vsc dc", "impedance correction",
+                "multi-terminal dc", "multi-section line", "zone", "inter-area transfer",
+                "owner", "facts", "switched shunt", "gne", "induction machine", "substation")
+REQUIRED_SECTIONS = ("bus", "load", "fixed shunt", "generator", "branch", "transformer")
+SKIPPED_SECTIONS = ("area", "zone", "owner", "inter-area transfer", "impedance correction",
+                    "multi-section line", "substation")
+UNSUPPORTED_SECTIONS = ("two-terminal dc", "vsc dc", "multi-terminal dc", "facts", "gne",
+                        "induction machine", "switching device")
+
+# field names (0-based positions) in the order of the PSS/E manual, used in error messages
+BUS_FIELDS = ("I", "NAME", "BASKV", "IDE", "AREA", "ZONE", "OWNER", "VM", "VA")
+LOAD_FIELDS = ("I", "ID", "STATUS", "AREA", "ZONE", "PL", "QL", "IP", "IQ", "YP", "YQ")
+SHUNT_FIELDS = ("I", "ID", "STATUS", "GL", "BL")
+GEN_FIELDS_33 = ("I", "ID", "PG", "QG", "QT", "QB", "VS", "IREG", "MBASE", "ZR", "ZX", "RT",
+                 "XT", "GTAP", "STAT")
+GEN_FIELDS_34 = ("I", "ID", "PG", "QG", "QT", "QB", "VS", "IREG", "NREG", "MBASE", "ZR", "ZX",
+                 "RT", "XT", "GTAP", "STAT")
+BRANCH_FIELDS_33 = ("I", "J", "CKT", "R", "X", "B", "RATEA", "RATEB", "RATEC", "GI", "BI",
+                    "GJ", "BJ", "ST")
+BRANCH_FIELDS_34 = ("I", "J", "CKT", "R", "X", "B", "NAME", *(f"RATE{k}" for k in range(1, 13)),
+                    "GI", "BI", "GJ", "BJ", "ST")
+XFMR_FIELDS = (("I", "J", "K", "CKT", "CW", "CZ", "CM", "MAG1", "MAG2", "NMETR", "NAME",
+                "STAT"),
+               ("R1-2", "X1-2", "SBASE1-2"),
+               ("WINDV1", "NOMV1", "ANG1"),
+               ("WINDV2", "NOMV2"))
+SWSHUNT_FIELDS_33 = ("I", "MODSW", "ADJM", "STAT", "VSWHI", "VSWLO", "SWREM", "RMPCT",
+                     "RMIDNT", "BINIT")
+SWSHUNT_FIELDS_34 = ("I", "MODSW", "ADJM", "STAT", "VSWHI", "VSWLO", "SWREG", "NREG", "RMPCT",
+                     "RMIDNT", "BINIT")
+
+
+@dataclass(frozen=True)
+class RawRecord:
+    """One data line: its fields (``None`` = left empty, takes the default) and line number."""
+
+    line: int
+    fields: tuple[str | None, ...]
+
+
+def split_record(text: str) -> list[str | None]:
+    """Fields of one RAW line: separated by commas or blanks; quoted strings (``'...'`` or
+    ``"..."``) kept whole, quotes removed, blanks inside kept; an unquoted ``/`` starts a
+    comment; an empty field between two commas is ``None``."""
+    fields: list[str | None] = []
+    token: list[str] = []
+    have_token = False  # a token (possibly an empty quoted string) is being built
+    since_comma = False  # a token was closed since the last comma
+    quote: str | None = None
+    k = 0
+    while k < len(text):
+        ch = text[k]
+        k += 1
+        if quote is not None:
+            if ch == quote:
+                quote = None
+            else:
+                token.append(ch)
+            continue
+        if ch in "'\"":
+            quote, have_token = ch, True
+        elif ch == "/":
+            break
+        elif ch == ",":
+            if have_token:
+                fields.append("".join(token))
+            elif not since_comma:
+                fields.append(None)
+            token, have_token, since_comma = [], False, False
+        elif ch.isspace():
+            if have_token:
+                fields.append("".join(token))
+                token, have_token, since_comma = [], False, True
+        else:
+            token.append(ch)
+            have_token = True
+    if have_token:
+        fields.append("".join(token))
+    return fields
+
+
+class _Lines:
+    """The file's lines with their numbers; ``@!`` header lines (v34) are skipped."""
+
+    def __init__(self, path: Path, text: str):
+        self.path = path
+        self.lines = text.splitlines()
+        self.k = 0
+
+    def next(self) -> tuple[int, str] | None:
+        while self.k < len(self.lines):
+            self.k += 1
+            line = self.lines[self.k - 1]
+            if line.lstrip().startswith("@!"):
+                continue
+            return self.k, line
+        return None
+
+    @property
+    def last_line(self) -> int:
+        return max(len(self.lines), 1)
+
+
+class _Fields:
+    """Typed access to a record's fields; errors name file, line, section and field."""
+
+    def __init__(self, path: Path, section: str, rec: RawRecord, names: tuple[str, ...]):
+        self.path, self.section, self.rec, self.names = path, section, rec, names
+
+    def _name(self, k: int) -> str:
+        name = self.names[k] if k < len(self.names) else f"field {k + 1}"
+        return f"{self.section} {name}"
+
+    def _token(self, k: int) -> str | None:
+        return self.rec.fields[k] if k < len(self.rec.fields) else None
+
+    def num(self, k: int, default: float | None = None) -> float:
+        return parse_float(self._token(k), self.path, self.rec.line, self._name(k), default)
+
+    def int(self, k: int, default: int | None = None) -> int:
+        return parse_int(self._token(k), self.path, self.rec.line, self._name(k), default)
+
+    def text(self, k: int, default: str = "") -> str:
+        token = self._token(k)
+        return default if token is None else token.strip()
+
+    def error(self, k: int | None, reason: str) -> CaseFileError:
+        return CaseFileError(self.path, self.rec.line, self._name(k) if k is not None
+                             else f"{self.section} record", reason)
+
+
+@dataclass(frozen=True)
+class _Header:
+    sbase: float
+    rev: int
+    f_hz: float
+    title: tuple[str, str]
+
+
+def read_raw(path: str | Path) -> Case:
+    """Read a PSS/E RAW file (rev 32-34); raises :class:`CaseFileError` on bad content."""
+    path = Path(path)
+    lines = _Lines(path, path.read_text(errors="replace"))
+    notes: list[str] = []
+    header = _read_header(path, lines, notes)
+    order = _SECTIONS_34 if header.rev == 34 else _SECTIONS_33
+    sections: dict[str, list[RawRecord]] = {}
+    ended = False
+    for section in order:
+        records, ended = _read_section(path, lines, section, header.rev)
+        sections[section] = records
+        if ended:
+            break
+    missing = [s for s in REQUIRED_SECTIONS if s not in sections]
+    if missing:
+        raise CaseFileError(path, lines.last_line, f"{missing[0]} data",
+                            f"section missing: the file ends before it (the {missing[0]} data "
+                            "section and its '0 /' terminator are needed)")
+    if not ended:
+        rest = lines.next()
+        while rest is not None and not rest[1].strip():
+            rest = lines.next()
+        if rest is not None and rest[1].strip().upper() != "Q":
+            notes.append(f"{path.name}: line {rest[0]}: data after the last known section "
+                         "ignored")
+    for section, records in sections.items():
+        if section in UNSUPPORTED_SECTIONS and records:
+            raise CaseFileError(path, records[0].line, f"{section} data",
+                                f"{len(records)} record(s): {section} devices are not "
+                                "supported by simcore")
+        if section in SKIPPED_SECTIONS and records:
+            span = (f"line {records[0].line}" if len(records) == 1
+                    else f"lines {records[0].line}-{records[-1].line}")
+            notes.append(f"{path.name}: {span}: {len(records)} {section} record(s) skipped "
+                         "(not used by the power flow)")
+    return _build_case(path, header, sections, notes)
+
+
+def _read_header(path: Path, lines: _Lines, notes: list[str]) -> _Header:
+    first = lines.next()
+    if first is None:
+        raise CaseFileError(path, 1, "case identification", "empty file")
+    lineno, text = first
+    rec = RawRecord(lineno, tuple(split_record(text)))
+    fd = _Fields(path, "case identification", rec, ("IC", "SBASE", "REV", "XFRRAT", "NXFRAT",
+                                                    "BASFRQ"))
+    ic = fd.int(0, 0)
+    if ic != 0:
+        raise fd.error(0, f"IC = {ic}: change files (IC = 1) are not supported, only a "
+                       "complete case (IC = 0)")
+    sbase = fd.num(1, 100.0)
+    if not sbase > 0:
+        raise fd.error(1, f"must be > 0, got {sbase}")
+    if fd._token(2) is None:
+        raise fd.error(2, "missing: the revision must be given (32, 33 or 34)")
+    rev = fd.int(2)
+    if rev not in SUPPORTED_REVISIONS:
+        raise fd.error(2, f"revision {rev} is not supported (only {SUPPORTED_REVISIONS})")
+    if fd._token(5) is None:
+        notes.append(f"{path.name}: line {lineno}: no BASFRQ; 60 Hz used")
+    f_hz = fd.num(5, 60.0)
+    if not f_hz > 0:
+        raise fd.error(5, f"must be > 0, got {f_hz}")
+    title = []
+    for _ in range(2):
+        nxt = lines.next()
+        if nxt is None:
+            raise CaseFileError(path, lines.last_line, "title",
+                                "the file ends inside the two title lines")
+        title.append(nxt[1].strip())
+    return _Header(sbase, rev, f_hz, (title[0], title[1]))
+
+
+def _record_lines(section: str, first: list[str | None], rev: int) -> int:
+    """Lines per record of ``section``, given the fields of its first line."""
+    if section == "transformer":
+        k = first[2] if len(first) > 2 else None
+        return 4 if k in (None, "0") else 5
+    if section in ("two-terminal dc", "vsc dc"):
+        return 3
+    return 1
+
+
+def _read_section(path: Path, lines: _Lines, section: str,
+                  rev: int) -> tuple[list[RawRecord], bool]:
+    """Records up to the section's ``0`` terminator; ``True`` when the file ended (``Q`` or
+    end of file) in place of the terminator's next section."""
+    records: list[RawRecord] = []
+    while True:
+        nxt = lines.next()
+        fields = split_record(nxt[1]) if nxt is not None else []
+        if nxt is None or (fields and fields[0] is not None and fields[0].upper() == "Q"):
+            if section in REQUIRED_SECTIONS:
+                where = nxt[0] if nxt is not None else lines.last_line
+                raise CaseFileError(path, where, f"{section} data",
+                                    f"missing section terminator: the file ends before the "
+                                    f"'0 /' record that closes the {section} data")
+            if records:
+                raise CaseFileError(path, records[-1].line, f"{section} data",
+                                    "missing section terminator: the file ends before the "
+                                    f"'0 /' record that closes the {section} data")
+            return records, True
+        lineno = nxt[0]
+        if not fields:
+            continue  # blank or comment-only line
+        if fields[0] is not None and fields[0].strip() == "0":
+            return records, False
+        n_lines = _record_lines(section, fields, rev)
+        if n_lines == 1 or section == "multi-terminal dc":
+            records.append(RawRecord(lineno, tuple(fields)))  # multi-terminal dc: refused later
+            continue
+        parts = [RawRecord(lineno, tuple(fields))]
+        for j in range(1, n_lines):
+            more = lines.next()
+            if more is None:
+                raise CaseFileError(path, lines.last_line, f"{section} data",
+                                    f"record starting on line {lineno} needs {n_lines} lines; "
+                                    f"the file ends after {j}")
+            parts.append(RawRecord(more[0], tuple(split_record(more[1]))))
+        records.append(_MultiLine(lineno, parts[0].fields, tuple(parts)))
+
+
+@dataclass(frozen=True)
+class _MultiLine(RawRecord):
+    """A record over several lines (transformers): ``parts[j]`` is line ``j`` of it."""
+
+    parts: tuple[RawRecord, ...] = ()
+
+
+def _build_case(path: Path, header: _Header, sections: dict[str, list[RawRecord]],
+                notes: list[str]) -> Case:
+    sb = header.sbase
+    name = path.name
+    buses, bus_line, isolated = _buses(path, sections["bus"], notes)
+    loads: list[Load] = []
+    shunts: list[Shunt] = []
+
+    def attached(fd: _Fields, k: int, what: str) -> int | None:
+        """The bus of an element, or None (with a note) when it sits on an isolated bus."""
+        bus = abs(fd.int(k))
+        if bus in isolated:
+            notes.append(f"{name}: line {fd.rec.line}: {what} at isolated bus {bus} left out")
+            return None
+        if bus not in bus_line:
+            raise fd.error(k, f"bus {bus} is not in the bus data")
+        return bus
+
+    for rec in sections["load"]:
+        fd = _Fields(path, "load", rec, LOAD_FIELDS)
+        bus = attached(fd, 0, "load")
+        if bus is None:
+            continue
+        if fd.int(2, 1) == 0:
+            notes.append(f"{name}: line {rec.line}: load {fd.text(1, '1')!r} at bus {bus} out "
+                         "of service; left out")
+            continue
+        loads.append(Load(bus, fd.num(5, 0.0) / sb, fd.num(6, 0.0) / sb,
+                          p_i=fd.num(7, 0.0) / sb, q_i=fd.num(8, 0.0) / sb,
+                          p_z=fd.num(9, 0.0) / sb, q_z=-fd.num(10, 0.0) / sb))
+    for rec in sections["fixed shunt"]:
+        fd = _Fields(path, "fixed shunt", rec, SHUNT_FIELDS)
+        bus = attached(fd, 0, "fixed shunt")
+        if bus is None:
+            continue
+        if fd.int(2, 1) == 0:
+            notes.append(f"{name}: line {rec.line}: fixed shunt at bus {bus} out of service; "
+                         "left out")
+            continue
+        shunts.append(Shunt(bus, fd.num(3, 0.0) / sb, fd.num(4, 0.0) / sb))
+    for rec in sections.get("switched shunt", []):
+        names = SWSHUNT_FIELDS_34 if header.rev == 34 else SWSHUNT_FIELDS_33
+        fd = _Fields(path, "switched shunt", rec, names)
+        bus = attached(fd, 0, "switched shunt")
+        if bus is None:
+            continue
+        if fd.int(3, 1) == 0:
+            notes.append(f"{name}: line {rec.line}: switched shunt at bus {bus} out of "
+                         "service; left out")
+            continue
+        binit = fd.num(len(names) - 1, 0.0)
+        notes.append(f"{name}: line {rec.line}: switched shunt at bus {bus} held at BINIT = "
+                     f"{binit:g} Mvar (no voltage control)")
+        shunts.append(Shunt(bus, 0.0, binit / sb))
+    gens = _generators(path, header, sections["generator"], attached, notes)
+    branches: list[Branch] = []
+    for rec in sections["branch"]:
+        br = _branch(path, header, rec, attached, shunts, notes)
+        if br is not None:
+            branches.append(br)
+    for rec in sections["transformer"]:
+        assert isinstance(rec, _MultiLine)
+        br = _transformer(path, header, rec, attached, buses, shunts, notes)
+        if br is not None:
+            branches.append(br)
+    gen_buses = {g.bus for g in gens}
+    for k, bus in enumerate(buses):
+        if bus.kind == "slack" and bus.number not in gen_buses:
+            raise CaseFileError(path, bus_line[bus.number], "bus IDE",
+                                f"swing bus {bus.number} (IDE = 3) has no in-service generator")
+        if bus.kind == "pv" and bus.number not in gen_buses:
+            notes.append(f"{name}: line {bus_line[bus.number]}: generator bus {bus.number} "
+                         "(IDE = 2) has no in-service generator; treated as a load bus")
+            buses[k] = Bus(bus.number, "pq", bus.base_kv, bus.vm, bus.va_deg, bus.name)
+    if not any(b.kind == "slack" for b in buses):
+        raise CaseFileError(path, None, "bus IDE", "no swing bus (IDE = 3)")
+    try:
+        return Case(name=path.stem, base_mva=sb, f_hz=header.f_hz, buses=tuple(buses),
+                    loads=tuple(loads), shunts=tuple(shunts), generators=tuple(gens),
+                    branches=tuple(branches), notes=tuple(notes))
+    except CaseError as exc:
+        raise CaseFileError(path, None, None, str(exc)) from None
+
+
+def _buses(path: Path, records: list[RawRecord], notes: list[str]):
+    buses: list[Bus] = []
+    bus_line: dict[int, int] = {}
+    isolated: set[int] = set()
+    for rec in records:
+        fd = _Fields(path, "bus", rec, BUS_FIELDS)
+        number = fd.int(0)
+        if number <= 0:
+            raise fd.error(0, f"bus number must be > 0, got {number}")
+        if number in bus_line or number in isolated:
+            raise fd.error(0, f"bus {number} defined twice")
+        ide = fd.int(3, 1)
+        if ide == 4:
+            isolated.add(number)
+            notes.append(f"{path.name}: line {rec.line}: bus {number} is isolated (IDE = 4); "
+                         "left out with everything attached to it")
+            continue
+        if ide not in _KINDS:
+            raise fd.error(3, f"{ide} is not a bus type (1 load, 2 generator, 3 swing, "
+                           "4 isolated)")
+        base_kv = fd.num(2, 0.0)
+        if not base_kv > 0:
+            notes.append(f"{path.name}: line {rec.line}: bus {number} has BASKV {base_kv:g}; "
+                         "1 kV used")
+            base_kv = 1.0
+        vm = fd.num(7, 1.0)
+        if not vm > 0:
+            raise fd.error(7, f"must be > 0, got {vm}")
+        bus_line[number] = rec.line
+        buses.append(Bus(number, _KINDS[ide], base_kv, vm, fd.num(8, 0.0), fd.text(1)))
+    return buses, bus_line, isolated
+
+
+def _generators(path: Path, header: _Header, records: list[RawRecord], attached,
+                notes: list[str]) -> list[Generator]:
+    sb, name = header.sbase, path.name
+    names = GEN_FIELDS_34 if header.rev == 34 else GEN_FIELDS_33
+    off = 1 if header.rev == 34 else 0  # v34 puts NREG after IREG
+    gens: list[Generator] = []
+    seen: dict[tuple[int, str], int] = {}
+    for rec in records:
+        fd = _Fields(path, "generator", rec, names)
+        bus = attached(fd, 0, "generator")
+        if bus is None:
+            continue
+        mid = fd.text(1, "1") or "1"
+        if (bus, mid) in seen:
+            raise fd.error(1, f"machine {mid!r} at bus {bus} defined twice (line "
+                           f"{seen[(bus, mid)]})")
+        seen[(bus, mid)] = rec.line
+        if fd.int(14 + off, 1) == 0:
+            notes.append(f"{name}: line {rec.line}: machine {mid!r} at bus {bus} out of "
+                         "service; left out")
+            continue
+        ireg = fd.int(7, 0)
+        if ireg not in (0, bus):
+            notes.append(f"{name}: line {rec.line}: machine {mid!r} at bus {bus} regulates "
+                         f"bus {ireg} (IREG); simcore regulates the machine's own bus")
+        mbase = fd.num(8 + off, sb)
+        if not mbase > 0:
+            raise fd.error(8 + off, f"must be > 0, got {mbase}")
+        vs = fd.num(6, 1.0)
+        if not vs > 0:
+            raise fd.error(6, f"must be > 0, got {vs}")
+        xt, gtap = fd.num(12 + off, 0.0), fd.num(13 + off, 1.0)
+        if xt != 0.0 or gtap != 1.0:
+            notes.append(f"{name}: line {rec.line}: step-up transformer data of machine "
+                         f"{mid!r} at bus {bus} (RT, XT, GTAP) ignored, as in PSS/E's power "
+                         "flow")
+        gens.append(Generator(
+            bus=bus, p=fd.num(2, 0.0) / sb, v_set=vs, mbase=mbase,
+            q_min=fd.num(5, -9999.0) / sb, q_max=fd.num(4, 9999.0) / sb,
+            name=f"{bus}_{mid}", q=fd.num(3, 0.0) / sb, machine_id=mid,
+            r_source=fd.num(9 + off, 0.0), x_source=fd.num(10 + off, 1.0),
+        ))
+    return gens
+
+
+def _branch(path: Path, header: _Header, rec: RawRecord, attached, shunts: list[Shunt],
+            notes: list[str]) -> Branch | None:
+    v34 = header.rev == 34
+    names = BRANCH_FIELDS_34 if v34 else BRANCH_FIELDS_33
+    fd = _Fields(path, "branch", rec, names)
+    i, j = attached(fd, 0, "branch"), attached(fd, 1, "branch")
+    if i is None or j is None:
+        return None
+    ckt = fd.text(2, "1") or "1"
+    g0 = 19 if v34 else 9  # GI
+    if fd.int(g0 + 4, 1) == 0:
+        notes.append(f"{path.name}: line {rec.line}: branch {i}-{j} circuit {ckt!r} out of "
+                     "service; left out")
+        return None
+    if i == j:
+        raise fd.error(1, f"both ends at bus {i}")
+    r, x = fd.num(3, 0.0), fd.num(4)
+    if r == 0.0 and x == 0.0:
+        raise fd.error(4, "R and X are both zero (zero-impedance branches are not supported)")
+    for bus, kg in ((i, g0), (j, g0 + 2)):
+        g, b = fd.num(kg, 0.0), fd.num(kg + 1, 0.0)
+        if g or b:
+            shunts.append(Shunt(bus, g, b))
+    return Branch(i, j, r, x, fd.num(5, 0.0), name=f"{i}-{j} {ckt}")
+
+
+def _transformer(path: Path, header: _Header, rec: _MultiLine, attached, buses: list[Bus],
+                 shunts: list[Shunt], notes: list[str]) -> Branch | None:
+    f1 = _Fields(path, "transformer", rec.parts[0], XFMR_FIELDS[0])
+    if len(rec.parts) != 4 or f1.int(2, 0) != 0:
+        raise f1.error(2, "three-winding transformers are not supported")
+    f2, f3, f4 = (_Fields(path, "transformer", rec.parts[k], XFMR_FIELDS[k])
+                  for k in range(1, 4))
+    i, j = attached(f1, 0, "transformer"), attached(f1, 1, "transformer")
+    if i is None or j is None:
+        return None
+    ckt = f1.text(3, "1") or "1"
+    if f1.int(11, 1) == 0:
+        notes.append(f"{path.name}: line {rec.line}: transformer {i}-{j} circuit {ckt!r} out "
+                     "of service; left out")
+        return None
+    if i == j:
+        raise f1.error(1, f"both windings at bus {i}")
+    cw, cz, cm = f1.int(4, 1), f1.int(5, 1), f1.int(6, 1)
+    if cw not in (1, 2):
+        raise f1.error(4, f"winding data code CW = {cw} is not supported (1: pu of bus base "
+                       "voltage, 2: kV)")
+    if cz not in (1, 2):
+        raise f1.error(5, f"impedance data code CZ = {cz} is not supported (1: pu on system "
+                       "base, 2: pu on winding base SBASE1-2)")
+    if cm != 1:
+        raise f1.error(6, f"magnetizing admittance code CM = {cm} is not supported (1: pu on "
+                       "system base)")
+    kv = {b.number: b.base_kv for b in buses}
+    r, x = f2.num(0, 0.0), f2.num(1)
+    if cz == 2:
+        sbase12 = f2.num(2, header.sbase)
+        if not sbase12 > 0:
+            raise f2.error(2, f"must be > 0, got {sbase12}")
+        r, x = r * header.sbase / sbase12, x * header.sbase / sbase12
+    t1 = f3.num(0, kv[i] if cw == 2 else 1.0)
+    t2 = f4.num(0, kv[j] if cw == 2 else 1.0)
+    if cw == 2:
+        t1, t2 = t1 / kv[i], t2 / kv[j]
+    for fd, t in ((f3, t1), (f4, t2)):
+        if not t > 0:
+            raise fd.error(0, f"winding ratio must be > 0, got {t}")
+    if r == 0.0 and x == 0.0:
+        raise f2.error(1, "R1-2 and X1-2 are both zero (not supported)")
+    g, b = f1.num(7, 0.0), f1.num(8, 0.0)
+    if g or b:
+        shunts.append(Shunt(i, g, b))
+    return Branch(i, j, r * t2 * t2, x * t2 * t2, 0.0, ratio=t1 / t2, shift_deg=f3.num(2, 0.0),
+                  name=f"{i}-{j} {ckt}")
+
