@@ -89,7 +89,8 @@ def test_v33_fields(builtin):
     notes = "\n".join(case.notes)
     for text in (f"line {_line_of('1,    1,     0.000')}: 1 area record(s) skipped",
                  "1 zone record(s) skipped", "1 owner record(s) skipped",
-                 f"line {_line_of(LOAD_8_2)}: load '2' at bus 8 out of service", "fixed shunt at bus 6 out of service",
+                 f"line {_line_of(LOAD_8_2)}: load '2' at bus 8 out of service",
+                 "fixed shunt at bus 6 out of service",
                  "branch 5-7 circuit '2' out of service"):
         assert text in notes, text
 
