@@ -323,8 +323,8 @@ def read_dyr(path: str | Path) -> DyrData:
         key = (bus, mid, cls.FAMILY)
         if key in seen:
             raise CaseFileError(path, start, model,
-                                f"machine {mid!r} at bus {bus} already has a {cls.FAMILY} "
-                                f"model (line {seen[key]})")
+                                f"a second {cls.FAMILY} model for machine {mid!r} at bus "
+                                f"{bus} (the first is on line {seen[key]})")
         seen[key] = start
         records.append(DyrRecord(model, bus, mid, tuple(params), start))
     return DyrData(str(path), tuple(records), tuple(unknown), tuple(warnings))
