@@ -11,7 +11,10 @@ With ``--write PATH`` it stores ANDES's bus voltages and angles as JSON, the ref
 ``tests/simcore/test_import_raw.py`` checks without running ANDES. Exits with 1 if the
 deviation with the difference removed exceeds ``--tol`` (default 1e-10; angles in radians).
 
-    python validation/andes_raw_check.py [--write tests/data/andes_raw_pf.json]
+    python validation/andes_raw_check.py [--write tests/data/andes_raw_pf.json] [--all]
+
+``--all`` also compares every other RAW file ANDES ships (not stored, not part of the pass/fail
+result); a file our reader refuses is listed with the reason.
 """
 
 from __future__ import annotations
@@ -26,9 +29,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from simcore.case import Case
+from simcore.case import Case, CaseError
 from simcore.cases.psse_raw import read_raw
-from simcore.powerflow import solve_power_flow
+from simcore.powerflow import PowerFlowError, solve_power_flow
 
 CASES = {"wscc9": "wscc9/wscc9.raw", "ieee14": "ieee14/ieee14.raw"}
 ANDES_BRANCH_EPS = 1e-8  # pu added by ANDES to every branch r and x
@@ -84,10 +87,36 @@ def deviations(ours: dict[str, list], ref: dict[str, list]) -> tuple[float, floa
     return float(dv.max()), float(da.max())
 
 
+def compare_others() -> None:
+    """Deviations for every other RAW file of the andes package (informative)."""
+    import andes
+
+    root = Path(andes.__file__).parent / "cases"
+    known = {root / rel for rel in CASES.values()}
+    for path in sorted(set(root.rglob("*.raw")) - known):
+        label = path.relative_to(root)
+        try:
+            ours = simcore_power_flow(path, andes_eps=True)
+        except (CaseError, PowerFlowError) as exc:
+            print(f"{label}: not read by simcore: {exc}")
+            continue
+        try:
+            ref = andes_power_flow(path)
+        except RuntimeError as exc:
+            print(f"{label}: {exc}")
+            continue
+        dv, da = deviations(ours, ref)
+        dv0, da0 = deviations(simcore_power_flow(path), ref)
+        print(f"{label}: {len(ref['bus'])} buses, as read {dv0:.1e} pu / {da0:.1e} deg, "
+              f"with ANDES's 1e-8: {dv:.1e} pu / {da:.1e} deg")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write", type=Path, help="store ANDES's results as JSON here")
     parser.add_argument("--tol", type=float, default=1e-10, help="pass/fail threshold")
+    parser.add_argument("--all", action="store_true",
+                        help="also compare every other RAW file that ANDES ships")
     args = parser.parse_args(argv)
     import andes
 
@@ -104,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: with ANDES's 1e-8 on branch r, x: max |dV| = {dv:.3e} pu, "
               f"max |d theta| = {da:.3e} deg")
         reference[name] = ref
+    if args.all:
+        compare_others()
     if args.write:
         args.write.write_text(json.dumps(reference, indent=1) + "\n")
         print(f"reference written to {args.write}")

@@ -197,6 +197,11 @@ def _build_case(path: Path, parsed: _Parsed, f_hz: float, notes: list[str]) -> C
     gens = _generators(path, parsed, base, bus_line, isolated, notes)
     branches = _branches(path, parsed, bus_line, isolated, notes)
     gen_buses = {g.bus for g in gens}
+    kind_of = {b.number: b.kind for b in buses}
+    for gen in gens:
+        if kind_of[gen.bus] == "pq":
+            notes.append(f"{path.name}: {gen.name} at PQ bus {gen.bus}: a fixed P + jQ "
+                         "injection (PG, QG) in the power flow")
     for k, bus in enumerate(buses):
         if bus.kind == "slack" and bus.number not in gen_buses:
             raise CaseFileError(path, bus_line[bus.number], f"mpc.bus bus {bus.number}",

@@ -260,6 +260,7 @@ def _read_section(path: Path, lines: _Lines, section: str,
     """Records up to the section's ``0`` terminator; ``True`` when the file ended (``Q`` or
     end of file) in place of the terminator's next section."""
     records: list[RawRecord] = []
+    in_table = False  # v34 impedance correction: inside a table (it ends with T, F = 0, 0, 0)
     while True:
         nxt = lines.next()
         fields = split_record(nxt[1]) if nxt is not None else []
@@ -277,6 +278,13 @@ def _read_section(path: Path, lines: _Lines, section: str,
         lineno = nxt[0]
         if not fields:
             continue  # blank or comment-only line
+        if section == "impedance correction" and rev == 34:
+            records.append(RawRecord(lineno, tuple(fields)))
+            if not in_table and fields[0] is not None and fields[0].strip() == "0":
+                records.pop()
+                return records, False
+            in_table = not _ends_table(fields)
+            continue
         if fields[0] is not None and fields[0].strip() == "0":
             return records, False
         n_lines = _record_lines(section, fields, rev)
@@ -292,6 +300,15 @@ def _read_section(path: Path, lines: _Lines, section: str,
                                     f"the file ends after {j}")
             parts.append(RawRecord(more[0], tuple(split_record(more[1]))))
         records.append(_MultiLine(lineno, parts[0].fields, tuple(parts)))
+
+
+def _ends_table(fields: list[str | None]) -> bool:
+    """A v34 impedance correction line whose last three values are zero ends its table."""
+    tail = [f for f in fields if f is not None][-3:]
+    try:
+        return len(tail) == 3 and all(float(f) == 0.0 for f in tail)
+    except ValueError:
+        return False
 
 
 @dataclass(frozen=True)
@@ -367,6 +384,11 @@ def _build_case(path: Path, header: _Header, sections: dict[str, list[RawRecord]
         if br is not None:
             branches.append(br)
     gen_buses = {g.bus for g in gens}
+    kind_of = {b.number: b.kind for b in buses}
+    for gen in gens:
+        if kind_of[gen.bus] == "pq":
+            notes.append(f"{name}: machine {gen.machine_id!r} at load bus {gen.bus} (IDE = 1): "
+                         "a fixed P + jQ injection (PG, QG) in the power flow")
     for k, bus in enumerate(buses):
         if bus.kind == "slack" and bus.number not in gen_buses:
             raise CaseFileError(path, bus_line[bus.number], "bus IDE",

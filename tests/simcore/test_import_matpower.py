@@ -115,6 +115,7 @@ def test_generator_at_a_pq_bus_injects_its_q(tmp_path):
     k = [g.bus for g in case.generators].index(20)
     assert pf.gen_q[k] == pytest.approx(0.07, abs=1e-12)
     assert pf.gen_p[k] == pytest.approx(0.10, abs=1e-12)
+    assert "gen 2 at PQ bus 20: a fixed P + jQ injection" in "\n".join(case.notes)
 
 
 @pytest.mark.parametrize(

@@ -125,6 +125,32 @@ def test_v34_and_v32_layouts(tmp_path, builtin):
     _same_power_flow(v32, builtin)
 
 
+def test_v34_impedance_correction_tables_and_switching_devices(tmp_path, builtin):
+    v34 = _to_v34(TEXT)
+    table = ("1, -30.0, 1.1, 0.0, 0.0, 1.0, 0.0, 30.0, 1.1, 0.0\n"
+             "0, 0, 0   / a table ends with T, F = 0\n")
+    marker = "0 / END OF IMPEDANCE CORRECTION DATA"
+    case = read_raw(_write(tmp_path, v34.replace(marker, table + marker), "imp.raw"))
+    _same_power_flow(case, builtin)
+    assert "2 impedance correction record(s) skipped" in "\n".join(case.notes)
+    marker = "0 / END OF SYSTEM SWITCHING DEVICE DATA"
+    switch = "4, 5, '1', 0.0001, " + "100.0, " * 12 + "1\n"
+    path = _write(tmp_path, v34.replace(marker, switch + marker), "sw.raw")
+    with pytest.raises(CaseFileError, match=r"switching device data: 1 record.*not supported"):
+        read_raw(path)
+
+
+def test_machine_at_a_load_bus_is_a_fixed_injection(tmp_path):
+    text = _edit("0 / END OF GENERATOR DATA", "5,'9', 20.0, 5.0, 10.0, -10.0, 1.0, 0, 50.0\n"
+                 "0 / END OF GENERATOR DATA")
+    case = read_raw(_write(tmp_path, text))
+    pf = solve_power_flow(case)
+    k = [g.machine_id for g in case.generators].index("9")
+    assert (pf.gen_p[k], pf.gen_q[k]) == pytest.approx((0.2, 0.05), abs=1e-12)
+    assert "machine '9' at load bus 5 (IDE = 1): a fixed P + jQ injection" in (
+        "\n".join(case.notes))
+
+
 def test_constant_impedance_load_equals_a_shunt(tmp_path, builtin):
     """Load A as YP/YQ (YQ < 0: inductive) only: the same power flow as a bus shunt."""
     text = _edit("5,'1 ',1,   1,   1,   125.000,    50.000,     0.000,     0.000,     0.000,"
