@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -111,6 +112,26 @@ def compare_others() -> None:
               f"with ANDES's 1e-8: {dv:.1e} pu / {da:.1e} deg")
 
 
+def compare_three_winding(tmp: Path) -> None:
+    """ANDES's ``wscc9_3wxfr.raw`` has a star impedance of exactly zero (Z12 + Z23 = Z31),
+    which simcore refuses; compare a copy with Z3-1 = 0.04 + j0.4 instead."""
+    import andes
+
+    src = Path(andes.__file__).parent / "cases" / "wscc9" / "wscc9_3wxfr.raw"
+    old = " 0.03000, 0.30000, 100.00, 1.00000, 0.00000"
+    text = src.read_text()
+    if old not in text:
+        print("wscc9_3wxfr.raw: layout changed, three-winding check skipped")
+        return
+    path = tmp / "wscc9_3wxfr_z31.raw"
+    path.write_text(text.replace(old, " 0.04000, 0.40000, 100.00, 1.00000, 0.00000"))
+    ref = andes_power_flow(path)
+    dv0, da0 = deviations(simcore_power_flow(path), ref)
+    dv, da = deviations(simcore_power_flow(path, andes_eps=True), ref)
+    print(f"wscc9_3wxfr with Z3-1 = 0.04 + j0.4: {len(ref['bus'])} buses, as read {dv0:.1e} pu "
+          f"/ {da0:.1e} deg, with ANDES's 1e-8: {dv:.1e} pu / {da:.1e} deg")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write", type=Path, help="store ANDES's results as JSON here")
@@ -135,6 +156,8 @@ def main(argv: list[str] | None = None) -> int:
         reference[name] = ref
     if args.all:
         compare_others()
+        with tempfile.TemporaryDirectory() as tmp:
+            compare_three_winding(Path(tmp))
     if args.write:
         args.write.write_text(json.dumps(reference, indent=1) + "\n")
         print(f"reference written to {args.write}")

@@ -1,13 +1,14 @@
 """PSS/E RAW power-flow files (revisions 32, 33 and 34) -> :class:`~simcore.case.Case`.
 
 Read: the case identification (``IC, SBASE, REV, XFRRAT, NXFRAT, BASFRQ`` and two title
-lines), then bus, load, fixed shunt, generator, non-transformer branch and two-winding
-transformer data, and switched shunts (held at their initial susceptance ``BINIT``). Each
+lines), then bus, load, fixed shunt, generator, non-transformer branch and transformer data
+(two-winding; three-winding as a star around a new bus), and switched shunts (held at their
+initial susceptance ``BINIT``). Each
 section ends with a record whose first field is ``0`` (``0 / END OF ... DATA``); the file ends
 with ``Q`` (or its end). Sections that do not change the power flow (areas, zones, owners,
 inter-area transfers, impedance correction tables, multi-section line groupings) are skipped
 with a note; sections with devices simcore cannot model (DC lines, FACTS, GNE, induction
-machines, three-winding transformers, v34 switching devices) are errors.
+machines, v34 switching devices) are errors.
 
 Conventions: powers in MW/Mvar are divided by ``SBASE``; impedances are pu on the system base
 (transformers with ``CZ = 2`` are converted); the transformer tap at the winding-1 side is
@@ -378,11 +379,15 @@ def _build_case(path: Path, header: _Header, sections: dict[str, list[RawRecord]
         br = _branch(path, header, rec, attached, shunts, notes)
         if br is not None:
             branches.append(br)
+    star_number = max([*bus_line, *isolated])  # star buses of three-winding transformers
     for rec in sections["transformer"]:
         assert isinstance(rec, _MultiLine)
-        br = _transformer(path, header, rec, attached, buses, shunts, notes)
-        if br is not None:
-            branches.append(br)
+        brs, star = _transformer(path, header, rec, attached, buses, shunts, notes,
+                                 star_number + 1)
+        branches += brs
+        if star is not None:
+            star_number += 1
+            buses.append(star)
     gen_buses = {g.bus for g in gens}
     kind_of = {b.number: b.kind for b in buses}
     for gen in gens:
@@ -511,23 +516,8 @@ def _branch(path: Path, header: _Header, rec: RawRecord, attached, shunts: list[
     return Branch(i, j, r, x, fd.num(5, 0.0), name=f"{i}-{j} {ckt}")
 
 
-def _transformer(path: Path, header: _Header, rec: _MultiLine, attached, buses: list[Bus],
-                 shunts: list[Shunt], notes: list[str]) -> Branch | None:
-    f1 = _Fields(path, "transformer", rec.parts[0], XFMR_FIELDS[0])
-    if len(rec.parts) != 4 or f1.int(2, 0) != 0:
-        raise f1.error(2, "three-winding transformers are not supported")
-    f2, f3, f4 = (_Fields(path, "transformer", rec.parts[k], XFMR_FIELDS[k])
-                  for k in range(1, 4))
-    i, j = attached(f1, 0, "transformer"), attached(f1, 1, "transformer")
-    if i is None or j is None:
-        return None
-    ckt = f1.text(3, "1") or "1"
-    if f1.int(11, 1) == 0:
-        notes.append(f"{path.name}: line {rec.line}: transformer {i}-{j} circuit {ckt!r} out "
-                     "of service; left out")
-        return None
-    if i == j:
-        raise f1.error(1, f"both windings at bus {i}")
+def _check_codes(f1: _Fields) -> tuple[int, int]:
+    """``(CW, CZ)`` of a transformer record, or an error for the codes not supported."""
     cw, cz, cm = f1.int(4, 1), f1.int(5, 1), f1.int(6, 1)
     if cw not in (1, 2):
         raise f1.error(4, f"winding data code CW = {cw} is not supported (1: pu of bus base "
@@ -538,25 +528,120 @@ def _transformer(path: Path, header: _Header, rec: _MultiLine, attached, buses: 
     if cm != 1:
         raise f1.error(6, f"magnetizing admittance code CM = {cm} is not supported (1: pu on "
                        "system base)")
-    kv = {b.number: b.base_kv for b in buses}
-    r, x = f2.num(0, 0.0), f2.num(1)
+    return cw, cz
+
+
+def _impedance(f2: _Fields, k: int, cz: int, sbase: float) -> complex:
+    """``R + jX`` from fields ``k, k+1`` (with the base in ``k+2`` when ``CZ = 2``), pu on
+    the system base."""
+    z = complex(f2.num(k, 0.0), f2.num(k + 1))
     if cz == 2:
-        sbase12 = f2.num(2, header.sbase)
-        if not sbase12 > 0:
-            raise f2.error(2, f"must be > 0, got {sbase12}")
-        r, x = r * header.sbase / sbase12, x * header.sbase / sbase12
-    t1 = f3.num(0, kv[i] if cw == 2 else 1.0)
-    t2 = f4.num(0, kv[j] if cw == 2 else 1.0)
+        s_w = f2.num(k + 2, sbase)
+        if not s_w > 0:
+            raise f2.error(k + 2, f"must be > 0, got {s_w}")
+        z *= sbase / s_w
+    return z
+
+
+def _ratio(fd: _Fields, cw: int, base_kv: float) -> float:
+    """Winding ratio in pu of the bus base voltage (``CW = 2``: the file gives kV)."""
+    t = fd.num(0, base_kv if cw == 2 else 1.0)
     if cw == 2:
-        t1, t2 = t1 / kv[i], t2 / kv[j]
-    for fd, t in ((f3, t1), (f4, t2)):
-        if not t > 0:
-            raise fd.error(0, f"winding ratio must be > 0, got {t}")
-    if r == 0.0 and x == 0.0:
+        t /= base_kv
+    if not t > 0:
+        raise fd.error(0, f"winding ratio must be > 0, got {t}")
+    return t
+
+
+def _transformer(path: Path, header: _Header, rec: _MultiLine, attached, buses: list[Bus],
+                 shunts: list[Shunt], notes: list[str],
+                 star_number: int) -> tuple[list[Branch], Bus | None]:
+    """The branches of one transformer record (and the star bus of a three-winding one)."""
+    f1 = _Fields(path, "transformer", rec.parts[0], XFMR_FIELDS[0])
+    if f1.int(2, 0) != 0:
+        return _three_winding(path, header, rec, attached, buses, shunts, notes, star_number)
+    f2, f3, f4 = (_Fields(path, "transformer", rec.parts[k], XFMR_FIELDS[k])
+                  for k in range(1, 4))
+    i, j = attached(f1, 0, "transformer"), attached(f1, 1, "transformer")
+    if i is None or j is None:
+        return [], None
+    ckt = f1.text(3, "1") or "1"
+    if f1.int(11, 1) == 0:
+        notes.append(f"{path.name}: line {rec.line}: transformer {i}-{j} circuit {ckt!r} out "
+                     "of service; left out")
+        return [], None
+    if i == j:
+        raise f1.error(1, f"both windings at bus {i}")
+    cw, cz = _check_codes(f1)
+    kv = {b.number: b.base_kv for b in buses}
+    z = _impedance(f2, 0, cz, header.sbase)
+    t1, t2 = _ratio(f3, cw, kv[i]), _ratio(f4, cw, kv[j])
+    if z == 0:
         raise f2.error(1, "R1-2 and X1-2 are both zero (not supported)")
     g, b = f1.num(7, 0.0), f1.num(8, 0.0)
     if g or b:
         shunts.append(Shunt(i, g, b))
-    return Branch(i, j, r * t2 * t2, x * t2 * t2, 0.0, ratio=t1 / t2, shift_deg=f3.num(2, 0.0),
-                  name=f"{i}-{j} {ckt}")
+    z *= t2 * t2
+    return [Branch(i, j, z.real, z.imag, 0.0, ratio=t1 / t2, shift_deg=f3.num(2, 0.0),
+                   name=f"{i}-{j} {ckt}")], None
+
+
+_STAR_FORMULAS = ("(Z12 + Z31 - Z23) / 2", "(Z12 + Z23 - Z31) / 2", "(Z23 + Z31 - Z12) / 2")
+_STAR_WINDINGS_OFF = {0: (0, 1, 2), 1: (), 2: (1,), 3: (2,), 4: (0,)}  # STAT -> windings out
+
+
+def _three_winding(path: Path, header: _Header, rec: _MultiLine, attached, buses: list[Bus],
+                   shunts: list[Shunt], notes: list[str],
+                   star_number: int) -> tuple[list[Branch], Bus | None]:
+    """A three-winding transformer as a star: a new bus ``star_number`` and one branch per
+    winding, from its bus (tap ``WINDVk``, shift ``ANGk``) to the star (ratio 1), with the
+    star impedances ``Z1 = (Z12 + Z31 - Z23) / 2`` (and cyclically)."""
+    f1 = _Fields(path, "transformer", rec.parts[0], XFMR_FIELDS[0])
+    if len(rec.parts) != 5:
+        raise f1.error(2, "three-winding transformer record needs 5 lines")
+    names2 = ("R1-2", "X1-2", "SBASE1-2", "R2-3", "X2-3", "SBASE2-3", "R3-1", "X3-1",
+              "SBASE3-1", "VMSTAR", "ANSTAR")
+    f2 = _Fields(path, "transformer", rec.parts[1], names2)
+    fw = [_Fields(path, "transformer", rec.parts[2 + k],
+                  (f"WINDV{k + 1}", f"NOMV{k + 1}", f"ANG{k + 1}")) for k in range(3)]
+    ends = [attached(f1, k, "three-winding transformer") for k in range(3)]
+    if any(e is None for e in ends):
+        return [], None
+    ckt = f1.text(3, "1") or "1"
+    label = "-".join(str(e) for e in ends)
+    stat = f1.int(11, 1)
+    if stat not in _STAR_WINDINGS_OFF:
+        raise f1.error(11, f"{stat} is not a three-winding status (0 to 4)")
+    off = _STAR_WINDINGS_OFF[stat]
+    if len(off) == 3:
+        notes.append(f"{path.name}: line {rec.line}: transformer {label} circuit {ckt!r} out "
+                     "of service; left out")
+        return [], None
+    if len(set(ends)) < 3:
+        raise f1.error(2, f"windings at buses {label}: three different buses needed")
+    cw, cz = _check_codes(f1)
+    z12, z23, z31 = (_impedance(f2, k, cz, header.sbase) for k in (0, 3, 6))
+    star_z = ((z12 + z31 - z23) / 2, (z12 + z23 - z31) / 2, (z23 + z31 - z12) / 2)
+    kv = {b.number: b.base_kv for b in buses}
+    g, b = f1.num(7, 0.0), f1.num(8, 0.0)
+    if g or b:
+        shunts.append(Shunt(ends[0], g, b))
+    branches = []
+    for k, (bus, z) in enumerate(zip(ends, star_z, strict=True)):
+        if k in off:
+            notes.append(f"{path.name}: line {rec.line}: winding {k + 1} of transformer "
+                         f"{label} out of service (STAT = {stat})")
+            continue
+        if abs(z) <= 1e-9 * max(abs(z12), abs(z23), abs(z31)):
+            raise CaseFileError(path, f2.rec.line, "transformer R1-2 to X3-1",
+                                f"star impedance Z{k + 1} = {_STAR_FORMULAS[k]} is zero; "
+                                "zero-impedance branches are not supported")
+        branches.append(Branch(bus, star_number, z.real, z.imag, 0.0,
+                               ratio=_ratio(fw[k], cw, kv[bus]), shift_deg=fw[k].num(2, 0.0),
+                               name=f"{label} {ckt} winding {k + 1}"))
+    notes.append(f"{path.name}: line {rec.line}: three-winding transformer {label} circuit "
+                 f"{ckt!r} modelled as a star around new bus {star_number}")
+    star = Bus(star_number, "pq", kv[ends[0]], f2.num(9, 1.0) or 1.0, f2.num(10, 0.0),
+               f"star {label} {ckt}")
+    return branches, star
 

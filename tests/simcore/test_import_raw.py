@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from simcore.build import GSCSpec, build_system
-from simcore.case import CaseError, Shunt
+from simcore.case import Branch, Bus, CaseError, Load, Shunt
 from simcore.cases import load_case
 from simcore.cases.errors import CaseFileError
 from simcore.cases.psse_raw import read_raw, split_record
@@ -278,11 +278,65 @@ def test_missing_section_terminator(tmp_path):
         read_raw(_write(tmp_path, in_zone, "zone.raw"))
 
 
-def test_three_winding_transformer(tmp_path):
-    text = _edit(T3_LINE1, T3_LINE1.replace("9,     0,", "9,     5,"))
-    text = text.replace("230.00000,   0.000\n", "230.00000,   0.000\n1.00000,   0.000\n")
-    with pytest.raises(CaseFileError, match=rf"line {_line_of(T3_LINE1)}: transformer K: "
-                       "three-winding transformers are not supported"):
+THREE_WINDING = """4, 5, 10,'1 ',1,2,1, 0.0, 0.0, 2,'3W', {stat}, 1, 1.0
+0.01, 0.10, 50.0, 0.02, 0.30, 100.0, 0.03, 0.25, 100.0, 1.0, 0.0
+1.02, 0.0, 5.0
+0.98, 0.0, 0.0
+1.00, 0.0, -3.0
+"""
+
+
+def _three_winding_case(tmp_path, stat: int):
+    """The v33 file plus bus 10 (a 20 MW load) and a 4-5-10 three-winding transformer."""
+    text = _edit("0 / END OF BUS DATA", "10,'TERTIARY', 230.0, 1\n0 / END OF BUS DATA")
+    text = text.replace("0 / END OF LOAD DATA", "10,'1',1,1,1,20.0,5.0\n0 / END OF LOAD DATA")
+    text = text.replace("0 / END OF TRANSFORMER DATA",
+                        THREE_WINDING.format(stat=stat) + "0 / END OF TRANSFORMER DATA")
+    return read_raw(_write(tmp_path, text, f"w3_{stat}.raw"))
+
+
+@pytest.mark.parametrize("stat", [1, 2])
+def test_three_winding_transformer_is_a_star(tmp_path, builtin, stat):
+    """A star around new bus 11 (one past the largest bus number): Z1 = (Z12 + Z31 - Z23)/2
+    etc. with Z12 on 50 MVA (CZ = 2), taps WINDVk and shifts ANGk at the winding buses;
+    STAT = 2 takes winding 2 out."""
+    case = _three_winding_case(tmp_path, stat)
+    assert case.bus_numbers[-2:] == [10, 11] and case.buses[-1].kind == "pq"
+    z12, z23, z31 = complex(0.02, 0.20), complex(0.02, 0.30), complex(0.03, 0.25)
+    star = [(z12 + z31 - z23) / 2, (z12 + z23 - z31) / 2, (z23 + z31 - z12) / 2]
+    windings = [Branch(4, 11, star[0].real, star[0].imag, ratio=1.02, shift_deg=5.0),
+                Branch(5, 11, star[1].real, star[1].imag, ratio=0.98),
+                Branch(10, 11, star[2].real, star[2].imag, ratio=1.0, shift_deg=-3.0)]
+    if stat == 2:
+        del windings[1]
+    expected = replace(
+        builtin,
+        buses=(*builtin.buses, Bus(10, "pq", 230.0), Bus(11, "pq", 230.0)),
+        loads=(*builtin.loads, Load(10, 0.2, 0.05)),
+        branches=(*builtin.branches, *windings),
+    )
+    got = case.branches[-len(windings):]
+    for a, b in zip(got, windings, strict=True):
+        assert (a.from_bus, a.to_bus, a.ratio, a.shift_deg) == (b.from_bus, b.to_bus, b.ratio,
+                                                                b.shift_deg)
+        assert complex(a.r, a.x) == pytest.approx(complex(b.r, b.x), abs=1e-15)
+    pa, pb = solve_power_flow(case), solve_power_flow(expected)
+    assert case.bus_numbers == expected.bus_numbers
+    assert np.max(np.abs(pa.v - pb.v)) < 1e-12 and np.max(np.abs(pa.theta - pb.theta)) < 1e-12
+    notes = "\n".join(case.notes)
+    assert "three-winding transformer 4-5-10 circuit '1' modelled as a star around new bus 11" in (
+        notes)
+    assert ("winding 2 of transformer 4-5-10 out of service" in notes) == (stat == 2)
+
+
+def test_three_winding_with_a_zero_star_impedance(tmp_path):
+    text = _edit("0 / END OF BUS DATA", "10,'TERTIARY', 230.0, 1\n0 / END OF BUS DATA")
+    zero = THREE_WINDING.format(stat=1).replace("0.01, 0.10, 50.0, 0.02, 0.30, 100.0, 0.03, 0.25",
+                                                "0.01, 0.10, 100.0, 0.02, 0.20, 100.0, 0.03, 0.30")
+    text = text.replace("0 / END OF TRANSFORMER DATA", zero + "0 / END OF TRANSFORMER DATA")
+    line = _line_of("0 / END OF TRANSFORMER DATA") + 2  # the bus line shifts it by one
+    with pytest.raises(CaseFileError, match=rf"line {line}: transformer R1-2 to X3-1: star "
+                       r"impedance Z2 = \(Z12 \+ Z23 - Z31\) / 2 is zero"):
         read_raw(_write(tmp_path, text))
 
 
