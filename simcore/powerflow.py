@@ -138,6 +138,7 @@ def _result(case: Case, net: Network, v, theta, iterations: int, mismatch: float
     gen_p = np.zeros(len(case.generators))
     gen_q = np.zeros(len(case.generators))
     # share each bus's generation: P as scheduled (slack takes the rest), Q by rating
+    # (at a PQ bus, Q as scheduled too)
     for i in range(case.n_bus):
         idx = [k for k, g in enumerate(case.generators) if case.bus_index(g.bus) == i]
         if not idx:
@@ -149,5 +150,8 @@ def _result(case: Case, net: Network, v, theta, iterations: int, mismatch: float
             gen_p[idx] = s_gen_bus[i].real * share
         else:
             gen_p[idx] = sched
-        gen_q[idx] = s_gen_bus[i].imag * share
+        if case.buses[i].kind == "pq":
+            gen_q[idx] = [case.generators[k].q for k in idx]
+        else:
+            gen_q[idx] = s_gen_bus[i].imag * share
     return PowerFlowResult(case, v.copy(), theta.copy(), gen_p, gen_q, iterations, mismatch)

@@ -452,6 +452,7 @@ def _generators(path: Path, header: _Header, records: list[RawRecord], attached,
     off = 1 if header.rev == 34 else 0  # v34 puts NREG after IREG
     gens: list[Generator] = []
     seen: dict[tuple[int, str], int] = {}
+    vs_of: dict[int, float] = {}
     for rec in records:
         fd = _Fields(path, "generator", rec, names)
         bus = attached(fd, 0, "generator")
@@ -476,6 +477,10 @@ def _generators(path: Path, header: _Header, records: list[RawRecord], attached,
         vs = fd.num(6, 1.0)
         if not vs > 0:
             raise fd.error(6, f"must be > 0, got {vs}")
+        if bus in vs_of and vs != vs_of[bus]:
+            notes.append(f"{name}: line {rec.line}: machines at bus {bus} have different VS "
+                         f"({vs_of[bus]:g}, {vs:g}); the last one is used")
+        vs_of[bus] = vs
         xt, gtap = fd.num(12 + off, 0.0), fd.num(13 + off, 1.0)
         if xt != 0.0 or gtap != 1.0:
             notes.append(f"{name}: line {rec.line}: step-up transformer data of machine "

@@ -142,11 +142,17 @@ def test_v34_impedance_correction_tables_and_switching_devices(tmp_path, builtin
 
 def test_machine_at_a_load_bus_is_a_fixed_injection(tmp_path):
     text = _edit("0 / END OF GENERATOR DATA", "5,'9', 20.0, 5.0, 10.0, -10.0, 1.0, 0, 50.0\n"
-                 "0 / END OF GENERATOR DATA")
+                 "5,'8', 10.0, -1.0, 10.0, -10.0, 1.0, 0, 500.0\n"
+                 "3,'2', 10.0, 0.0, 10.0, -10.0, 1.03, 0, 50.0\n0 / END OF GENERATOR DATA")
     case = read_raw(_write(tmp_path, text))
     pf = solve_power_flow(case)
-    k = [g.machine_id for g in case.generators].index("9")
+    ids = [(g.bus, g.machine_id) for g in case.generators]
+    k, m = ids.index((5, "9")), ids.index((5, "8"))
     assert (pf.gen_p[k], pf.gen_q[k]) == pytest.approx((0.2, 0.05), abs=1e-12)
+    assert (pf.gen_p[m], pf.gen_q[m]) == pytest.approx((0.1, -0.01), abs=1e-12)
+    assert pf.v[case.bus_index(3)] == pytest.approx(1.03)  # the last VS at a bus
+    assert "machines at bus 3 have different VS (1.025, 1.03); the last one is used" in (
+        "\n".join(case.notes))
     assert "machine '9' at load bus 5 (IDE = 1): a fixed P + jQ injection" in (
         "\n".join(case.notes))
 
