@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from simcore.build_machines import MachineSpec, add_machines
 from simcore.case import Case, CaseError
 from simcore.dae import Layout, NetworkModel
 from simcore.models.gsc import GSCFilter, GSCModel, GSCParams
@@ -48,13 +49,15 @@ class GSCSpec:
 
 def build_system(
     case: Case,
-    gsc: GSCSpec,
+    gsc: GSCSpec | None,
     B: int = 1,
     pf: PowerFlowResult | None = None,
     load_model: str | ZIPCoefficients = "p",
     infinite_buses: tuple[int, ...] = (),
+    machines: MachineSpec | None = None,
 ) -> DynamicSystem:
-    """Every generator becomes a GSC converter, except those at ``infinite_buses``."""
+    """Every generator becomes a GSC converter (``machines`` None, the default) or a
+    synchronous machine with its controls (``machines``), except those at ``infinite_buses``."""
     pf = pf or solve_power_flow(case)
     if B < 1:
         raise ValueError(f"B: must be >= 1, got {B}")
@@ -70,7 +73,15 @@ def build_system(
         raise CaseError(f"case {case.name!r}: no generators to model")
     models = []
     x_parts, y_extra = [], []
-    if conv:
+    if conv and machines is not None:
+        parts = add_machines(layout, case, conv, s_gen, pf, machines, B,
+                             _labels("sm", [g.bus for _, g in conv]))
+        models += parts.models
+        x_parts += parts.x
+        y_extra += parts.y
+    elif conv:
+        if gsc is None:
+            raise ValueError("gsc: a GSCSpec is needed when the generators are GSC converters")
         bus_pos = np.array([case.bus_index(g.bus) for _, g in conv])
         s_n = np.array([g.mbase for _, g in conv])
         v_n = np.array([case.buses[i].base_kv for i in bus_pos])

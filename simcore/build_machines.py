@@ -1,0 +1,206 @@
+"""Synchronous machines and their controls for :func:`simcore.build.build_system`.
+
+``MachineSpec`` says which model every generator gets (``classical``, ``two-axis``, ``sixth``,
+or ``from-data``: each record's own ``kind``), and which controls (exciter ``dc1``, governor
+``tg1``, PSS ``pss2``; ``from-data``: wherever the data hold a record). The data are typed
+records (:mod:`simcore.machines_data`): the built-in ones of the case, or imported ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from simcore.case import Case
+from simcore.dae import Layout
+from simcore.machines_data import (
+    MACHINE_KINDS,
+    DynamicData,
+    DynamicDataError,
+    MachineData,
+    builtin_dynamic_data,
+)
+from simcore.models.classical import ClassicalMachine
+from simcore.models.exciter_dc1 import ExciterDC1Model
+from simcore.models.governor_tg1 import GovernorTG1Model
+from simcore.models.machine import SynchronousMachine
+from simcore.models.pss2 import PSS2Model
+from simcore.models.sixth_order import SixthOrderMachine
+from simcore.models.two_axis import TwoAxisMachine
+from simcore.powerflow import PowerFlowResult
+from simcore.units import omega_base
+
+MACHINE_MODELS: dict[str, type[SynchronousMachine]] = {
+    "classical": ClassicalMachine, "two-axis": TwoAxisMachine, "sixth": SixthOrderMachine,
+}
+GENERATOR_MODELS = ("gsc", *MACHINE_KINDS)
+EXCITERS = ("none", "dc1")
+GOVERNORS = ("none", "tg1")
+STABILISERS = ("none", "pss2")
+FROM_DATA = "from-data"
+
+
+@dataclass(frozen=True)
+class MachineSpec:
+    """How the generators are modelled when they are synchronous machines."""
+
+    model: str = "two-axis"  # classical | two-axis | sixth | from-data
+    exciter: str = "none"  # none | dc1 | from-data
+    governor: str = "none"  # none | tg1 | from-data
+    pss: str = "none"  # none | pss2 | from-data
+    damping: float | None = None  # D for every machine (pu power / pu speed); None: the data's
+    saturation: bool = False  # d-axis saturation S(e'q) where the data give it
+    data: DynamicData | None = None  # None: the built-in data of the case
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("model", (*MACHINE_KINDS, FROM_DATA)),
+                              ("exciter", (*EXCITERS, FROM_DATA)),
+                              ("governor", (*GOVERNORS, FROM_DATA)),
+                              ("pss", (*STABILISERS, FROM_DATA))):
+            if getattr(self, name) not in allowed:
+                raise DynamicDataError(f"{name}: {getattr(self, name)!r} is not one of "
+                                       f"{list(allowed)}")
+        if self.damping is not None and not (np.isfinite(self.damping) and self.damping >= 0):
+            raise DynamicDataError(f"damping: must be finite and >= 0, got {self.damping}")
+        if self.pss not in ("none", FROM_DATA) and self.exciter == "none":
+            raise DynamicDataError("pss: a PSS acts through an exciter; choose exciter dc1")
+
+
+@dataclass
+class MachineParts:
+    models: list
+    x: list[np.ndarray]
+    y: list[np.ndarray]
+
+
+def resolve_data(case: Case, spec: MachineSpec) -> DynamicData:
+    data = spec.data or builtin_dynamic_data(case.name)
+    if data is None:
+        raise DynamicDataError(f"case {case.name!r}: no dynamic data for synchronous machines "
+                               "(built-in data exist for wscc9; give imported DYR data)")
+    return data
+
+
+def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
+                 pf: PowerFlowResult, spec: MachineSpec, B: int, labels: list[str]
+                 ) -> MachineParts:
+    """Machines (grouped by model) and controls for generators ``gens`` (``(k, Generator)``)
+    with power-flow generation ``s_gen (n_gen,)``; returns the models and initial parts."""
+    data = resolve_data(case, spec)
+    omega_b = omega_base(case.f_hz)
+    seen: dict[int, int] = {}
+    records = []
+    for (k, g), lab in zip(gens, labels, strict=True):
+        seen[g.bus] = seen.get(g.bus, 0) + 1
+        idx = seen[g.bus]
+        rec = data.find("machines", g.bus, idx)
+        if rec is None:
+            raise DynamicDataError(f"{data.source}: no machine record for the generator at bus "
+                                   f"{g.bus} (#{idx})")
+        kind = rec.kind if spec.model == FROM_DATA else spec.model
+        rec.check(kind, f"{data.source}: machine at bus {g.bus}")
+        if spec.damping is not None:
+            rec = replace(rec, D=float(spec.damping))
+        records.append((k, g, idx, lab, kind, rec))
+    models, x_parts, y_parts = [], [], []
+    machines: list[tuple[SynchronousMachine, list]] = []
+    for kind in MACHINE_KINDS:
+        group = [r for r in records if r[4] == kind]
+        if not group:
+            continue
+        model = MACHINE_MODELS[kind](
+            layout, [case.bus_index(r[1].bus) for r in group], [r[5] for r in group],
+            [r[3] for r in group], case.base_mva, omega_b, B, saturation=spec.saturation)
+        machines.append((model, group))
+        models.append(model)
+    # controls: one device per machine that has one, in machine order
+    exc, gov, pss = [], [], []
+    for model, group in machines:
+        for j, (_, g, idx, lab, kind, _) in enumerate(group):
+            ref = (model, j, g, idx, lab)
+            e = _control(data, "exciters", spec.exciter, g.bus, idx)
+            if e is not None:
+                if kind == "classical":
+                    if spec.exciter != FROM_DATA:
+                        raise DynamicDataError(
+                            "exciter: dc1 needs field dynamics; the classical machine has none "
+                            "(use two-axis or sixth)")
+                else:
+                    e.check(f"{data.source}: exciter at bus {g.bus}")
+                    exc.append((ref, e))
+            t = _control(data, "governors", spec.governor, g.bus, idx)
+            if t is not None:
+                t.check(f"{data.source}: governor at bus {g.bus}")
+                gov.append((ref, t))
+            s = _control(data, "pss", spec.pss, g.bus, idx)
+            if s is not None and any(r[0][4] == lab for r in exc):
+                s.check(f"{data.source}: pss at bus {g.bus}")
+                pss.append((ref, s))
+    exc_model = gov_model = pss_model = None
+    if exc:
+        exc_model = ExciterDC1Model(
+            layout, [e for _, e in exc], [f"exc_{r[4].split('_', 1)[1]}" for r, _ in exc], B,
+            [r[0].bus_pos[r[1]] for r, _ in exc], [r[0].y_idx[r[1], 3] for r, _ in exc])
+        models.append(exc_model)
+    if gov:
+        gov_model = GovernorTG1Model(
+            layout, [t for _, t in gov], [f"gov_{r[4].split('_', 1)[1]}" for r, _ in gov], B,
+            [r[0].col("omega")[r[1]] for r, _ in gov], [r[0].y_idx[r[1], 2] for r, _ in gov])
+        models.append(gov_model)
+    if pss:
+        exc_labels = [r[4] for r, _ in exc]
+        vref = exc_model.y_idx[:, 0]
+        pss_model = PSS2Model(
+            layout, [s for _, s in pss], [f"pss_{r[4].split('_', 1)[1]}" for r, _ in pss], B,
+            [r[0].col("omega")[r[1]] for r, _ in pss],
+            [vref[exc_labels.index(r[4])] for r, _ in pss])
+        models.append(pss_model)
+    # initialisation, in the order the variables were laid out
+    pos = {k: i for i, (k, _) in enumerate(gens)}
+    for model, group in machines:
+        xs, ys = model.init(pf.v, pf.theta, s_gen[[pos[r[0]] for r in group]])
+        x_parts.append(xs.reshape(-1))
+        y_parts.append(ys.reshape(-1))
+    if exc_model is not None:
+        vf0 = np.array([r[0].setpoints["vf_0"][r[1]] for r, _ in exc])
+        xs, ys = exc_model.init(pf.v, vf0)
+        x_parts.append(xs.reshape(-1))
+        y_parts.append(ys.reshape(-1))
+    if gov_model is not None:
+        pm0 = np.array([r[0].setpoints["pm_0"][r[1]] for r, _ in gov])
+        x_parts.append(gov_model.init(pm0).reshape(-1))
+    if pss_model is not None:
+        x_parts.append(pss_model.init().reshape(-1))
+    return MachineParts(models, x_parts, y_parts)
+
+
+def _control(data: DynamicData, group: str, choice: str, bus: int, idx: int):
+    if choice == "none":
+        return None
+    rec = data.find(group, bus, idx)
+    if rec is None and choice != FROM_DATA:
+        raise DynamicDataError(f"{data.source}: no {group[:-1] if group != 'pss' else 'pss'} "
+                               f"record for the generator at bus {bus} (#{idx})")
+    return rec
+
+
+def machine_models(system) -> list[SynchronousMachine]:
+    """The machine models of ``system``, in layout order."""
+    return [m for m in system.models if isinstance(m, SynchronousMachine)]
+
+
+def limit_report(system, z: np.ndarray) -> list[list[str]]:
+    """Per realisation, the names of the limits binding at ``z (B, N)`` (e.g.
+    ``exc_1.vr_max``)."""
+    nx = system.layout.nx
+    out: list[list[str]] = [[] for _ in range(z.shape[0])]
+    for m in system.models:
+        if hasattr(m, "active_limits"):
+            for name, mask in m.active_limits(z[:, :nx], z[:, nx:]).items():
+                for b in np.nonzero(mask)[0]:
+                    out[b].append(name)
+    return out
+
+
+__all__ = ["GENERATOR_MODELS", "MachineData", "MachineSpec", "add_machines", "limit_report"]
