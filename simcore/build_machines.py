@@ -190,17 +190,4 @@ def machine_models(system) -> list[SynchronousMachine]:
     return [m for m in system.models if isinstance(m, SynchronousMachine)]
 
 
-def limit_report(system, z: np.ndarray) -> list[list[str]]:
-    """Per realisation, the names of the limits binding at ``z (B, N)`` (e.g.
-    ``exc_1.vr_max``)."""
-    nx = system.layout.nx
-    out: list[list[str]] = [[] for _ in range(z.shape[0])]
-    for m in system.models:
-        if hasattr(m, "active_limits"):
-            for name, mask in m.active_limits(z[:, :nx], z[:, nx:]).items():
-                for b in np.nonzero(mask)[0]:
-                    out[b].append(name)
-    return out
-
-
-__all__ = ["GENERATOR_MODELS", "MachineData", "MachineSpec", "add_machines", "limit_report"]
+__all__ = ["GENERATOR_MODELS", "MachineData", "MachineSpec", "add_machines", "machine_models"]

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from simcore.build import GSCSpec, build_system
+from simcore.build_machines import MachineSpec, machine_models
 from simcore.case import Case
 from simcore.criteria import CriteriaOptions, SettlingWindow, Verdict, eigen_criteria, judge
 from simcore.events import Event
@@ -26,10 +27,12 @@ from simcore.trajectory import Trajectory, TrajectoryRecorder
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything one batched run needs; ``gsc`` matrices broadcast to ``(B, n_gsc, 2, 2)``."""
+    """Everything one batched run needs; ``gsc`` matrices broadcast to ``(B, n_gsc, 2, 2)``.
+
+    With ``machines`` set the generators are synchronous machines instead (``gsc`` unused)."""
 
     case: Case
-    gsc: GSCSpec
+    gsc: GSCSpec | None
     B: int = 1
     events: tuple[Event, ...] = ()
     integrator: IntegratorOptions = field(default_factory=IntegratorOptions)
@@ -38,6 +41,7 @@ class Scenario:
     load_model: str = "p"
     infinite_buses: tuple[int, ...] = ()
     screen_eigen: bool = False  # skip the time domain where criterion 2 or 3 already fails
+    machines: MachineSpec | None = None
 
     @property
     def t_disturbance(self) -> float:
@@ -54,7 +58,7 @@ class RunResult:
     verdict: Verdict
     mu: dict  # {"per_bus": {key: (B, k)}, "total": {key: (B,)}}
     metrics: dict[str, np.ndarray]  # (B,) each
-    gen_buses: list[int]  # bus numbers of the converters (mu per bus order)
+    gen_buses: list[int]  # bus numbers of the converters or machines (mu per bus order)
     trajectory: Trajectory | None
     wall_s: dict[str, float]
     simulated: np.ndarray  # (B,) bool: False where eigen screening skipped the time domain
@@ -98,18 +102,19 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
     pf = pf or solve_power_flow(scenario.case)
     system = build_system(scenario.case, scenario.gsc, B=scenario.B, pf=pf,
                           load_model=scenario.load_model,
-                          infinite_buses=scenario.infinite_buses)
+                          infinite_buses=scenario.infinite_buses,
+                          machines=scenario.machines)
     walls["setup"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     ss = analyse(system)
     walls["eigen"] = time.perf_counter() - t0
     lay = system.layout
-    gsc = system.model("gsc")
+    gen = Generators.of(system)
     t_d = scenario.t_disturbance
-    acc = MetricsAccumulator(lay, gsc.bus_pos, system.omega_b, scenario.case.f_hz, t_d)
+    acc = MetricsAccumulator(lay, gen.bus_pos, system.omega_b, scenario.case.f_hz, t_d)
     opt = scenario.integrator
-    window = SettlingWindow(gsc.x_idx[:, 2], gsc.x_idx[:, 3],
-                            opt.t_end - scenario.criteria.window_s)
+    window = SettlingWindow(gen.omega_cols if gen.rho_cols is None else gen.rho_cols,
+                            gen.omega_cols, opt.t_end - scenario.criteria.window_s)
     observers = [acc, window]
     recorder = None
     if record:
@@ -130,10 +135,12 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
                                                  skip=~simulated)
     walls["simulation"] = time.perf_counter() - t0
     failed = integ.failed & simulated
-    in_service = gsc.status > 0
+    in_service = gen.status > 0
     rho_dev, omega_dev = window.deviations()
+    if gen.rho_cols is None:  # machines: criterion 1 on the rotor speed alone
+        rho_dev = np.zeros_like(omega_dev)
     z = integ.z
-    omega_final = z[:, gsc.x_idx[:, 3]]
+    omega_final = z[:, gen.omega_cols]
     verdict = judge(scenario.criteria, rho_dev, omega_dev, in_service, ss.eigenvalues,
                     failed, integ.reason, omega_final, z[:, lay.v_col(np.arange(lay.n_bus))],
                     simulated)
@@ -144,7 +151,7 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
                       mu["per_bus"].items()},
           "total": {k: nan_if_failed(v) for k, v in mu["total"].items()}}
     metrics = {
-        "final_frequency": nan_if_failed(_coi_frequency(gsc, omega_final)),
+        "final_frequency": nan_if_failed(gen.coi_frequency(omega_final)),
         "frequency_nadir": nan_if_failed(acc.nadir),
         "frequency_zenith": nan_if_failed(acc.zenith),
         "max_rocof_hz_s": nan_if_failed(acc.rocof),
@@ -153,9 +160,44 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
     }
     return RunResult(
         scenario, pf, system, ss, integ, verdict, mu, metrics,
-        [scenario.case.buses[k].number for k in gsc.bus_pos],
+        [scenario.case.buses[k].number for k in gen.bus_pos],
         recorder.result() if recorder else None, walls, simulated,
     )
+
+
+@dataclass(frozen=True)
+class Generators:
+    """The generating units of a system as the criteria and metrics see them: GSC converters
+    (internal ``rho, omega``) or synchronous machines (rotor speed ``omega``, no ``rho``)."""
+
+    bus_pos: np.ndarray  # (n,)
+    omega_cols: np.ndarray  # (n,) global columns of the frequency (pu)
+    rho_cols: np.ndarray | None  # (n,) or None (machines)
+    status: np.ndarray  # (B, n), 0 once tripped
+    gsc: object | None = None
+    inertia: np.ndarray | None = None  # (B, n) H S_n / S_b of machines
+
+    @staticmethod
+    def of(system: DynamicSystem) -> Generators:
+        if system.has_model("gsc"):
+            g = system.model("gsc")
+            return Generators(g.bus_pos, g.x_idx[:, 3], g.x_idx[:, 2], g.status, gsc=g)
+        ms = machine_models(system)
+        if not ms:
+            raise ValueError("system: neither GSC converters nor synchronous machines")
+        return Generators(
+            np.concatenate([m.bus_pos for m in ms]),
+            np.concatenate([m.col("omega") for m in ms]),
+            None,
+            np.concatenate([m.status for m in ms], axis=1),
+            inertia=np.concatenate([m.p["H"] * m.scale for m in ms], axis=1),
+        )
+
+    def coi_frequency(self, omega: np.ndarray) -> np.ndarray:
+        if self.gsc is not None:
+            return _coi_frequency(self.gsc, omega)
+        weight = self.inertia * self.status
+        return np.sum(weight * omega, axis=1) / np.sum(weight, axis=1)
 
 
 def _coi_frequency(gsc, omega: np.ndarray) -> np.ndarray:

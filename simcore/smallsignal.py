@@ -20,7 +20,8 @@ Where the reference is fixed, nothing is removed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -41,6 +42,9 @@ class SmallSignalResult:
     state_names: list[str]
     zero_mode_removed: np.ndarray  # (B,) bool
     n_modes: np.ndarray  # (B,) valid modes per realisation
+    # per realisation, the limits binding at the operating point (e.g. "exc_1.vr_max"); the
+    # linearisation ignores every limit (it is taken with the limits inactive)
+    active_limits: list[list[str]] = field(default_factory=list)
 
     @property
     def damping_ratio(self) -> np.ndarray:
@@ -86,7 +90,8 @@ def analyse(system: DynamicSystem, z: np.ndarray | None = None) -> SmallSignalRe
     if z is None:
         z = np.concatenate([system.x0, system.y0], axis=1)
     sel = np.arange(B)
-    J = system.jacobian_dense(z[:, :nx], z[:, nx:], sel)
+    with limits_inactive(system):
+        J = system.jacobian_dense(z[:, :nx], z[:, nx:], sel)
     T = system.mass_matrix()
     scale = np.maximum(1.0, np.abs(T).max(axis=(1, 2)))
     U, s, Vt = np.linalg.svd(T)
@@ -115,7 +120,34 @@ def analyse(system: DynamicSystem, z: np.ndarray | None = None) -> SmallSignalRe
         n_modes[grp] = m
     width = int(n_modes.max()) if B else 0
     return SmallSignalResult(eig[:, :width], part[:, :, :width], amat[:, :width, :width],
-                             list(lay.state_names), removed, n_modes)
+                             list(lay.state_names), removed, n_modes,
+                             active_limits(system, z))
+
+
+@contextmanager
+def limits_inactive(system: DynamicSystem):
+    """Models with limits (``limits_active``, e.g. exciters) linearise without them inside."""
+    limited = [m for m in system.models if hasattr(m, "limits_active")]
+    saved = [m.limits_active for m in limited]
+    for m in limited:
+        m.limits_active = False
+    try:
+        yield
+    finally:
+        for m, flag in zip(limited, saved, strict=True):
+            m.limits_active = flag
+
+
+def active_limits(system: DynamicSystem, z: np.ndarray) -> list[list[str]]:
+    """Per realisation, the names of the limits binding at ``z (B, N)``."""
+    nx = system.layout.nx
+    out: list[list[str]] = [[] for _ in range(z.shape[0])]
+    for m in system.models:
+        if hasattr(m, "active_limits"):
+            for name, mask in m.active_limits(z[:, :nx], z[:, nx:]).items():
+                for b in np.nonzero(mask)[0]:
+                    out[b].append(name)
+    return out
 
 
 def _reduce(J, U, s, Vt, d, a, nx):
