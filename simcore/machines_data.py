@@ -137,10 +137,10 @@ class PSS2Data:
     bus: int
     Kw: float = 5.0
     Tw: float = 10.0
-    T1: float = 0.3
-    T2: float = 0.05
-    T3: float = 0.3
-    T4: float = 0.05
+    T1: float = 0.5
+    T2: float = 0.02
+    T3: float = 0.5
+    T4: float = 0.02
     vs_min: float = -0.1
     vs_max: float = 0.1
     gen_index: int = 1

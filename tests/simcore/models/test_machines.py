@@ -107,7 +107,7 @@ def test_two_machines_on_one_bus(case):
 
 
 def test_exciter_jacobian_on_the_windup_limit(case, pf):
-    """On a limit and pushing beyond it, vr is frozen and clipped: both branches match FD."""
+    """Beyond a limit and pushing further, vr is pulled back: both branches match FD."""
     system = build_system(case, None, B=2, pf=pf, machines=SPECS["two-axis+dc1"])
     exc = system.model("exciter_dc1")
     x, y = system.x0.copy(), system.y0.copy()
@@ -117,7 +117,7 @@ def test_exciter_jacobian_on_the_windup_limit(case, pf):
     x[1, vr] = -5.5
     y[1, exc.y_idx[:, 0]] -= 1.0
     f, _ = system.residual(x, y, np.arange(2))
-    assert np.all(f[:, vr] == 0.0)  # anti-windup: frozen
+    assert np.all(f[0, vr] < 0.0) and np.all(f[1, vr] > 0.0)  # anti-windup: pulled back
     assert_jacobian_matches_fd(system, x, y, np.arange(2))
     limits = analyse(system, np.concatenate([x, y], axis=1)).active_limits
     assert limits[0] == ["exc_1.vr_max", "exc_2.vr_max", "exc_3.vr_max"]
@@ -167,11 +167,11 @@ def test_classical_with_an_exciter_is_rejected(case, pf):
 
 
 def test_spec_errors_name_the_option():
-    with pytest.raises(DynamicDataError, match="^model: 'fourth'"):
+    with pytest.raises(DynamicDataError, match=r"^model: 'fourth'"):
         MachineSpec("fourth")
-    with pytest.raises(DynamicDataError, match="^pss: a PSS acts through an exciter"):
+    with pytest.raises(DynamicDataError, match=r"^pss: a PSS acts through an exciter"):
         MachineSpec("two-axis", pss="pss2")
-    with pytest.raises(DynamicDataError, match="^damping: must be finite and >= 0"):
+    with pytest.raises(DynamicDataError, match=r"^damping: must be finite and >= 0"):
         MachineSpec("two-axis", damping=-1.0)
 
 
