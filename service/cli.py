@@ -103,6 +103,27 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
         choices=sorted(LOAD_MODELS),
         help="loads as constant power (p), current (i) or impedance (z); default %(default)s",
     )
+    m = p.add_argument_group("synchronous machines (instead of GSC converters)")
+    m.add_argument(
+        "--generators",
+        default="gsc",
+        choices=sc.GENERATOR_CHOICES,
+        help="model of every generator: gsc (the paper's converters, default), classical, "
+        "two-axis or sixth-order synchronous machines, or from-dyr (each machine as its DYR "
+        "record says; needs --dyr)",
+    )
+    m.add_argument("--exciter", default="none", choices=sc.EXCITER_CHOICES,
+                   help="exciter of every machine: none (constant field voltage) or dc1 "
+                   "(IEEE DC1); default %(default)s")
+    m.add_argument("--governor", default="none", choices=sc.GOVERNOR_CHOICES,
+                   help="turbine governor of every machine: none (constant mechanical "
+                   "power) or tg1 (PSAT type 1); default %(default)s")
+    m.add_argument("--pss", default="none", choices=sc.PSS_CHOICES,
+                   help="power system stabiliser: none or pss2 (PSAT type 2, needs "
+                   "--exciter dc1); default %(default)s")
+    m.add_argument("--damping", type=sc.non_negative_number, default=None, metavar="D",
+                   help="damping D of every machine, pu power per pu speed on the machine "
+                   "base (default: the case's dynamic data, 0 for wscc9)")
     e = p.add_argument_group("contingency (a sustained load step)")
     e.add_argument(
         "--step-bus",

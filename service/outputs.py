@@ -9,19 +9,24 @@ import pandas as pd
 
 from service.errors import CLIError
 from service.summary import to_json
+from simcore.build_machines import machine_models
 from simcore.run import RunResult
 
 FORMATS = ("csv", "parquet")  # the choices of --format
 
 
 def converter_names(result: RunResult) -> list[str]:
-    """Converter name suffixes: the terminal bus number (``<bus>_<k>`` where a bus has several)."""
-    return [label.removeprefix("gsc_") for label in result.system.model("gsc").labels]
+    """Generator name suffixes: the terminal bus number (``<bus>_<k>`` where a bus has several)
+    of every converter, or of every synchronous machine."""
+    if result.system.has_model("gsc"):
+        return [label.removeprefix("gsc_") for label in result.system.model("gsc").labels]
+    return [lab.removeprefix("sm_") for m in machine_models(result.system) for lab in m.labels]
 
 
 def timeseries_frame(result: RunResult, b: int = 0) -> pd.DataFrame:
     """Columns ``t`` (s); ``v_<bus>`` (pu), ``theta_<bus>`` (deg, unwrapped) for every bus in
-    case order; ``omega_<bus>`` (pu), ``rho_<bus>`` (1/s) of every converter's internal voltage.
+    case order; ``omega_<bus>`` (pu), ``rho_<bus>`` (1/s) of every converter's internal voltage
+    (synchronous machines: ``omega_<bus>`` only, the rotor speed).
     An event gives two rows with the same ``t`` (before and after the jump)."""
     traj = result.trajectory
     if traj is None:
@@ -30,9 +35,13 @@ def timeseries_frame(result: RunResult, b: int = 0) -> pd.DataFrame:
     for bus in result.system.case.bus_numbers:
         cols[f"v_{bus}"] = traj.column(f"v_{bus}")[b]
         cols[f"theta_{bus}"] = np.rad2deg(traj.column(f"theta_{bus}")[b])
+    gsc = result.system.has_model("gsc")
     for name in converter_names(result):
-        cols[f"omega_{name}"] = traj.column(f"gsc_{name}.omega")[b]
-        cols[f"rho_{name}"] = traj.column(f"gsc_{name}.rho")[b]
+        if gsc:
+            cols[f"omega_{name}"] = traj.column(f"gsc_{name}.omega")[b]
+            cols[f"rho_{name}"] = traj.column(f"gsc_{name}.rho")[b]
+        else:  # synchronous machines: rotor speed, no internal rho
+            cols[f"omega_{name}"] = traj.column(f"sm_{name}.omega")[b]
     return pd.DataFrame(cols)
 
 
@@ -58,6 +67,8 @@ def write_outputs(result: RunResult, summary: dict, out: Path, fmt: str = "csv")
 def _title(summary: dict) -> str:
     st = summary["settings"]
     verdict = "stable" if summary["stable"] else f"unstable ({summary['failure_reason']})"
+    if st.get("generators", "gsc") != "gsc":
+        return f"{summary['case']}, {st['generators']} machines: {verdict}"
     return f"{summary['case']}, preset {st['preset']}: {verdict}"
 
 

@@ -1,8 +1,9 @@
 """``gsc simulate``: parsed options -> validated request -> ``Scenario`` -> run -> outputs.
 
 Every generator of the case becomes a GSC converter with the same ``M, D, K`` (pu on its own
-rating); the default contingency is the paper's sustained load step of +0.5 pu P + 0.5 pu Q
-(system base) at bus 5, t = 1 s.
+rating), or with ``--generators`` a synchronous machine (classical, two-axis, sixth order) with
+the exciter, governor and PSS chosen; the default contingency is the paper's sustained load
+step of +0.5 pu P + 0.5 pu Q (system base) at bus 5, t = 1 s.
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ from campaigns.presets import PresetError, get_preset, parse_parameter, set_para
 from service.errors import CLIError
 from service.summary import render_text, summarise, to_json
 from simcore.build import GSCSpec
+from simcore.build_machines import EXCITERS, GOVERNORS, STABILISERS, MachineSpec
 from simcore.case import Case, CaseError
 from simcore.cases import load_case
 from simcore.events import LoadStep
 from simcore.integrate import IntegratorOptions
+from simcore.machines_data import MACHINE_KINDS, DynamicData, DynamicDataError
 from simcore.models.gsc import GSCParams, ModelError
 from simcore.powerflow import PowerFlowError
 from simcore.run import RunResult, Scenario, simulate
@@ -33,6 +36,10 @@ DEFAULT_CASE = "wscc9"
 DEFAULT_PRESET = "vsm"
 DEFAULT_STEP = {"bus": 5, "p": 0.5, "q": 0.5, "time": 1.0}  # bus number, pu system base, s
 STEP_OPTIONS = {"bus": "--step-bus", "p": "--step-p", "q": "--step-q", "time": "--step-time"}
+FROM_DYR = "from-dyr"
+GENERATOR_CHOICES = ("gsc", *MACHINE_KINDS, FROM_DYR)
+EXCITER_CHOICES, GOVERNOR_CHOICES, PSS_CHOICES = EXCITERS, GOVERNORS, STABILISERS
+MACHINE_OPTIONS = {"exciter": "--exciter", "governor": "--governor", "pss": "--pss"}
 
 
 @dataclass(frozen=True)
@@ -50,16 +57,19 @@ class SimulateRequest:
     event: LoadStep | None
     integrator: IntegratorOptions
     load_model: str
+    machines: MachineSpec | None = None  # None: GSC converters
+    generators: str = "gsc"  # the --generators choice
 
     def scenario(self) -> Scenario:
         gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual)
         events = (self.event,) if self.event else ()
         return Scenario(
             case=self.case,
-            gsc=gsc,
+            gsc=None if self.machines is not None else gsc,
             events=events,
             integrator=self.integrator,
             load_model=self.load_model,
+            machines=self.machines,
         )
 
     def settings(self) -> dict:
@@ -84,6 +94,11 @@ class SimulateRequest:
             "dt": self.integrator.dt,
             "adaptive": self.integrator.adaptive,
             "load_model": self.load_model,
+            "generators": self.generators,
+            "exciter": self.machines.exciter if self.machines else None,
+            "governor": self.machines.governor if self.machines else None,
+            "pss": self.machines.pss if self.machines else None,
+            "damping": self.machines.damping if self.machines else None,
         }
 
 
@@ -110,6 +125,14 @@ def positive_seconds(text: str) -> float:
     value = finite_number(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be > 0 (s), got {text!r}")
+    return value
+
+
+def non_negative_number(text: str) -> float:
+    """argparse type of ``--damping``: a finite number >= 0."""
+    value = finite_number(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
     return value
 
 
@@ -146,6 +169,7 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
     if args.dt > args.t_end:
         raise CLIError("--dt", f"{args.dt} s is longer than --t-end {args.t_end} s")
     integrator = IntegratorOptions(t_end=args.t_end, dt=args.dt, adaptive=args.adaptive)
+    machines = _machines(args, case)
     return SimulateRequest(
         case,
         args.case,
@@ -158,7 +182,53 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         _event(args, case),
         integrator,
         args.load_model,
+        machines,
+        args.generators,
     )
+
+
+def _machines(args: argparse.Namespace, case: Case) -> MachineSpec | None:
+    """The synchronous-machine choice of ``--generators`` and its companions, validated."""
+    generators = getattr(args, "generators", "gsc")
+    chosen = {opt: getattr(args, key, "none") for key, opt in MACHINE_OPTIONS.items()}
+    damping = getattr(args, "damping", None)
+    if generators == "gsc":
+        clash = [opt for opt, value in chosen.items() if value != "none"]
+        clash += ["--damping"] if damping is not None else []
+        if clash:
+            raise CLIError(clash[0], "applies to synchronous machines only "
+                           "(--generators classical|two-axis|sixth|from-dyr)")
+        return None
+    if args.param:
+        raise CLIError("--param", f"sets GSC matrices, which --generators {generators} "
+                       "does not use")
+    if args.dual is not None:
+        raise CLIError("--dual", f"is a GSC setting, which --generators {generators} does not "
+                       "use")
+    data: DynamicData | None = None
+    model = generators
+    if generators == FROM_DYR:
+        data = _dyr_data(args)
+        model = "from-data"
+    if args.pss != "none" and args.exciter == "none":
+        raise CLIError("--pss", "acts through the exciter: add --exciter dc1")
+    if generators == "classical" and args.exciter != "none":
+        raise CLIError("--exciter", "the classical machine has no field dynamics; use "
+                       "--generators two-axis or sixth")
+    try:
+        return MachineSpec(model=model, exciter=args.exciter, governor=args.governor,
+                           pss=args.pss, damping=damping, data=data)
+    except DynamicDataError as exc:
+        raise CLIError("--generators", str(exc)) from None
+
+
+def _dyr_data(args: argparse.Namespace) -> DynamicData:
+    """The machine records of ``--dyr PATH`` (the PSS/E DYR importer)."""
+    path = getattr(args, "dyr", None)
+    if path is None:
+        raise CLIError("--generators", "from-dyr needs --dyr PATH (a PSS/E DYR file with the "
+                       "machine records)")
+    raise CLIError("--dyr", "reading DYR files is not available in this version")
 
 
 def _event(args: argparse.Namespace, case: Case) -> LoadStep | None:
@@ -194,6 +264,8 @@ def run(args: argparse.Namespace, stdout: TextIO | None = None) -> int:
         result: RunResult = simulate(request.scenario())
     except (CaseError, PowerFlowError) as exc:  # the case cannot be modelled or solved
         raise CLIError("--case", str(exc)) from None
+    except DynamicDataError as exc:  # the machine data do not fit the case or the options
+        raise CLIError("--generators", str(exc)) from None
     total = time.perf_counter() - t0
     summary = summarise(result, request.settings(), total)
     files: list[Path] = []

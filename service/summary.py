@@ -9,10 +9,11 @@ from typing import Any
 
 import numpy as np
 
+from simcore.build_machines import machine_models
 from simcore.criteria import CRITERIA
 from simcore.metrics import MU_KEYS
 from simcore.qep import device_qep, qep_coefficients
-from simcore.run import RunResult
+from simcore.run import Generators, RunResult
 
 LEAST_DAMPED_SHOWN = 5  # oscillatory pairs and real modes in the text summary
 
@@ -29,7 +30,8 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
     """Everything ``gsc simulate --json`` prints, for realisation 0 of ``result``."""
     b = 0
     pf, ss, system = result.power_flow, result.small_signal, result.system
-    gsc = system.model("gsc")
+    gen = Generators.of(system)
+    gsc = gen.gsc
     lay = system.layout
     z = result.integration.z[b]
     row = result.verdict.row(b)
@@ -49,6 +51,7 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
         },
         "eigenvalues": [[lam.real, lam.imag] for lam in ss.valid(b)],
         "zero_mode_removed": bool(ss.zero_mode_removed[b]),
+        "active_limits": list(ss.active_limits[b]) if ss.active_limits else [],
         "n_modes": int(ss.n_modes[b]),
         "max_real_eig": float(ss.max_real[b]),
         "modes": modes.to_dict(orient="records"),
@@ -60,13 +63,14 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
         "metrics": {k: v[b] for k, v in result.metrics.items()},
         "final": {
             "buses": list(buses),
-            "omega": z[gsc.x_idx[:, 3]].tolist(),
-            "v": z[lay.v_col(gsc.bus_pos)].tolist(),
+            "omega": z[gen.omega_cols].tolist(),
+            "v": z[lay.v_col(gen.bus_pos)].tolist(),
         },
-        "qep": [
+        "qep": [] if gsc is None else [
             {"bus": bus, **_qep(gsc.params.M[b, i], gsc.params.D[b, i], gsc.params.K[b, i])}
             for i, bus in enumerate(buses)
         ],
+        "machines": _machines(system, b),
         "integration": {
             "steps": result.integration.stats.steps,
             "newton_iterations": result.integration.stats.newton_iterations,
@@ -76,6 +80,18 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
         "settings": settings,
         "wall_s": {**result.wall_s, "total": total_s},
     }
+
+
+def _machines(system, b: int) -> list[dict[str, Any]]:
+    """Initial conditions of every synchronous machine: ``delta_deg`` (rotor angle, degrees),
+    ``ed1``, ``eq1`` (``E'd``, ``E'q``, pu) and ``efd`` (field voltage, pu); ``[]`` for GSC."""
+    out = []
+    for m in machine_models(system):
+        ic = m.initial_conditions(system.x0[b])
+        for i, pos in enumerate(m.bus_pos):
+            out.append({"bus": system.case.buses[pos].number, "model": m.kind,
+                        **{k: float(ic[k][i]) for k in ("delta_deg", "ed1", "eq1", "efd")}})
+    return out
 
 
 def _qep(M: np.ndarray, D: np.ndarray, K: np.ndarray) -> dict[str, Any]:
@@ -132,9 +148,16 @@ def render_text(s: dict) -> str:
     """The default (human) output of ``gsc simulate``."""
     st = s["settings"]
     ev = st["event"]
+    n_gen = len(s["final"]["buses"])
+    if st.get("generators", "gsc") == "gsc":
+        units = (f"{n_gen} GSC converters, preset {st['preset']}"
+                 f"{' (dual ordering)' if st['dual'] else ''}")
+    else:
+        damping = "the data's" if st["damping"] is None else f"{st['damping']:g}"
+        units = (f"{n_gen} synchronous machines ({st['generators']}), exciter "
+                 f"{st['exciter']}, governor {st['governor']}, pss {st['pss']}, D = {damping}")
     lines = [
-        f"case {s['case']}: {len(s['final']['buses'])} GSC converters, preset {st['preset']}"
-        f"{' (dual ordering)' if st['dual'] else ''}, t_end = {st['t_end']} s, "
+        f"case {s['case']}: {units}, t_end = {st['t_end']} s, "
         f"dt = {st['dt']} s{' (adaptive)' if st['adaptive'] else ''}, "
         f"load model {st['load_model']}",
         _event_text(ev),
@@ -149,7 +172,10 @@ def render_text(s: dict) -> str:
     ]
     for name in CRITERIA:
         ok = s["criteria"][name]
-        lines.append(f"  {'pass' if ok else 'FAIL'}  {name:<12} {CRITERION_TEXT[name]}")
+        text = CRITERION_TEXT[name]
+        if name == "cf_settled" and s["machines"]:
+            text = "1. rotor speeds settled over the last window"
+        lines.append(f"  {'pass' if ok else 'FAIL'}  {name:<12} {text}")
     lines += [
         "",
         f"power flow ({s['power_flow']['iterations']} iterations, max mismatch "
@@ -163,6 +189,11 @@ def render_text(s: dict) -> str:
     lines += [
         f"  {r['bus']:>13}  {r['p']:8.5f}  {r['q']:8.5f}" for r in s["power_flow"]["generators"]
     ]
+    if s["machines"]:
+        lines += ["", "machine initial conditions:",
+                  "  bus  model      delta [deg]   E'd [pu]   E'q [pu]   Efd [pu]"]
+        lines += [f"  {r['bus']:>3}  {r['model']:<9} {r['delta_deg']:12.4f} {r['ed1']:10.4f} "
+                  f"{r['eq1']:10.4f} {r['efd']:10.4f}" for r in s["machines"]]
     lines += [
         "",
         f"eigenvalues: {s['n_modes']} modes"
@@ -176,6 +207,9 @@ def render_text(s: dict) -> str:
         f"{m['frequency_hz']:7.4f}  {m['dominant_states']}"
         for m in shown
     ]
+    if s["active_limits"]:
+        lines.append("  limits binding at the operating point (linearised without them): "
+                     + ", ".join(s["active_limits"]))
     mu = s["mu"]
     lines += [
         "",
@@ -187,7 +221,8 @@ def render_text(s: dict) -> str:
     ]
     lines += ["", "metrics:"]
     lines += [f"  {k:<17} {_num(v)}" for k, v in s["metrics"].items()]
-    lines += ["", "final state (internal omega, terminal v):"]
+    what = "internal omega" if not s["machines"] else "rotor speed omega"
+    lines += ["", f"final state ({what}, terminal v):"]
     lines += [
         f"  bus {bus:>3}:  omega = {_num(w, '.10f')} pu  v = {_num(v, '.6f')} pu"
         for bus, w, v in zip(s["final"]["buses"], s["final"]["omega"], s["final"]["v"], strict=True)
