@@ -83,5 +83,5 @@ def test_eigenvalues_match_example_8_3(case, pf):
     assert np.min(np.abs(lam)) < 1e-8
     for ref in BOOK_EIG:
         near = lam[np.argmin(np.abs(lam - ref))]
-        assert abs(near - ref) / abs(ref) < 5e-3, (ref, near)
+        assert abs(near - ref) / abs(ref) < 1e-3, (ref, near)  # the issue asks 0.5 %
     assert ss.active_limits == [[]]
