@@ -112,15 +112,18 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
         "two-axis or sixth-order synchronous machines, or from-dyr (each machine as its DYR "
         "record says; needs --dyr)",
     )
-    m.add_argument("--exciter", default="none", choices=sc.EXCITER_CHOICES,
+    m.add_argument("--dyr", default=None, metavar="PATH",
+                   help="PSS/E DYR file with the machines' dynamic data (GENCLS, GENROU, "
+                   "GENSAL, ESDC1A/IEEEX1, TGOV1, IEEEST), for the case given by --case")
+    m.add_argument("--exciter", default=None, choices=sc.EXCITER_CHOICES,
                    help="exciter of every machine: none (constant field voltage) or dc1 "
-                   "(IEEE DC1); default %(default)s")
-    m.add_argument("--governor", default="none", choices=sc.GOVERNOR_CHOICES,
+                   "(IEEE DC1); default none (from-dyr: where the DYR file has one)")
+    m.add_argument("--governor", default=None, choices=sc.GOVERNOR_CHOICES,
                    help="turbine governor of every machine: none (constant mechanical "
-                   "power) or tg1 (PSAT type 1); default %(default)s")
-    m.add_argument("--pss", default="none", choices=sc.PSS_CHOICES,
-                   help="power system stabiliser: none or pss2 (PSAT type 2, needs "
-                   "--exciter dc1); default %(default)s")
+                   "power) or tg1 (PSAT type 1); default none (from-dyr: as the DYR file)")
+    m.add_argument("--pss", default=None, choices=sc.PSS_CHOICES,
+                   help="power system stabiliser: none or pss2 (PSAT type 2, needs an "
+                   "exciter); default none (from-dyr: as the DYR file)")
     m.add_argument("--damping", type=sc.non_negative_number, default=None, metavar="D",
                    help="damping D of every machine, pu power per pu speed on the machine "
                    "base (default: the case's dynamic data, 0 for wscc9)")

@@ -27,7 +27,7 @@ from simcore.case import Case, CaseError
 from simcore.cases import load_case
 from simcore.events import LoadStep
 from simcore.integrate import IntegratorOptions
-from simcore.machines_data import MACHINE_KINDS, DynamicData, DynamicDataError
+from simcore.machines_data import MACHINE_KINDS, DynamicDataError
 from simcore.models.gsc import GSCParams, ModelError
 from simcore.powerflow import PowerFlowError
 from simcore.run import RunResult, Scenario, simulate
@@ -95,6 +95,7 @@ class SimulateRequest:
             "adaptive": self.integrator.adaptive,
             "load_model": self.load_model,
             "generators": self.generators,
+            "dyr": self.case.dynamics.file if self.case.dynamics is not None else None,
             "exciter": self.machines.exciter if self.machines else None,
             "governor": self.machines.governor if self.machines else None,
             "pss": self.machines.pss if self.machines else None,
@@ -149,10 +150,12 @@ def finite_number(text: str) -> float:
 
 def build_request(args: argparse.Namespace) -> SimulateRequest:
     """Validate the parsed options against each other and the case; raises :class:`CLIError`."""
+    dyr = getattr(args, "dyr", None)
     try:
-        case = load_case(args.case)
+        case = load_case(args.case) if dyr is None else load_case(args.case, dyr=dyr)
     except (CaseError, OSError) as exc:
-        raise CLIError("--case", str(exc)) from None
+        raise CLIError("--dyr" if dyr is not None and Path(dyr).name in str(exc)
+                       else "--case", str(exc)) from None
     preset = get_preset(args.preset)
     mats = preset.matrices()
     params = dict(args.param or [])
@@ -190,11 +193,12 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
 def _machines(args: argparse.Namespace, case: Case) -> MachineSpec | None:
     """The synchronous-machine choice of ``--generators`` and its companions, validated."""
     generators = getattr(args, "generators", "gsc")
-    chosen = {opt: getattr(args, key, "none") for key, opt in MACHINE_OPTIONS.items()}
+    chosen = {key: getattr(args, key, None) for key in MACHINE_OPTIONS}
     damping = getattr(args, "damping", None)
     if generators == "gsc":
-        clash = [opt for opt, value in chosen.items() if value != "none"]
+        clash = [MACHINE_OPTIONS[k] for k, value in chosen.items() if value is not None]
         clash += ["--damping"] if damping is not None else []
+        clash += ["--dyr"] if getattr(args, "dyr", None) is not None else []
         if clash:
             raise CLIError(clash[0], "applies to synchronous machines only "
                            "(--generators classical|two-axis|sixth|from-dyr)")
@@ -205,30 +209,51 @@ def _machines(args: argparse.Namespace, case: Case) -> MachineSpec | None:
     if args.dual is not None:
         raise CLIError("--dual", f"is a GSC setting, which --generators {generators} does not "
                        "use")
-    data: DynamicData | None = None
     model = generators
+    default = "none"
     if generators == FROM_DYR:
-        data = _dyr_data(args)
-        model = "from-data"
-    if args.pss != "none" and args.exciter == "none":
+        if getattr(args, "dyr", None) is None:
+            raise CLIError("--generators", "from-dyr needs --dyr PATH (a PSS/E DYR file with "
+                           "the machine records)")
+        model, default = "from-data", "from-data"
+    exciter, governor, pss = (default if chosen[k] is None else chosen[k]
+                              for k in ("exciter", "governor", "pss"))
+    if pss == "pss2" and exciter == "none":
         raise CLIError("--pss", "acts through the exciter: add --exciter dc1")
-    if generators == "classical" and args.exciter != "none":
+    if generators == "classical" and exciter == "dc1":
         raise CLIError("--exciter", "the classical machine has no field dynamics; use "
                        "--generators two-axis or sixth")
     try:
-        return MachineSpec(model=model, exciter=args.exciter, governor=args.governor,
-                           pss=args.pss, damping=damping, data=data)
+        return MachineSpec(model=model, exciter=exciter, governor=governor, pss=pss,
+                           damping=damping)
     except DynamicDataError as exc:
         raise CLIError("--generators", str(exc)) from None
 
 
-def _dyr_data(args: argparse.Namespace) -> DynamicData:
-    """The machine records of ``--dyr PATH`` (the PSS/E DYR importer)."""
-    path = getattr(args, "dyr", None)
-    if path is None:
-        raise CLIError("--generators", "from-dyr needs --dyr PATH (a PSS/E DYR file with the "
-                       "machine records)")
-    raise CLIError("--dyr", "reading DYR files is not available in this version")
+def _dynamics_notes(request: SimulateRequest) -> list[str]:
+    """How the DYR records were mapped onto simcore's models, and the records left unused."""
+    spec, case = request.machines, request.case
+    if spec is None or case.dynamics is None:
+        return []
+    from simcore.build_machines import resolve_data
+
+    try:
+        data = resolve_data(case, spec)
+    except DynamicDataError as exc:
+        raise CLIError("--dyr", str(exc)) from None
+    notes = list(data.notes)
+    if spec.model == "from-data":
+        for m in data.machines:
+            if m.kind == "classical" and data.find("exciters", m.bus, m.gen_index):
+                notes.append(f"the exciter of the classical machine at bus {m.bus} is not "
+                             "used (a classical machine has no field dynamics)")
+        for p in data.pss:
+            exc = data.find("exciters", p.bus, p.gen_index)
+            mac = data.find("machines", p.bus, p.gen_index)
+            if exc is None or (mac is not None and mac.kind == "classical"):
+                notes.append(f"the stabiliser at bus {p.bus} is not used (its machine has no "
+                             "exciter to act on)")
+    return notes
 
 
 def _event(args: argparse.Namespace, case: Case) -> LoadStep | None:
@@ -259,6 +284,8 @@ def run(args: argparse.Namespace, stdout: TextIO | None = None) -> int:
     if args.format is not None and args.out is None:
         raise CLIError("--format", "only applies with --out DIR")
     request = build_request(args)
+    for note in _dynamics_notes(request):
+        sys.stderr.write(f"gsc: warning: {note}\n")
     t0 = time.perf_counter()
     try:
         result: RunResult = simulate(request.scenario())

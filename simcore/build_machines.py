@@ -75,10 +75,17 @@ class MachineParts:
 
 
 def resolve_data(case: Case, spec: MachineSpec) -> DynamicData:
-    data = spec.data or builtin_dynamic_data(case.name)
+    """``spec.data``, else the case's DYR records (``case.dynamics``), else the built-in data
+    of the case."""
+    data = spec.data
+    if data is None and getattr(case, "dynamics", None) is not None:
+        from simcore.dyr_dynamics import dynamic_data_from_case
+
+        data = dynamic_data_from_case(case)
+    data = data or builtin_dynamic_data(case.name)
     if data is None:
         raise DynamicDataError(f"case {case.name!r}: no dynamic data for synchronous machines "
-                               "(built-in data exist for wscc9; give imported DYR data)")
+                               "(built-in data exist for wscc9; give a DYR file)")
     return data
 
 

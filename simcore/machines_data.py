@@ -163,6 +163,7 @@ class DynamicData:
     governors: tuple[GovernorTG1Data, ...] = ()
     pss: tuple[PSS2Data, ...] = ()
     source: str = "dynamic data"
+    notes: tuple[str, ...] = ()  # how imported records were mapped (one sentence each)
 
     def find(self, group: str, bus: int, gen_index: int = 1):
         """The record of ``group`` for generator ``(bus, gen_index)``, or ``None``."""

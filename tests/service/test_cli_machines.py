@@ -84,3 +84,26 @@ def test_bad_machine_options(capsys, args, option, text):
     assert rc == 2 and out == ""
     assert err.startswith("gsc: error: ") and option in err and text in err
     assert err.count("\n") == 1
+
+
+def test_from_dyr(capsys):
+    from tests.simcore.test_dyr_dynamics import DATA
+
+    rc, out, err = run_cli(capsys, "simulate", *SHORT, "--case", str(DATA / "wscc9_v33.raw"),
+                           "--dyr", str(DATA / "wscc9.dyr"), "--generators", "from-dyr",
+                           "--json")
+    assert rc == 0, err
+    s = _strict_json(out)
+    assert [m["model"] for m in s["machines"]] == ["classical", "sixth", "sixth"]
+    assert s["settings"]["dyr"].endswith("wscc9.dyr")
+    lines = err.splitlines()
+    assert all(line.startswith("gsc: warning: ") for line in lines)
+    assert any("GENROU" in line and "sixth-order" in line for line in lines)
+    assert any("stabiliser at bus 3 is not used" in line for line in lines)
+
+
+def test_dyr_with_gsc_is_an_error(capsys):
+    from tests.simcore.test_dyr_dynamics import DATA
+
+    rc, _, err = run_cli(capsys, "simulate", *SHORT, "--dyr", str(DATA / "wscc9.dyr"))
+    assert rc == 2 and "--dyr" in err and "synchronous machines only" in err
