@@ -241,7 +241,7 @@ def _dynamics_notes(request: SimulateRequest) -> list[str]:
         data = resolve_data(case, spec)
     except DynamicDataError as exc:
         raise CLIError("--dyr", str(exc)) from None
-    notes = list(data.notes)
+    notes = list(case.dynamics.warnings) + list(data.notes)  # unknown records first
     if spec.model == "from-data":
         for m in data.machines:
             if m.kind == "classical" and data.find("exciters", m.bus, m.gen_index):

@@ -18,6 +18,7 @@ Mapping (parameters stay pu on the generator's ``MBASE``; every approximation is
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 from simcore.case import Case
 from simcore.cases.psse_dyr import DyrRecord, mapping_warning
@@ -58,7 +59,7 @@ def dynamic_data_from_case(case: Case) -> DynamicData:
 
 
 def _where(rec: DyrRecord, file: str) -> str:
-    return f"{file}: line {rec.line}: {rec.model} at bus {rec.bus}"
+    return f"{Path(file).name}: line {rec.line}: {rec.model} at bus {rec.bus}"
 
 
 def _machine(rec: DyrRecord, gen, idx: int, file: str, notes: list[str]) -> MachineData:
@@ -75,7 +76,8 @@ def _machine(rec: DyrRecord, gen, idx: int, file: str, notes: list[str]) -> Mach
     t1q0 = p.Tq0_p if rec.model == "GENROU" else 1.0  # GENSAL: e'd is not excited (x'q = xq)
     detail = "x''q = x''d" + ("" if rec.model == "GENROU" else ", x'q = xq")
     if p.S10 > 0:
-        detail += ", saturation refitted to sat_a exp(sat_b e'q)"
+        detail += (", saturation refitted to sat_a exp(sat_b e'q), used only with saturation "
+                   "on")
     notes.append(mapping_warning(rec, "the sixth-order machine", detail, file))
     return MachineData(**base, xd=p.Xd, xq=p.Xq, x1d=p.Xd_p, x1q=x1q, x2d=p.Xd_pp,
                        x2q=p.Xd_pp, xl=p.Xl, t1d0=p.Td0_p, t1q0=t1q0, t2d0=p.Td0_pp,

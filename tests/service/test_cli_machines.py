@@ -100,6 +100,7 @@ def test_from_dyr(capsys):
     assert all(line.startswith("gsc: warning: ") for line in lines)
     assert any("GENROU" in line and "sixth-order" in line for line in lines)
     assert any("stabiliser at bus 3 is not used" in line for line in lines)
+    assert any("HYGOV record ignored" in line for line in lines)  # unknown records too
 
 
 def test_dyr_with_gsc_is_an_error(capsys):
