@@ -1,8 +1,9 @@
 """``gsc simulate``: parsed options -> validated request -> ``Scenario`` -> run -> outputs.
 
 Every generator of the case becomes a GSC converter with the same ``M, D, K`` (pu on its own
-rating); the default contingency is the paper's sustained load step of +0.5 pu P + 0.5 pu Q
-(system base) at bus 5, t = 1 s.
+rating), or with ``--generators`` a synchronous machine (classical, two-axis, sixth order) with
+the exciter, governor and PSS chosen; the default contingency is the paper's sustained load
+step of +0.5 pu P + 0.5 pu Q (system base) at bus 5, t = 1 s.
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ from campaigns.presets import PresetError, get_preset, parse_parameter, set_para
 from service.errors import CLIError
 from service.summary import render_text, summarise, to_json
 from simcore.build import GSCSpec
+from simcore.build_machines import EXCITERS, GOVERNORS, STABILISERS, MachineSpec
 from simcore.case import Case, CaseError
 from simcore.cases import load_case
 from simcore.events import LoadStep
 from simcore.integrate import IntegratorOptions
+from simcore.machines_data import MACHINE_KINDS, DynamicDataError
 from simcore.models.gsc import GSCParams, ModelError
 from simcore.powerflow import PowerFlowError
 from simcore.run import RunResult, Scenario, simulate
@@ -33,6 +36,10 @@ DEFAULT_CASE = "wscc9"
 DEFAULT_PRESET = "vsm"
 DEFAULT_STEP = {"bus": 5, "p": 0.5, "q": 0.5, "time": 1.0}  # bus number, pu system base, s
 STEP_OPTIONS = {"bus": "--step-bus", "p": "--step-p", "q": "--step-q", "time": "--step-time"}
+FROM_DYR = "from-dyr"
+GENERATOR_CHOICES = ("gsc", *MACHINE_KINDS, FROM_DYR)
+EXCITER_CHOICES, GOVERNOR_CHOICES, PSS_CHOICES = EXCITERS, GOVERNORS, STABILISERS
+MACHINE_OPTIONS = {"exciter": "--exciter", "governor": "--governor", "pss": "--pss"}
 
 
 @dataclass(frozen=True)
@@ -50,16 +57,19 @@ class SimulateRequest:
     event: LoadStep | None
     integrator: IntegratorOptions
     load_model: str
+    machines: MachineSpec | None = None  # None: GSC converters
+    generators: str = "gsc"  # the --generators choice
 
     def scenario(self) -> Scenario:
         gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual)
         events = (self.event,) if self.event else ()
         return Scenario(
             case=self.case,
-            gsc=gsc,
+            gsc=None if self.machines is not None else gsc,
             events=events,
             integrator=self.integrator,
             load_model=self.load_model,
+            machines=self.machines,
         )
 
     def settings(self) -> dict:
@@ -84,6 +94,12 @@ class SimulateRequest:
             "dt": self.integrator.dt,
             "adaptive": self.integrator.adaptive,
             "load_model": self.load_model,
+            "generators": self.generators,
+            "dyr": self.case.dynamics.file if self.case.dynamics is not None else None,
+            "exciter": self.machines.exciter if self.machines else None,
+            "governor": self.machines.governor if self.machines else None,
+            "pss": self.machines.pss if self.machines else None,
+            "damping": self.machines.damping if self.machines else None,
         }
 
 
@@ -113,6 +129,14 @@ def positive_seconds(text: str) -> float:
     return value
 
 
+def non_negative_number(text: str) -> float:
+    """argparse type of ``--damping``: a finite number >= 0."""
+    value = finite_number(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return value
+
+
 def finite_number(text: str) -> float:
     """argparse type: a finite float."""
     try:
@@ -126,10 +150,12 @@ def finite_number(text: str) -> float:
 
 def build_request(args: argparse.Namespace) -> SimulateRequest:
     """Validate the parsed options against each other and the case; raises :class:`CLIError`."""
+    dyr = getattr(args, "dyr", None)
     try:
-        case = load_case(args.case)
+        case = load_case(args.case) if dyr is None else load_case(args.case, dyr=dyr)
     except (CaseError, OSError) as exc:
-        raise CLIError("--case", str(exc)) from None
+        raise CLIError("--dyr" if dyr is not None and Path(dyr).name in str(exc)
+                       else "--case", str(exc)) from None
     preset = get_preset(args.preset)
     mats = preset.matrices()
     params = dict(args.param or [])
@@ -146,6 +172,7 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
     if args.dt > args.t_end:
         raise CLIError("--dt", f"{args.dt} s is longer than --t-end {args.t_end} s")
     integrator = IntegratorOptions(t_end=args.t_end, dt=args.dt, adaptive=args.adaptive)
+    machines = _machines(args, case)
     return SimulateRequest(
         case,
         args.case,
@@ -158,7 +185,75 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         _event(args, case),
         integrator,
         args.load_model,
+        machines,
+        args.generators,
     )
+
+
+def _machines(args: argparse.Namespace, case: Case) -> MachineSpec | None:
+    """The synchronous-machine choice of ``--generators`` and its companions, validated."""
+    generators = getattr(args, "generators", "gsc")
+    chosen = {key: getattr(args, key, None) for key in MACHINE_OPTIONS}
+    damping = getattr(args, "damping", None)
+    if generators == "gsc":
+        clash = [MACHINE_OPTIONS[k] for k, value in chosen.items() if value is not None]
+        clash += ["--damping"] if damping is not None else []
+        clash += ["--dyr"] if getattr(args, "dyr", None) is not None else []
+        if clash:
+            raise CLIError(clash[0], "applies to synchronous machines only "
+                           "(--generators classical|two-axis|sixth|from-dyr)")
+        return None
+    if args.param:
+        raise CLIError("--param", f"sets GSC matrices, which --generators {generators} "
+                       "does not use")
+    if args.dual is not None:
+        raise CLIError("--dual", f"is a GSC setting, which --generators {generators} does not "
+                       "use")
+    model = generators
+    default = "none"
+    if generators == FROM_DYR:
+        if getattr(args, "dyr", None) is None:
+            raise CLIError("--generators", "from-dyr needs --dyr PATH (a PSS/E DYR file with "
+                           "the machine records)")
+        model, default = "from-data", "from-data"
+    exciter, governor, pss = (default if chosen[k] is None else chosen[k]
+                              for k in ("exciter", "governor", "pss"))
+    if pss == "pss2" and exciter == "none":
+        raise CLIError("--pss", "acts through the exciter: add --exciter dc1")
+    if generators == "classical" and exciter == "dc1":
+        raise CLIError("--exciter", "the classical machine has no field dynamics; use "
+                       "--generators two-axis or sixth")
+    try:
+        return MachineSpec(model=model, exciter=exciter, governor=governor, pss=pss,
+                           damping=damping)
+    except DynamicDataError as exc:
+        raise CLIError("--generators", str(exc)) from None
+
+
+def _dynamics_notes(request: SimulateRequest) -> list[str]:
+    """How the DYR records were mapped onto simcore's models, and the records left unused."""
+    spec, case = request.machines, request.case
+    if spec is None or case.dynamics is None:
+        return []
+    from simcore.build_machines import resolve_data
+
+    try:
+        data = resolve_data(case, spec)
+    except DynamicDataError as exc:
+        raise CLIError("--dyr", str(exc)) from None
+    notes = list(case.dynamics.warnings) + list(data.notes)  # unknown records first
+    if spec.model == "from-data":
+        for m in data.machines:
+            if m.kind == "classical" and data.find("exciters", m.bus, m.gen_index):
+                notes.append(f"the exciter of the classical machine at bus {m.bus} is not "
+                             "used (a classical machine has no field dynamics)")
+        for p in data.pss:
+            exc = data.find("exciters", p.bus, p.gen_index)
+            mac = data.find("machines", p.bus, p.gen_index)
+            if exc is None or (mac is not None and mac.kind == "classical"):
+                notes.append(f"the stabiliser at bus {p.bus} is not used (its machine has no "
+                             "exciter to act on)")
+    return notes
 
 
 def _event(args: argparse.Namespace, case: Case) -> LoadStep | None:
@@ -189,11 +284,15 @@ def run(args: argparse.Namespace, stdout: TextIO | None = None) -> int:
     if args.format is not None and args.out is None:
         raise CLIError("--format", "only applies with --out DIR")
     request = build_request(args)
+    for note in _dynamics_notes(request):
+        sys.stderr.write(f"gsc: warning: {note}\n")
     t0 = time.perf_counter()
     try:
         result: RunResult = simulate(request.scenario())
     except (CaseError, PowerFlowError) as exc:  # the case cannot be modelled or solved
         raise CLIError("--case", str(exc)) from None
+    except DynamicDataError as exc:  # the machine data do not fit the case or the options
+        raise CLIError("--generators", str(exc)) from None
     total = time.perf_counter() - t0
     summary = summarise(result, request.settings(), total)
     files: list[Path] = []
