@@ -17,7 +17,11 @@
   crash loses at most the chunks in flight. :func:`run_campaign` on an interrupted campaign
   (resume) runs only the chunks that are not done.
 - Cancel is cooperative: ``cancel`` (a ``threading.Event``) or the campaign's state set to
-  ``cancelling`` in the database stops the submission of results; finished chunks are kept.
+  ``cancelling`` in the database (another process, e.g. the REST service, may set it) stops
+  the run within :data:`STATE_POLL_S`; finished chunks are kept. ``stop`` detaches instead,
+  leaving the campaign ``running`` for a resume.
+- Fair share: each run's k-th chunk has dask priority ``-k``, so campaigns that run at once
+  on one cluster take turns chunk by chunk.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import os
 import threading
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -45,6 +49,8 @@ logger = logging.getLogger(__name__)
 SCHEDULER_ENV = "GSC_SCHEDULER"
 TASK_RETRIES = 1  # a chunk whose task raised twice is recorded as failed
 MAX_RESUBMITS = 3  # a chunk lost by the cluster (not raised) is submitted again this often
+STATE_POLL_S = 0.5  # s between reads of the campaign's state (cancel) while no chunk lands
+WAIT_S = 0.05  # s between looks at the finished tasks
 
 
 
@@ -102,12 +108,41 @@ class Progress:
     eta_s: float | None
 
 
-def submit_campaign(store: Store, spec: CampaignSpec, *, code_version: str) -> CampaignRecord:
-    """Store ``spec`` verbatim as a new queued campaign with its chunks."""
-    return store.create_campaign(
-        name=spec.name, spec_json=spec.to_json(), spec_hash=spec_hash(spec),
-        code_version=code_version, total=spec.n_realisations, chunk_size=spec.chunk_size,
-    )
+class QueueFullError(RuntimeError):
+    """A submission refused because ``max_queued`` campaigns already wait."""
+
+
+def _check_queue(store: Store, max_queued: int | None) -> None:
+    if max_queued is None:
+        return
+    _, waiting = store.list_campaigns(state="queued", limit=1)
+    if waiting >= max_queued:
+        raise QueueFullError(f"{waiting} campaigns are queued already (the limit is "
+                             f"{max_queued}); try again when some have run")
+
+
+def _fields(spec: CampaignSpec, code_version: str) -> dict:
+    return {"name": spec.name, "spec_json": spec.to_json(), "spec_hash": spec_hash(spec),
+            "code_version": code_version, "total": spec.n_realisations,
+            "chunk_size": spec.chunk_size}
+
+
+def submit_campaign(store: Store, spec: CampaignSpec, *, code_version: str,
+                    max_queued: int | None = None) -> CampaignRecord:
+    """Store ``spec`` verbatim as a new queued campaign with its chunks (:class:`QueueFullError`
+    when ``max_queued`` campaigns wait already)."""
+    _check_queue(store, max_queued)
+    return store.create_campaign(**_fields(spec, code_version))
+
+
+def submit_campaign_once(store: Store, spec: CampaignSpec, *, code_version: str, key: str,
+                         max_queued: int | None = None) -> tuple[CampaignRecord, bool]:
+    """:func:`submit_campaign` with an idempotency ``key``: a key seen before gives the campaign
+    it created and ``False`` (:class:`storage.repository.IdempotencyConflict` if it came with
+    another spec)."""
+    _check_queue(store, max_queued)
+    return store.create_campaign_once(idempotency_key=key, request_hash=spec_hash(spec),
+                                      **_fields(spec, code_version))
 
 
 def store_resolver(store: Store):
@@ -149,17 +184,24 @@ def run_campaign(
     progress: Callable[[Progress], None] | None = None,
     cancel: threading.Event | None = None,
     resolver=None,
+    stop: threading.Event | None = None,
+    only_from: Collection[str] | None = None,
 ) -> CampaignRecord:
     """Run (or resume) campaign ``campaign_id`` to its end; returns its final record.
 
-    ``resolver`` answers ``gsc.base_from`` (default: :func:`store_resolver` of ``store``)."""
+    ``resolver`` answers ``gsc.base_from`` (default: :func:`store_resolver` of ``store``).
+    ``cancel`` (or the state ``cancelling`` in the database, checked every
+    :data:`STATE_POLL_S`) ends it ``cancelled``; ``stop`` detaches: the tasks in flight are
+    cancelled and the campaign is left ``running`` for a later resume (a service shutting
+    down). ``only_from``: start only a campaign in one of these states (a claim, one
+    transaction; else :class:`storage.repository.InvalidTransition`)."""
     resolver = resolver or store_resolver(store)
     rec = store.get_campaign(campaign_id)
     spec = load_spec(rec.spec_json)
     pending = store.pending_chunks(campaign_id)
-    if rec.state == "cancelling":  # its orchestrator died while cancelling: settle, then resume
-        store.set_state(campaign_id, "cancelled")
-    store.set_state(campaign_id, "running")
+    if only_from is None and rec.state == "cancelling":  # its orchestrator died cancelling:
+        store.set_state(campaign_id, "cancelled")  # settle, then resume
+    store.set_state(campaign_id, "running", only_from=only_from)
     if not pending:
         return store.set_state(campaign_id, "completed")
     try:
@@ -175,60 +217,88 @@ def run_campaign(
     futures: dict = {}
     resubmits = dict.fromkeys(pending, 0)
 
-    def submit(index: int):
+    priorities: dict[int, int] = {}
+
+    def submit(index: int, priority: int | None = None):
+        if priority is not None:
+            priorities[index] = priority
         fut = client.submit(run_chunk, spec, shared, list(rec.chunk_range(index)),
                             key=f"chunk-{campaign_id[:8]}-{index}-{run_id}-{resubmits[index]}",
-                            retries=TASK_RETRIES, pure=False)
+                            retries=TASK_RETRIES, pure=False,
+                            priority=priorities.get(index, 0))
         futures[fut] = index
         return fut
 
-    for index in pending:
+    for position, index in enumerate(pending):
         store.mark_chunk_running(campaign_id, index)
-        submit(index)
+        # dask runs higher priorities first: each campaign's k-th chunk gets -k, so campaigns
+        # running at once on one cluster take turns (fair share) instead of queueing whole
+        submit(index, priority=-position)
     t0 = time.perf_counter()
     done_now = 0
-    cancelled = False
+    cancelled = stopped = False
     queue = as_completed(list(futures))
+    next_check = time.monotonic() + STATE_POLL_S
+
+    def cancel_requested() -> bool:
+        return (cancel is not None and cancel.is_set()) or store.get_campaign(
+            campaign_id).state == "cancelling"
+
     try:
-        for fut in queue:
-            index = futures.pop(fut)
-            if fut.status == "finished":
-                df = fut.result()
-                store.write_chunk(campaign_id, index, df)
-                counts = _chunk_counts(df)
-                rec = store.record_chunk(campaign_id, index, wall_s=float(
-                    df["wall_time_s"].sum()), **counts)
-                done_now += counts["rows"]
-            elif fut.status == "error":
-                exc = fut.exception()
-                logger.warning("chunk %d of %s failed twice: %r", index, campaign_id, exc)
-                rec = store.record_chunk_failure(campaign_id, index, repr(exc),
-                                                 attempts=TASK_RETRIES + 1)
-            elif resubmits[index] < MAX_RESUBMITS:  # lost (cancelled by the cluster): again
-                resubmits[index] += 1
-                logger.warning("chunk %d of %s was %s; resubmitting", index, campaign_id,
-                               fut.status)
-                queue.add(submit(index))
+        while not queue.is_empty():
+            if stop is not None and stop.is_set():
+                stopped = True
+                break
+            if not queue.has_ready():
+                if time.monotonic() >= next_check:  # a cancel asked for through the database
+                    next_check = time.monotonic() + STATE_POLL_S
+                    if cancel_requested():
+                        cancelled = True
+                        break
+                time.sleep(WAIT_S)
                 continue
-            else:
-                rec = store.record_chunk_failure(
-                    campaign_id, index, f"task {fut.status} {MAX_RESUBMITS + 1} times",
-                    attempts=TASK_RETRIES + 1)
-            fut.release()
-            if progress is not None:
-                rate = done_now / max(time.perf_counter() - t0, 1e-9)
-                left = rec.total - rec.done
-                progress(Progress(rec.total, rec.done, rec.stable, rec.unstable, rec.failed,
-                                  rec.chunks_failed, rate, left / rate if rate > 0 else None))
-            if (cancel is not None and cancel.is_set()) or store.get_campaign(
-                    campaign_id).state == "cancelling":
+            for fut in queue.next_batch(block=False):
+                index = futures.pop(fut)
+                if fut.status == "finished":
+                    df = fut.result()
+                    store.write_chunk(campaign_id, index, df)
+                    counts = _chunk_counts(df)
+                    rec = store.record_chunk(campaign_id, index, wall_s=float(
+                        df["wall_time_s"].sum()), **counts)
+                    done_now += counts["rows"]
+                elif fut.status == "error":
+                    exc = fut.exception()
+                    logger.warning("chunk %d of %s failed twice: %r", index, campaign_id, exc)
+                    rec = store.record_chunk_failure(campaign_id, index, repr(exc),
+                                                     attempts=TASK_RETRIES + 1)
+                elif resubmits[index] < MAX_RESUBMITS:  # lost (cancelled by the cluster): again
+                    resubmits[index] += 1
+                    logger.warning("chunk %d of %s was %s; resubmitting", index, campaign_id,
+                                   fut.status)
+                    queue.add(submit(index))
+                    continue
+                else:
+                    rec = store.record_chunk_failure(
+                        campaign_id, index, f"task {fut.status} {MAX_RESUBMITS + 1} times",
+                        attempts=TASK_RETRIES + 1)
+                fut.release()
+                if progress is not None:
+                    rate = done_now / max(time.perf_counter() - t0, 1e-9)
+                    left = rec.total - rec.done
+                    progress(Progress(rec.total, rec.done, rec.stable, rec.unstable, rec.failed,
+                                      rec.chunks_failed, rate, left / rate if rate > 0 else None))
+            next_check = time.monotonic() + STATE_POLL_S
+            if cancel_requested():
                 cancelled = True
                 break
     except KeyboardInterrupt:
         cancelled = True
     finally:
-        if cancelled:
+        if cancelled or stopped:
             client.cancel([*futures, shared])
+    if stopped:  # left running: the next run_campaign on it resumes the missing chunks
+        logger.info("campaign %s detached with %d chunk(s) in flight", campaign_id, len(futures))
+        return store.get_campaign(campaign_id)
     if cancelled:
         if store.get_campaign(campaign_id).state == "running":
             store.request_cancel(campaign_id)

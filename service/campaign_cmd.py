@@ -15,17 +15,15 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from campaigns.analysis import summarise
 from campaigns.orchestrate import (
     ClusterSettings,
     Progress,
     connect,
     run_campaign,
-    store_resolver,
     submit_campaign,
 )
-from campaigns.report import render_report, write_report
-from campaigns.resimulate import resimulate_best
+from campaigns.products import campaign_report, campaign_summary
+from campaigns.report import write_report
 from campaigns.spec import (
     CampaignSpec,
     SpecError,
@@ -167,38 +165,10 @@ def cmd_run(args) -> int:
     return 0 if rec.state == "completed" else 1
 
 
-def _ranges(spec: CampaignSpec) -> dict:
-    """``{column: (low, high, scale)}`` of every sampled column (per-device ones included)."""
-    out = {}
-    for prm in spec.parameters:
-        if prm.distribution in ("log_uniform", "uniform"):
-            scale = "log" if prm.distribution == "log_uniform" else "linear"
-            for col in prm.columns:
-                out[col] = (prm.low, prm.high, scale)
-    return out
-
-
 def _write_outputs(store: Store, rec: CampaignRecord, folder: Path, wall: float | None) -> None:
-    spec = load_spec(rec.spec_json)
-    # tied followers repeat their leader: analysed once, under the leader's name
-    df = store.read_results(rec.id).drop(columns=list(spec.follower_columns), errors="ignore")
-    summary = summarise(df, ranges=_ranges(spec))
-    summary["campaign"] = {"id": rec.id, "name": rec.name, "state": rec.state,
-                           "seed": spec.seed, "code_version": rec.code_version}
+    summary = campaign_summary(store, rec)
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
-    provenance = {
-        "campaign id": rec.id, "name": rec.name, "state": rec.state,
-        "code version": rec.code_version, "seed": spec.seed,
-        "created": str(rec.created_at), "finished": str(rec.finished_at),
-        "realisations": f"{rec.done} / {rec.total}",
-    }
-    if wall:
-        provenance["wall time (this run)"] = f"{wall:.1f} s"
-    if rec.wall_s:
-        provenance["realisations/s"] = f"{rec.done / rec.wall_s:.1f}"
-    best = resimulate_best(spec, df, store_resolver(store))
-    html = render_report(df, rec.spec_json, provenance, ranges=_ranges(spec), resimulation=best)
-    write_report(folder / "report.html", html)
+    write_report(folder / "report.html", campaign_report(store, rec, wall))
     print(f"wrote {folder / 'report.html'} and {folder / 'summary.json'}")
 
 

@@ -30,7 +30,9 @@ chunk rows in the transaction that records a chunk.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import uuid
 from collections.abc import Collection, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -42,10 +44,17 @@ import pandas as pd
 from sqlalchemy import Engine, case, delete, func, insert, select, text
 from sqlalchemy.orm import Session
 
-from storage import parquet
+from storage import casefiles, parquet
 from storage.db import StorageError, create_schema, make_engine, session_factory
 from storage.parquet import Filters, validate_campaign_id
-from storage.tables import CAMPAIGN_STATES, CHUNK_STATES, Campaign, Chunk
+from storage.tables import (
+    CAMPAIGN_STATES,
+    CHUNK_STATES,
+    Campaign,
+    Chunk,
+    IdempotencyKey,
+    UploadedCase,
+)
 
 DB_FILENAME = "campaigns.sqlite"
 MAX_ATTEMPTS = 2  # a chunk that failed this many times is given up on
@@ -73,6 +82,10 @@ class InvalidTransition(StorageError):  # noqa: N818
 
 class CampaignBusyError(StorageError):
     """An operation refused because the campaign is running (or cancelling)."""
+
+
+class IdempotencyConflict(StorageError):  # noqa: N818
+    """An idempotency key used again for a different request."""
 
 
 @dataclass(frozen=True)
@@ -130,6 +143,37 @@ class ChunkRecord:
     started_at: datetime | None
     finished_at: datetime | None
     wall_s: float | None
+
+
+@dataclass(frozen=True)
+class CaseRecord:
+    """An uploaded case: its files are ``<data_dir>/cases/<id><suffix>`` (and companions)."""
+
+    id: str
+    name: str
+    filename: str
+    suffix: str
+    companions: tuple[str, ...]
+    size: int
+    info_json: str
+    created_at: datetime
+
+
+def _case_record(c: UploadedCase) -> CaseRecord:
+    return CaseRecord(
+        id=c.id,
+        name=c.name,
+        filename=c.filename,
+        suffix=c.suffix,
+        companions=tuple(x for x in c.companions.split(",") if x),
+        size=c.size,
+        info_json=c.info_json,
+        created_at=c.created_at,
+    )
+
+
+def _key_hash(key: str) -> str:
+    return hashlib.sha256(key.encode("utf-8", "surrogatepass")).hexdigest()
 
 
 def _now() -> datetime:
@@ -198,6 +242,22 @@ def _seconds(name: str, value: float) -> float:
     if not math.isfinite(v) or v < 0:
         raise ValueError(f"{name} must be finite and >= 0, not {value!r}")
     return v
+
+
+def _check_new_campaign(
+    *, name: str, spec_json: str, spec_hash: str, code_version: str, total: int, chunk_size: int
+) -> None:
+    if not isinstance(name, str) or not 1 <= len(name) <= 200:
+        raise ValueError(f"name must be a string of 1 to 200 characters, not {name!r}")
+    for field, value in (
+        ("spec_json", spec_json),
+        ("spec_hash", spec_hash),
+        ("code_version", code_version),
+    ):
+        if not isinstance(value, str):
+            raise ValueError(f"{field} must be a string, not {type(value).__name__}")
+    _positive_int("total", total)
+    _positive_int("chunk_size", chunk_size)
 
 
 class Store:
@@ -306,42 +366,60 @@ class Store:
     ) -> CampaignRecord:
         """A new ``queued`` campaign (id made by the database) with ``ceil(total / chunk_size)``
         ``pending`` chunks. ``spec_json`` is stored verbatim."""
-        if not isinstance(name, str) or not 1 <= len(name) <= 200:
-            raise ValueError(f"name must be a string of 1 to 200 characters, not {name!r}")
-        for field, value in (
-            ("spec_json", spec_json),
-            ("spec_hash", spec_hash),
-            ("code_version", code_version),
-        ):
-            if not isinstance(value, str):
-                raise ValueError(f"{field} must be a string, not {type(value).__name__}")
-        _positive_int("total", total)
-        _positive_int("chunk_size", chunk_size)
-        n_chunks = math.ceil(total / chunk_size)
+        _check_new_campaign(name=name, spec_json=spec_json, spec_hash=spec_hash,
+                            code_version=code_version, total=total, chunk_size=chunk_size)
         with self._write() as s:
-            campaign_id = s.execute(
-                insert(Campaign)
-                .values(
-                    name=name,
-                    spec_json=spec_json,
-                    spec_hash=spec_hash,
-                    code_version=code_version,
-                    state="queued",
-                    total=total,
-                    chunk_size=chunk_size,
-                    n_chunks=n_chunks,
-                    created_at=_now(),
-                )
-                .returning(Campaign.id)
-            ).scalar_one()
-            s.execute(
-                insert(Chunk),
-                [
-                    {"campaign_id": campaign_id, "index": i, "state": "pending"}
-                    for i in range(n_chunks)
-                ],
+            campaign_id = self._insert_campaign(
+                s, name=name, spec_json=spec_json, spec_hash=spec_hash,
+                code_version=code_version, total=total, chunk_size=chunk_size,
             )
             return _campaign_record(self._campaign(s, campaign_id))
+
+    @staticmethod
+    def _insert_campaign(s: Session, *, total: int, chunk_size: int, **fields: str) -> str:
+        n_chunks = math.ceil(total / chunk_size)
+        campaign_id = s.execute(
+            insert(Campaign)
+            .values(
+                **fields,
+                state="queued",
+                total=total,
+                chunk_size=chunk_size,
+                n_chunks=n_chunks,
+                created_at=_now(),
+            )
+            .returning(Campaign.id)
+        ).scalar_one()
+        s.execute(
+            insert(Chunk),
+            [{"campaign_id": campaign_id, "index": i, "state": "pending"} for i in range(n_chunks)],
+        )
+        return campaign_id
+
+    def create_campaign_once(
+        self, *, idempotency_key: str, request_hash: str, **fields
+    ) -> tuple[CampaignRecord, bool]:
+        """:meth:`create_campaign` unless ``idempotency_key`` was used before: then the campaign
+        it created, and ``False``. The key is stored as its sha256; a key used before for
+        another ``request_hash`` raises :class:`IdempotencyConflict`. One transaction, so two
+        concurrent submissions with one key create one campaign."""
+        if not isinstance(idempotency_key, str) or not idempotency_key:
+            raise ValueError("idempotency_key must be a non-empty string")
+        key_hash = _key_hash(idempotency_key)
+        _check_new_campaign(**fields)
+        with self._write() as s:
+            row = s.get(IdempotencyKey, key_hash)
+            if row is not None:
+                if row.request_hash != request_hash:
+                    raise IdempotencyConflict(
+                        "this Idempotency-Key was used for a different request"
+                    )
+                return _campaign_record(self._campaign(s, row.campaign_id)), False
+            campaign_id = self._insert_campaign(s, **fields)
+            s.add(IdempotencyKey(key_hash=key_hash, request_hash=request_hash,
+                                 campaign_id=campaign_id, created_at=_now()))
+            s.flush()
+            return _campaign_record(self._campaign(s, campaign_id)), True
 
     def get_campaign(self, campaign_id: str) -> CampaignRecord:
         """The campaign ``campaign_id``; :class:`NotFound` if there is none."""
@@ -387,10 +465,17 @@ class Store:
             return [_campaign_record(r) for r in rows], int(count)
 
     def set_state(
-        self, campaign_id: str, state: str, *, error: str | None = None
+        self,
+        campaign_id: str,
+        state: str,
+        *,
+        error: str | None = None,
+        only_from: Collection[str] | None = None,
     ) -> CampaignRecord:
         """Move the campaign to ``state`` (see :data:`TRANSITIONS`), storing ``error`` with it
-        (``None`` clears it). :class:`InvalidTransition` names both states.
+        (``None`` clears it). :class:`InvalidTransition` names both states. ``only_from``:
+        change it only from one of these states (checked in the same transaction: a claim),
+        else :class:`InvalidTransition`.
 
         Entering ``running`` sets ``started_at`` the first time and clears ``finished_at``;
         entering ``completed``/``failed``/``cancelled`` sets ``finished_at`` and adds the run's
@@ -401,6 +486,10 @@ class Store:
             )
         with self._write() as s:
             c = self._campaign(s, campaign_id)
+            if only_from is not None and c.state not in only_from:
+                raise InvalidTransition(
+                    f"campaign {c.id}: is {c.state!r}, not one of {sorted(only_from)}"
+                )
             self._transition(s, c, state, error)
             return _campaign_record(c)
 
@@ -582,6 +671,64 @@ class Store:
             s.flush()
             return _campaign_record(c)
 
+    # --- uploaded cases ---------------------------------------------------------------------
+
+    def stage_case(self, files: dict[str, bytes]) -> str:
+        """Write an upload's files (``{suffix: content}``, the first one the main file) under
+        a new case id, before it is validated; returns the id. Follow with :meth:`add_case` or
+        :meth:`discard_case`."""
+        if not files:
+            raise ValueError("files: at least one file is needed")
+        for suffix in files:
+            casefiles.validate_suffix(suffix)
+        case_id = uuid.uuid4().hex
+        casefiles.write_case_files(self.data_dir, case_id, files)
+        return case_id
+
+    def staged_case_path(self, case_id: str, suffix: str) -> Path:
+        return casefiles.case_file(self.data_dir, case_id, suffix)
+
+    def discard_case(self, case_id: str, suffixes: list[str]) -> None:
+        """Remove the files of a staged case that failed validation."""
+        casefiles.delete_case_files(self.data_dir, case_id, suffixes)
+
+    def add_case(
+        self, case_id: str, *, name: str, filename: str, suffixes: list[str], size: int,
+        info_json: str,
+    ) -> CaseRecord:
+        """Record the staged case ``case_id`` (``suffixes``: main file first)."""
+        _count("size", size)
+        with self._write() as s:
+            row = UploadedCase(
+                id=case_id, name=str(name)[:200], filename=str(filename)[:255],
+                suffix=suffixes[0], companions=",".join(suffixes[1:]), size=size,
+                info_json=info_json, created_at=_now(),
+            )
+            s.add(row)
+            s.flush()
+            return _case_record(row)
+
+    def list_cases(self) -> list[CaseRecord]:
+        """The uploaded cases, oldest first."""
+        with self._reading() as s:
+            rows = s.scalars(select(UploadedCase).order_by(UploadedCase.created_at)).all()
+            return [_case_record(r) for r in rows]
+
+    def get_case(self, case_id: str) -> CaseRecord:
+        """The uploaded case ``case_id``; :class:`NotFound` if there is none."""
+        row = None
+        if isinstance(case_id, str) and len(case_id) == 32:
+            with self._reading() as s:
+                row = s.get(UploadedCase, case_id)
+                if row is not None:
+                    return _case_record(row)
+        raise NotFound(f"no uploaded case with id {case_id!r}")
+
+    def case_path(self, case_id: str) -> Path:
+        """The main file of the uploaded case ``case_id``."""
+        rec = self.get_case(case_id)
+        return casefiles.case_file(self.data_dir, rec.id, rec.suffix)
+
     # --- results (Parquet) --------------------------------------------------------------------
 
     def write_chunk(self, campaign_id: str, index: int, df: pd.DataFrame) -> Path:
@@ -648,7 +795,9 @@ __all__ = [
     "TRANSITIONS",
     "CampaignBusyError",
     "CampaignRecord",
+    "CaseRecord",
     "ChunkRecord",
+    "IdempotencyConflict",
     "InvalidTransition",
     "NotFound",
     "Store",

@@ -1,4 +1,5 @@
-"""The database tables (SQLAlchemy 2.0 declarative): ``campaigns`` and ``chunks``.
+"""The database tables (SQLAlchemy 2.0 declarative): ``campaigns``, ``chunks``,
+``idempotency_keys`` (retried submissions) and ``cases`` (uploaded case files).
 
 Times are stored as UTC (naive in SQLite, aware :class:`datetime` in Python). Campaign ids are
 uuid4 hex strings made by the database itself (the column's server default), and a check
@@ -141,4 +142,44 @@ class Chunk(Base):
         ),
         CheckConstraint("wall_s IS NULL OR wall_s >= 0", name="ck_chunk_wall"),
         Index("ix_chunks_campaign_state", "campaign_id", "state"),
+    )
+
+
+class IdempotencyKey(Base):
+    """A client's ``Idempotency-Key`` (stored as its sha256, never verbatim) and the campaign it
+    created; deleting the campaign deletes the key."""
+
+    __tablename__ = "idempotency_keys"
+
+    key_hash: Mapped[str] = mapped_column(String(64), primary_key=True)
+    request_hash: Mapped[str] = mapped_column(String(128))  # what the key was first used for
+    campaign_id: Mapped[str] = mapped_column(
+        String(32), ForeignKey("campaigns.id", ondelete="CASCADE")
+    )
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime())
+
+    __table_args__ = (Index("ix_idempotency_campaign", "campaign_id"),)
+
+
+class UploadedCase(Base):
+    """A case file uploaded to the service: ``<data_dir>/cases/<id><suffix>`` (plus companion
+    files with other suffixes, e.g. a ``.dyr`` beside a ``.raw``). The id is made here (uuid4
+    hex), the client's file name is kept for display only."""
+
+    __tablename__ = "cases"
+
+    id: Mapped[str] = mapped_column(
+        String(32), primary_key=True, server_default=text(UUID4_HEX_SQL)
+    )
+    name: Mapped[str] = mapped_column(String(200))  # the case's own name
+    filename: Mapped[str] = mapped_column(String(255))  # as uploaded (display only)
+    suffix: Mapped[str] = mapped_column(String(16))  # main file's suffix, e.g. ".json"
+    companions: Mapped[str] = mapped_column(String(200), server_default="")  # e.g. ".dyr"
+    size: Mapped[int] = mapped_column(Integer)  # bytes, all files
+    info_json: Mapped[str] = mapped_column(Text)  # buses, generators, ... (JSON)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime())
+
+    __table_args__ = (
+        CheckConstraint("length(id) = 32 AND id NOT GLOB '*[^0-9a-f]*'", name="ck_case_id_hex"),
+        CheckConstraint("size >= 0", name="ck_case_size"),
     )

@@ -19,6 +19,11 @@ def register_loader(suffix: str, loader: Loader) -> None:
     _LOADERS[suffix.lower()] = loader
 
 
+def loader_suffixes() -> list[str]:
+    """The file suffixes that have a registered loader, sorted (e.g. ``[".json"]``)."""
+    return sorted(_LOADERS)
+
+
 def builtin_cases() -> list[str]:
     """Names of the cases shipped with the package."""
     folder = resources.files("simcore.cases")

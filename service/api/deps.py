@@ -1,0 +1,82 @@
+"""What the routes share: the settings, the store, the dask client, the runner and a cache of
+the expensive products (summary, report), all owned by the app's lifespan."""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from distributed import Client
+from fastapi import HTTPException, Request
+from starlette.concurrency import run_in_threadpool
+
+from campaigns.runner import CampaignRunner
+from service.api.settings import ServiceSettings
+from storage import Store
+
+
+class ProductCache:
+    """Small LRU of computed products, keyed by what they depend on (the campaign's id, state
+    and chunk counts, and the options); deleting a campaign forgets its entries."""
+
+    def __init__(self, size: int = 64):
+        self._items: OrderedDict[tuple, Any] = OrderedDict()
+        self._size = size
+        self._lock = threading.Lock()
+        self._building: dict[tuple, threading.Lock] = {}
+
+    def get(self, key: tuple, build: Callable[[], Any]) -> Any:
+        """The cached value of ``key``, else ``build()`` (once, even when asked concurrently)."""
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+            lock = self._building.setdefault(key, threading.Lock())
+        with lock:
+            with self._lock:
+                if key in self._items:
+                    return self._items[key]
+            value = build()
+            with self._lock:
+                self._items[key] = value
+                self._building.pop(key, None)
+                while len(self._items) > self._size:
+                    self._items.popitem(last=False)
+            return value
+
+    def forget(self, campaign_id: str) -> None:
+        with self._lock:
+            for key in [k for k in self._items if k and k[0] == campaign_id]:
+                del self._items[key]
+
+
+@dataclass
+class Services:
+    settings: ServiceSettings
+    store: Store
+    client: Client
+    runner: CampaignRunner
+    cache: ProductCache = field(default_factory=ProductCache)
+
+    @staticmethod
+    async def in_thread(fn: Callable, *args: Any, **kwargs: Any) -> Any:
+        """Run blocking work (database, Parquet, analysis) off the event loop."""
+        return await run_in_threadpool(fn, *args, **kwargs)
+
+
+def services(request: Request) -> Services:
+    svc = getattr(request.app.state, "services", None)
+    if svc is None:
+        raise HTTPException(503, "the service is starting or stopping")
+    return svc
+
+
+def check_page(limit: int, settings: ServiceSettings) -> None:
+    """422 naming ``limit`` when it exceeds ``max_page_size``."""
+    if limit > settings.max_page_size:
+        raise HTTPException(422, [{"loc": ["query", "limit"], "type": "less_than_equal",
+                                   "msg": f"limit {limit} is more than this server's page size "
+                                          f"limit of {settings.max_page_size}"}])
