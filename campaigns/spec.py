@@ -535,7 +535,7 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
-def spec_from_preset(name: str, **overrides: Any) -> CampaignSpec:
+def spec_from_preset(name: str, /, **overrides: Any) -> CampaignSpec:
     """The shipped spec ``campaigns/specs/<name>.yaml`` with top-level ``overrides`` applied
     (e.g. ``n_realisations=2000, seed=3``); mapping values merge into the mapping they
     replace (``simulation={"t_end": 5.0}`` keeps ``dt``), anything else replaces it."""

@@ -16,6 +16,7 @@ from service import simulate_cmd
 from service.campaign_cmd import add_campaign_parser
 from service.errors import CLIError
 from service.outputs import FORMATS
+from service.serve_cmd import add_serve_parser
 from simcore.models.loads import LOAD_MODELS
 
 EXIT_USAGE = 2
@@ -54,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"gsc {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     add_campaign_parser(sub)
+    add_serve_parser(sub)
     sim = sub.add_parser(
         "simulate",
         help="run one case and report verdict, criteria, eigenvalues and mu",
