@@ -48,20 +48,19 @@ def settings_from_args(args: argparse.Namespace):
         raise CLIError("--port", f"must be in 1..65535, got {args.port}")
     if args.workers is not None and args.workers < 1:
         raise CLIError("--workers", f"must be >= 1, got {args.workers}")
-    try:
-        settings = ServiceSettings()
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        name = "GSC_" + str(err["loc"][0]).upper() if err["loc"] else "GSC_*"
-        raise CLIError(None, f"environment {name}: {err['msg']}") from None
-    update = {}
+    update: dict = {}
     if args.data_dir:
         update["data_dir"] = args.data_dir
     if args.scheduler:
         update |= {"scheduler": args.scheduler, "workers": None}
     if args.workers is not None:
         update |= {"workers": args.workers, "scheduler": None}
-    settings = settings.model_copy(update=update)
+    try:
+        settings = ServiceSettings(**update)  # arguments first, then the environment
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        name = "GSC_" + str(err["loc"][0]).upper() if err["loc"] else "GSC_*"
+        raise CLIError(None, f"environment {name}: {err['msg']}") from None
     for key in args.api_key:
         try:
             settings = settings.with_key(key)
