@@ -1,0 +1,28 @@
+# One image for the campaign service's api, the dask scheduler and the dask workers, so that
+# every process runs the same code and library versions (see docker-compose.yml).
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    GSC_DATA_DIR=/data \
+    MPLBACKEND=Agg
+
+WORKDIR /src
+COPY pyproject.toml README.md ./
+COPY simcore simcore
+COPY campaigns campaigns
+COPY storage storage
+COPY service service
+RUN pip install . \
+    && useradd --create-home --uid 10001 gsc \
+    && mkdir -p /data \
+    && chown gsc /data
+
+USER gsc
+WORKDIR /home/gsc
+VOLUME ["/data"]
+# 8000: REST API; 8786: dask scheduler; 8787: dask dashboard
+EXPOSE 8000 8786 8787
+CMD ["gsc", "serve", "--host", "0.0.0.0", "--port", "8000"]
