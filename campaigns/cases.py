@@ -146,13 +146,18 @@ def upload_case(store: Store, filename: str, content: bytes,
 
 
 def resolve_case_reference(store: Store, name: str) -> str:
-    """What a spec's ``grid.case`` may say on a shared service: a built-in case name (kept) or
-    the id of an uploaded case (its stored file's path). Anything else raises ``ValueError``
-    (a client's string is never opened as a path)."""
+    """What a spec's ``grid.case`` may say on a shared service: a built-in case name (kept), the
+    id of an uploaded case (its stored file's path), or that exact stored path (a spec read back
+    from the service). Anything else raises ``ValueError``: a client's string is never opened
+    as a path."""
     if name in builtin_cases():
         return name
+    stem = name.rsplit("/", 1)[-1].split(".", 1)[0]  # a spec read back holds the stored path
     try:
-        return str(store.case_path(name))
+        path = store.case_path(name if "/" not in name else stem)
+        if "/" in name and str(path) != name:
+            raise ValueError(name)
+        return str(path)
     except (NotFound, ValueError):
         raise ValueError(
             f"{name!r} is neither a built-in case ({', '.join(builtin_cases())}) nor the id "

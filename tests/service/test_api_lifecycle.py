@@ -291,7 +291,15 @@ def test_cases_upload_list_and_use(client):
     sub = client.post(f"{API}/campaigns", json=preset_body(32, 32, grid={"case": up["id"]}),
                       headers=WRITE)
     assert sub.status_code == 202, sub.text
-    assert wait_for(client, sub.json()["id"])["state"] == "completed"
+    done = wait_for(client, sub.json()["id"])
+    assert done["state"] == "completed"
+    stored = done["spec"]  # holds the stored file's path: submitting it again works
+    again = client.post(f"{API}/campaigns", json=stored, headers=WRITE)
+    assert again.status_code == 202 and again.json()["spec"]["grid"] == stored["grid"]
+    wait_for(client, again.json()["id"])
+    elsewhere = {**stored, "grid": {**stored["grid"], "case": f"/tmp/{up['id']}.json"}}
+    r = client.post(f"{API}/campaigns", json=elsewhere, headers=WRITE)
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "grid", "case"]
 
     broken = client.post(f"{API}/cases", files={"file": ("bad.json", '{"name": "x"')},
                          headers=WRITE)
