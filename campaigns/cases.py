@@ -127,9 +127,12 @@ def upload_case(store: Store, filename: str, content: bytes,
     try:
         try:
             case = load_case(store.staged_case_path(case_id, suffix))
-        except (CaseError, ValueError, KeyError, TypeError) as exc:
+        except CaseError as exc:
             msg = str(exc).replace(str(store.staged_case_path(case_id, suffix)), filename)
             raise CaseUploadError(msg if filename in msg else f"{filename}: {msg}") from None
+        except Exception as exc:  # a loader's unexpected error (deep nesting, a parser bug)
+            raise CaseUploadError(f"{filename}: cannot be read ({type(exc).__name__}: "
+                                  f"{str(exc)[:200]})") from None
         if not case.generators:
             raise CaseUploadError(f"{filename}: the case has no generator to replace by a GSC")
         try:

@@ -23,6 +23,17 @@ JSON_TYPES = ("application/json",)
 YAML_TYPES = ("application/yaml", "application/x-yaml", "text/yaml", "text/x-yaml")
 
 
+class _NoAliasLoader(yaml.SafeLoader):
+    """YAML without anchors and aliases: a spec needs none, and aliases let a small body expand
+    into an exponentially large one."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            raise yaml.composer.ComposerError(None, None, "aliases (*name) are not accepted",
+                                              self.peek_event().start_mark)
+        return super().compose_node(parent, index)
+
+
 class BodyError(Exception):
     """A bad submission: ``status`` (413, 415, 422) and FastAPI-style ``detail``."""
 
@@ -67,13 +78,19 @@ def parse_body(raw: bytes, content_type: str | None, settings: ServiceSettings) 
         except json.JSONDecodeError as exc:
             raise field_error([], f"invalid JSON at line {exc.lineno} column {exc.colno}: "
                                   f"{exc.msg}", "json_invalid") from None
+        except RecursionError:
+            raise field_error([], "the JSON is nested too deeply", "json_invalid") from None
     elif media in YAML_TYPES:
         try:
-            data = yaml.safe_load(text)
+            data = yaml.load(text, Loader=_NoAliasLoader)  # a SafeLoader without aliases
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             where = f" at line {mark.line + 1}" if mark is not None else ""
-            raise field_error([], f"invalid YAML{where}", "yaml_invalid") from None
+            problem = getattr(exc, "problem", None)
+            why = f": {problem}" if problem else ""
+            raise field_error([], f"invalid YAML{where}{why}", "yaml_invalid") from None
+        except RecursionError:
+            raise field_error([], "the YAML is nested too deeply", "yaml_invalid") from None
     else:
         raise BodyError(415, f"content type {media!r} is not accepted; send "
                              "application/json or application/yaml")

@@ -145,6 +145,13 @@ def test_bad_bodies_give_clear_errors(client):
     r = client.post(f"{API}/campaigns", content=b"<spec/>",
                     headers={**WRITE, "Content-Type": "application/xml"})
     assert r.status_code == 415 and "application/yaml" in r.json()["detail"]
+    r = client.post(f"{API}/campaigns", content=b"[" * 100_000,
+                    headers={**WRITE, "Content-Type": "application/json"})
+    assert r.status_code == 422 and "nested too deeply" in r.json()["detail"][0]["msg"]
+    bomb = "a: &a [x, x]\nb: &b [*a, *a]\nname: *b\n"  # aliases could expand exponentially
+    r = client.post(f"{API}/campaigns", content=bomb,
+                    headers={**WRITE, "Content-Type": "application/yaml"})
+    assert r.status_code == 422 and "aliases" in r.json()["detail"][0]["msg"]
     big = json.dumps({"preset": "vsm", "name": "x" * (2**20)})
     r = client.post(f"{API}/campaigns", content=big,
                     headers={**WRITE, "Content-Type": "application/json"})
@@ -307,6 +314,9 @@ def test_cases_upload_list_and_use(client):
     missing = client.post(f"{API}/cases", files={"file": ("x.json", '{"name": "x"}')},
                           headers=WRITE)
     assert missing.status_code == 422 and "base_mva" in missing.json()["detail"][0]["msg"]
+    deep = client.post(f"{API}/cases", files={"file": ("deep.json", "[" * 50_000)},
+                       headers=WRITE)
+    assert deep.status_code == 422 and "deep.json" in deep.json()["detail"][0]["msg"]
     for name, words in (("case9.m", "MATPOWER"), ("grid.raw", "PSS/E RAW"),
                         ("grid.xlsx", "unknown case format")):
         r = client.post(f"{API}/cases", files={"file": (name, "x")}, headers=WRITE)
