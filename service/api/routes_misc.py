@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import functools
 import json
 from dataclasses import asdict
 from typing import Annotated
@@ -128,10 +129,14 @@ async def post_case(request: Request, response: Response,
 @router.get("/presets", response_model=PresetList, tags=["presets"],
             summary="the shipped campaign specs (submit one with {\"preset\": NAME})")
 def presets(_: Annotated[object, Depends(read_access)]) -> PresetList:
-    items = []
-    for name in preset_spec_names():
-        items.append(PresetOut(name=name, spec=json.loads(spec_from_preset(name).to_json())))
-    return PresetList(items=items)
+    return _presets()
+
+
+@functools.cache
+def _presets() -> PresetList:
+    """The shipped specs (package data: they do not change while the service runs)."""
+    return PresetList(items=[PresetOut(name=n, spec=json.loads(spec_from_preset(n).to_json()))
+                             for n in preset_spec_names()])
 
 
 def _db_check(svc: Services) -> None:
