@@ -170,5 +170,5 @@ async def health(request: Request):
         sched.ok, sched.detail = False, f"{type(exc).__name__}: {exc}"[:300]
     ok = db["ok"] and sched.ok
     body = Health(status="ok" if ok else "unavailable", database=db, scheduler=sched,
-                  running=svc.runner.running())
+                  running=len(svc.runner.running()))
     return JSONResponse(body.model_dump(mode="json"), status_code=200 if ok else 503)

@@ -117,7 +117,7 @@ class Health(BaseModel):
     status: Literal["ok", "unavailable"]
     database: Check
     scheduler: SchedulerCheck
-    running: list[str] = Field(description="ids of the campaigns running in this process")
+    running: int = Field(description="campaigns running in this process (ids need a key)")
 
 
 class Problem(BaseModel):

@@ -341,3 +341,4 @@ def test_presets_and_health(client):
     h = health.json()
     assert h["status"] == "ok" and h["database"]["ok"] and h["scheduler"]["ok"]
     assert h["scheduler"]["workers"] == 2
+    assert isinstance(h["running"], int)  # a count: ids are not shown without a key
