@@ -79,6 +79,11 @@ def case_infos(store: Store) -> list[CaseInfo]:
     return builtin_case_infos() + [uploaded_case_info(r) for r in store.list_cases()]
 
 
+def readable_formats() -> list[str]:
+    """The case file suffixes this process can read (a loader is registered for each)."""
+    return loader_suffixes()
+
+
 def suffix_of(filename: str) -> str:
     """The lowercased suffix of a client's file name (``"grid.JSON"`` -> ``".json"``)."""
     dot = filename.rfind(".")
@@ -176,4 +181,4 @@ def case_info(store: Store, case_id: str) -> CaseInfo:
 
 
 __all__ = ["CaseFormatError", "CaseInfo", "CaseUploadError", "case_info", "case_infos",
-           "resolve_case_reference", "upload_case"]
+           "readable_formats", "resolve_case_reference", "upload_case"]

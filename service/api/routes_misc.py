@@ -13,7 +13,14 @@ from fastapi.responses import JSONResponse
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException
 
-from campaigns.cases import CaseFormatError, CaseUploadError, case_info, case_infos, upload_case
+from campaigns.cases import (
+    CaseFormatError,
+    CaseUploadError,
+    case_info,
+    case_infos,
+    readable_formats,
+    upload_case,
+)
 from campaigns.spec import preset_spec_names, spec_from_preset
 from service.api.auth import read_access, write_access
 from service.api.deps import Services, services
@@ -27,7 +34,6 @@ from service.api.schemas import (
     Problem,
     SchedulerCheck,
 )
-from simcore.cases import loader_suffixes
 
 router = APIRouter()
 HEALTH_TIMEOUT_S = 5.0
@@ -59,7 +65,7 @@ UPLOAD_BODY = {
 def list_cases(_: Annotated[object, Depends(read_access)],
                svc: Annotated[Services, Depends(services)]) -> CaseList:
     return CaseList(items=[CaseOut(**asdict(c)) for c in case_infos(svc.store)],
-                    formats=loader_suffixes())
+                    formats=readable_formats())
 
 
 @router.get("/cases/{case_id}", response_model=CaseOut, tags=["cases"],
