@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-MODULES = sorted((ROOT / "service" / "api").glob("*.py")) + [ROOT / "service" / "serve_cmd.py"]
+MODULES = [*sorted((ROOT / "service" / "api").glob("*.py")), ROOT / "service" / "serve_cmd.py"]
 
 
 def _imports(path: Path) -> set[str]:
