@@ -147,7 +147,9 @@ def upload_case(store: Store, filename: str, content: bytes,
     except BaseException:
         store.discard_case(case_id, list(files))
         raise
-    rec = store.add_case(case_id, name=case.name, filename=filename, suffixes=list(files),
+    # loaders that name a case after its file (RAW) would give it the stored id: use the client's
+    name = filename[: -len(suffix)] if case.name == case_id else case.name
+    rec = store.add_case(case_id, name=name, filename=filename, suffixes=list(files),
                          size=sum(len(c) for c in files.values()),
                          info_json=json.dumps(_counts(case)))
     return uploaded_case_info(rec)

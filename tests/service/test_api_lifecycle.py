@@ -11,6 +11,7 @@ import io
 import json
 import time
 from importlib import resources
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -317,10 +318,11 @@ def test_cases_upload_list_and_use(client):
     deep = client.post(f"{API}/cases", files={"file": ("deep.json", "[" * 50_000)},
                        headers=WRITE)
     assert deep.status_code == 422 and "deep.json" in deep.json()["detail"][0]["msg"]
-    for name, words in (("case9.m", "MATPOWER"), ("grid.raw", "PSS/E RAW"),
-                        ("grid.xlsx", "unknown case format")):
+    r = client.post(f"{API}/cases", files={"file": ("grid.xlsx", "x")}, headers=WRITE)
+    assert r.status_code == 415 and "unknown case format" in r.json()["detail"], r.text
+    for name in ("case9.m", "grid.raw"):  # formats with a loader: their errors name the file
         r = client.post(f"{API}/cases", files={"file": (name, "x")}, headers=WRITE)
-        assert r.status_code == 415 and words in r.json()["detail"], r.text
+        assert r.status_code == 422 and name in r.json()["detail"][0]["msg"], r.text
     big = client.post(f"{API}/cases", files={"file": ("big.json", "x" * (200 * 1024))},
                       headers=WRITE)
     assert big.status_code == 413 and "max_upload_bytes" in big.json()["detail"]
@@ -330,6 +332,26 @@ def test_cases_upload_list_and_use(client):
     assert nofile.status_code == 422 and nofile.json()["detail"][0]["loc"] == ["body", "file"]
     before = {c["id"] for c in client.get(f"{API}/cases", headers=READ).json()["items"]}
     assert before == {c["id"] for c in listed["items"]}  # nothing kept from failed uploads
+
+
+def test_matpower_and_raw_dyr_uploads_are_read_by_their_loaders(client):
+    data = Path(__file__).parents[1] / "data"
+    m = client.post(f"{API}/cases", headers=WRITE,
+                    files={"file": ("case9.m", (data / "wscc9_matpower.m").read_bytes())})
+    assert m.status_code == 201, m.text
+    assert m.json()["format"] == "MATPOWER" and m.json()["buses"] == 9
+    raw = client.post(f"{API}/cases", headers=WRITE,
+                      files={"file": ("wscc9.raw", (data / "wscc9_v33.raw").read_bytes()),
+                             "dyr": ("wscc9.dyr", (data / "wscc9.dyr").read_bytes())})
+    assert raw.status_code == 201, raw.text
+    up = raw.json()
+    assert up["format"] == "PSS/E RAW" and up["name"] == "wscc9" and up["generators"] == 3
+    listed = client.get(f"{API}/cases", headers=READ).json()
+    assert {".m", ".raw"} <= set(listed["formats"])
+    sub = client.post(f"{API}/campaigns", json=preset_body(32, 32, grid={"case": up["id"]}),
+                      headers=WRITE)
+    assert sub.status_code == 202, sub.text
+    assert wait_for(client, sub.json()["id"])["state"] == "completed"
 
 
 def test_presets_and_health(client):
