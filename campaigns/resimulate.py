@@ -16,8 +16,10 @@ from simcore.run import Scenario, simulate
 
 def resimulate(spec: CampaignSpec, row: pd.DataFrame, resolver=None) -> dict:
     """Simulate the realisation in ``row`` (one row of the results table) again, with the full
-    trajectory: ``{"t": [...], "omega": {bus: [...]}, "v": {bus: [...]}, "configuration": {..}}``
-    (internal converter frequency in pu and terminal voltage in pu, per converter bus)."""
+    trajectory: ``{"t": [...], "omega": {bus: [...]}, "v": {bus: [...]}, "configuration": {..},
+    "eigenvalues": {"re": [...], "im": [...]}}`` (internal converter frequency in pu and
+    terminal voltage in pu, per converter bus; the small-signal eigenvalues in 1/s, the
+    structural zero mode removed)."""
     if len(row) != 1:
         raise ValueError(f"row: one realisation expected, got {len(row)} rows")
     context = prepare(spec, resolver)
@@ -36,7 +38,11 @@ def resimulate(spec: CampaignSpec, row: pd.DataFrame, resolver=None) -> dict:
     config |= {"index": int(row["index"].iloc[0]),
                "mu_ts": float(result.mu["total"]["ts"][0]),
                "stable": bool(result.verdict.stable[0])}
-    return {"t": np.asarray(tr.t).tolist(), "omega": omega, "v": v, "configuration": config}
+    lam = result.small_signal.eigenvalues[0]
+    lam = lam[np.isfinite(lam)]
+    eig = {"re": lam.real.tolist(), "im": lam.imag.tolist()}
+    return {"t": np.asarray(tr.t).tolist(), "omega": omega, "v": v, "configuration": config,
+            "eigenvalues": eig}
 
 
 def resimulate_best(spec: CampaignSpec, df: pd.DataFrame, resolver=None, rank: int = 1):

@@ -23,7 +23,13 @@ from starlette.concurrency import run_in_threadpool
 from campaigns.orchestrate import ClusterSettings, QueueFullError, connect
 from campaigns.runner import CampaignRunner
 from campaigns.spec import CampaignSpec
-from service.api import routes_campaigns, routes_events, routes_misc, routes_results
+from service.api import (
+    routes_campaigns,
+    routes_dashboard,
+    routes_events,
+    routes_misc,
+    routes_results,
+)
 from service.api.auth import KeyRing
 from service.api.deps import Services
 from service.api.schemas import API_PREFIX
@@ -127,8 +133,10 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.keys = KeyRing(settings.keys())
     app.state.services = None
-    for module in (routes_campaigns, routes_events, routes_results, routes_misc):
+    for module in (routes_campaigns, routes_events, routes_results, routes_misc,
+                   routes_dashboard):
         app.include_router(module.router, prefix=API_PREFIX)
+    routes_dashboard.mount_dashboard(app)
     _install_handlers(app)
     app.openapi = _openapi(app)
     return app
