@@ -11,6 +11,7 @@ import * as compare from "./page_compare.js";
 import * as list from "./page_list.js";
 import * as realisation from "./page_realisation.js";
 import * as submit from "./page_submit.js";
+import { dropToast } from "./util.js";
 
 const ROUTES = [
   [/^\/campaigns$/, list, "campaigns", () => ({})],
@@ -29,6 +30,7 @@ function route() {
   const query = new URLSearchParams(qs || "");
   if (cleanup) cleanup();
   cleanup = null;
+  dropToast();
   const view = document.getElementById("view");
   view.replaceChildren();
   for (const [re, page, nav, params] of ROUTES) {

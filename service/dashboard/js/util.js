@@ -7,8 +7,15 @@ export function toast(text, kind = "info") {
   box.textContent = text;
   box.className = `toast ${kind}`;
   box.hidden = false;
+  box.dataset.shown = Date.now();
   clearTimeout(toast.timer);
   toast.timer = setTimeout(() => { box.hidden = true; }, 6000);
+}
+
+// Hide the toast on a page change, unless it was shown just now (e.g. "submitted").
+export function dropToast() {
+  const box = document.getElementById("toast");
+  if (!box.hidden && Date.now() - Number(box.dataset.shown || 0) > 1500) box.hidden = true;
 }
 
 export function pct(x, digits = 1) {
