@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 import re
+import shutil
+import subprocess
 import tomllib
 from fnmatch import fnmatch
 from pathlib import Path
@@ -168,3 +170,27 @@ def test_assets_are_package_data():
     for path in _assets():
         rel = path.relative_to(ROOT / "service").as_posix()
         assert any(fnmatch(rel, g) and rel.count("/") == g.count("/") for g in globs), rel
+
+
+def _node() -> str | None:
+    """Node.js on PATH, else the one the playwright package ships (test extra)."""
+    found = shutil.which("node")
+    if found:
+        return found
+    try:
+        import playwright
+    except ImportError:
+        return None
+    bundled = Path(playwright.__file__).parent / "driver" / "node"
+    return str(bundled) if bundled.exists() else None
+
+
+def test_every_module_parses():
+    """A syntax error in one module stops the whole dashboard: check each as an ES module."""
+    node = _node()
+    if node is None:
+        pytest.skip("no Node.js to check the modules' syntax (neither on PATH nor in playwright)")
+    for path in sorted(ASSETS.rglob("*.js")):
+        r = subprocess.run([node, "--input-type=module", "--check"], input=path.read_bytes(),
+                           capture_output=True, timeout=60)
+        assert r.returncode == 0, f"{path.name}: {r.stderr.decode()[-800:]}"

@@ -65,8 +65,7 @@ def service(tmp_path_factory):
             pytest.fail(f"service not healthy:\n{log.read_text()}")
         time.sleep(0.3)
     yield base
-    for p in procs:
-        kill_group(p, 15)
+    for p in procs:  # the service and its LocalCluster share one process group
         kill_group(p)
 
 
@@ -109,6 +108,12 @@ def test_dashboard_end_to_end(service, browser_page, artifacts):
         path = artifacts / f"{name}.png"
         page.screenshot(path=str(path), full_page=True)
         shots.append(path)
+
+    # without a key the API refuses the reads and the page says so
+    page.goto(f"{service}/dashboard/#/campaigns")
+    refused = page.locator(".error-box")
+    refused.wait_for()
+    assert "401" in refused.inner_text() and "API key" in refused.inner_text()
 
     # the key, kept in sessionStorage
     page.goto(f"{service}/dashboard/#/submit")
@@ -219,6 +224,17 @@ def test_dashboard_end_to_end(service, browser_page, artifacts):
     assert page.locator(".mu-compare polyline.hist").count() == 2
     _no_horizontal_scroll(page)
     shot("compare-1280")
+
+    # cancel from the campaign page: a campaign too large to finish soon
+    big = httpx.post(f"{service}/api/v1/campaigns", headers={"X-API-Key": KEY}, json={
+        "preset": "vsm", "n_realisations": 20000, "chunk_size": 64, "seed": 3,
+        "simulation": {"t_end": 3.0}})
+    assert big.status_code == 202, big.text
+    page.goto(f"{service}/dashboard/#/campaign/{big.json()['id']}")
+    page.click("#cancel")
+    page.wait_for_selector(".campaign-page[data-ended=cancelled]", timeout=60_000)
+    assert page.inner_text("#campaign-state") == "cancelled"
+    assert page.locator("#cancel").count() == 0
 
     # a phone: every page without horizontal scrolling
     page.set_viewport_size(PHONE)

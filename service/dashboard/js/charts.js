@@ -222,7 +222,7 @@ export function rateCompareChart(name, series) {
 }
 
 // Compare: mu_ts distributions (density per log10 bin) of several campaigns, shared axes.
-export function muCompareChart(series, nbins = 30) {
+export function muCompareChart(series, nbins = 30, chartWidth = 760) {
   const all = series.flatMap((c) => c.values).filter((v) => v !== null && v > 0);
   const [lo, hi] = extent(all, { positive: true, pad: 0.01, fallback: [1e-3, 1] });
   const a = Math.log10(lo);
@@ -240,7 +240,8 @@ export function muCompareChart(series, nbins = 30) {
     return counts.map((k) => (n ? k / n / width : 0));
   });
   const ymax = Math.max(0.01, ...hist.flat());
-  const f = frame({ width: 760, height: 300, x: { kind: "log", domain: [lo, hi] },
+  const f = frame({ width: chartWidth, height: chartWidth > 500 ? 300 : 260,
+    x: { kind: "log", domain: [lo, hi] },
     y: { domain: [0, ymax * 1.08] }, xlabel: "mu_ts", ylabel: "density (per decade)",
     title: "mu_ts distribution (stable realisations)", cls: "mu-compare" });
   series.forEach((c, k) => {

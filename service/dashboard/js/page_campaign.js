@@ -54,13 +54,20 @@ export function render(root, { id, query }) {
   const recBox = h("div", {});
   const critBox = h("div", {});
   const liveNote = h("span", { class: "live muted small" });
+  const waiting = () => h("p", { class: "muted placeholder" }, "waiting for the first chunk…");
+  for (const box of [rateBox, scatterBox, topBox, recBox, critBox]) box.append(waiting());
+  const topSel = h("select", { id: "top-n", "aria-label": "top N" },
+    [5, 10, 20, 50].map((n) => h("option", { value: n, selected: n === topN }, `top ${n}`)));
+  topSel.addEventListener("change", () => {
+    location.hash = `#/campaign/${id}?top=${topSel.value}`;
+  });
   root.append(h("section", { class: "page campaign-page", "data-id": id },
     head, bar, facts, actions, message,
     section("Unstable rate per parameter bin (95 % confidence band; green: recommended)",
       rateBox),
     section("mu_ts against each parameter (click a point to re-simulate it)", scatterLegend(),
       scatterBox),
-    section(`Top ${topN} (stable, lowest mu_ts)`, topBox),
+    section(`Top ${topN} (stable, lowest mu_ts)`, topSel, topBox),
     section("Recommended ranges", recBox),
     section("Unstable realisations by criterion", critBox)));
 
@@ -89,8 +96,9 @@ export function render(root, { id, query }) {
       ...item("finished", when(c.finished_at)),
       ...(c.spec ? item("preset", c.spec.gsc.preset || "custom") : []));
     const link = (label, path, filename) => h("a", { class: "button", href: path,
-      "data-link": label, onclick: (ev) => {
+      "data-link": label, "aria-disabled": c.counts.done ? null : "true", onclick: (ev) => {
         ev.preventDefault();
+        if (!c.counts.done) return;
         openWithKey(path, filename).catch((err) => toast(err.describe
           ? err.describe() : String(err), "error"));
       } }, label);
@@ -157,9 +165,8 @@ export function render(root, { id, query }) {
       summary = await get(`/campaigns/${id}/summary`, { top_n: topN });
       if (alive) drawSummary();
     } catch (err) {
-      if (err.status === 409) {
-        rateBox.replaceChildren(h("p", { class: "muted" }, "waiting for the first chunk…"));
-      } else rateBox.replaceChildren(errorBox(err));
+      if (err.status === 409) rateBox.replaceChildren(waiting());
+      else rateBox.replaceChildren(errorBox(err));
     }
   }, SUMMARY_MS);
   const loadPoints = throttle(async () => {

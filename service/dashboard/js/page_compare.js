@@ -52,7 +52,7 @@ export function render(root, { query }) {
         h("section", { class: "panel" }, h("h2", {}, "Unstable rate per bin (shared axes)"),
           h("div", { class: "chart-grid rate-compare-grid" }, rates)),
         h("section", { class: "panel" }, h("h2", {}, "mu_ts distributions"),
-          muCompareChart(series)));
+          muCompareChart(series, 30, window.innerWidth < 700 ? 420 : 760)));
       out.dataset.ready = "true";
     }).catch((err) => out.replaceChildren(errorBox(err)));
   }

@@ -34,7 +34,7 @@ export function render(root, { id, index }) {
         h("dt", {}, "stored verdict"), h("dd", {}, stored.stable ? "stable" : "unstable"),
         params.flatMap(([k, v]) => [h("dt", {}, k), h("dd", {}, fmt(v, 4))]),
         h("dt", {}, "T_min"), h("dd", {}, `${r.t_min} s`),
-        h("dt", {}, "re-simulation"), h("dd", {}, `${took.toFixed(1)} s`)),
+        h("dt", {}, "answered in"), h("dd", {}, `${took.toFixed(1)} s (cached after the first)`)),
       h("div", { class: "chart-grid two" },
         h("section", { class: "panel traj-omega" }, h("h2", {}, "Internal frequency ω"),
           lineChart(r.t, busSeries(r.omega), { ylabel: "ω (pu)" })),
