@@ -27,8 +27,10 @@ CHROMIUM = Path("/usr/bin/chromium")
 if not CHROMIUM.exists():
     pytest.skip("Debian's chromium is not installed (/usr/bin/chromium; apt-get install "
                 "chromium); .ci/run installs it", allow_module_level=True)
-sync_api = pytest.importorskip("playwright.sync_api",
-                               reason="the playwright package is not installed (test extra)")
+try:
+    from playwright import sync_api
+except ImportError:  # a failure, not a skip: the test extra includes playwright
+    sync_api = None
 
 KEY = "browser-test-key-0123456789"
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -79,6 +81,8 @@ def artifacts(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def browser_page(tmp_path_factory):
+    if sync_api is None:
+        pytest.fail("the playwright package is missing: pip install '.[test]'")
     profile = tmp_path_factory.mktemp("chromium-profile")  # a new, empty user-data-dir
     with sync_api.sync_playwright() as p:
         context = p.chromium.launch_persistent_context(
