@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import functools
 import json
 from dataclasses import asdict
 from typing import Annotated
@@ -12,7 +13,14 @@ from fastapi.responses import JSONResponse
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException
 
-from campaigns.cases import CaseFormatError, CaseUploadError, case_info, case_infos, upload_case
+from campaigns.cases import (
+    CaseFormatError,
+    CaseUploadError,
+    case_info,
+    case_infos,
+    readable_formats,
+    upload_case,
+)
 from campaigns.spec import preset_spec_names, spec_from_preset
 from service.api.auth import read_access, write_access
 from service.api.deps import Services, services
@@ -26,7 +34,6 @@ from service.api.schemas import (
     Problem,
     SchedulerCheck,
 )
-from simcore.cases import loader_suffixes
 
 router = APIRouter()
 HEALTH_TIMEOUT_S = 5.0
@@ -58,7 +65,7 @@ UPLOAD_BODY = {
 def list_cases(_: Annotated[object, Depends(read_access)],
                svc: Annotated[Services, Depends(services)]) -> CaseList:
     return CaseList(items=[CaseOut(**asdict(c)) for c in case_infos(svc.store)],
-                    formats=loader_suffixes())
+                    formats=readable_formats())
 
 
 @router.get("/cases/{case_id}", response_model=CaseOut, tags=["cases"],
@@ -128,10 +135,14 @@ async def post_case(request: Request, response: Response,
 @router.get("/presets", response_model=PresetList, tags=["presets"],
             summary="the shipped campaign specs (submit one with {\"preset\": NAME})")
 def presets(_: Annotated[object, Depends(read_access)]) -> PresetList:
-    items = []
-    for name in preset_spec_names():
-        items.append(PresetOut(name=name, spec=json.loads(spec_from_preset(name).to_json())))
-    return PresetList(items=items)
+    return _presets()
+
+
+@functools.cache
+def _presets() -> PresetList:
+    """The shipped specs (package data: they do not change while the service runs)."""
+    return PresetList(items=[PresetOut(name=n, spec=json.loads(spec_from_preset(n).to_json()))
+                             for n in preset_spec_names()])
 
 
 def _db_check(svc: Services) -> None:
@@ -165,5 +176,5 @@ async def health(request: Request):
         sched.ok, sched.detail = False, f"{type(exc).__name__}: {exc}"[:300]
     ok = db["ok"] and sched.ok
     body = Health(status="ok" if ok else "unavailable", database=db, scheduler=sched,
-                  running=svc.runner.running())
+                  running=len(svc.runner.running()))
     return JSONResponse(body.model_dump(mode="json"), status_code=200 if ok else 503)
