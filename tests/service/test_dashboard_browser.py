@@ -2,11 +2,13 @@
 ``gsc serve`` as a subprocess (embedded dask LocalCluster of two workers, real SQLite and
 Parquet).
 
-One test walks the pages in order: enter the API key, submit a campaign through the form
-(first with two wrong fields, whose errors must show next to them), watch it run to 100 %,
-check the unstable-rate chart (one bar group per sampled parameter), open a realisation view
-(re-simulation, trajectories at the three converter buses, eigenvalues with the T_min bounds),
-compare two campaigns, then check every page at 1280x800 and 390x844 for horizontal scrolling.
+One test walks the pages in order: see the reads refused without a key, enter the API key,
+submit a campaign through the form (first with two wrong fields, whose errors must show next
+to them), watch it run to 100 %, check the unstable-rate chart (one bar group per sampled
+parameter), open a realisation view (re-simulation, trajectories at the three converter
+buses, eigenvalues with the T_min bounds), check the list, compare two campaigns, watch a
+large campaign's chart grow while it runs and cancel it from its page, then check every page
+at 1280x800 and 390x844 for horizontal scrolling.
 Screenshots go to ``$GSC_TEST_ARTIFACTS`` (default: the test's tmp dir); their paths are
 printed. No request may leave the service's origin.
 """
@@ -235,6 +237,14 @@ def test_dashboard_end_to_end(service, browser_page, artifacts):
         "simulation": {"t_end": 3.0}})
     assert big.status_code == 202, big.text
     page.goto(f"{service}/dashboard/#/campaign/{big.json()['id']}")
+    # live: the chart is drawn while the campaign runs and grows as chunks land
+    binned = ("[...document.querySelectorAll('.rate-chart g.bar-group')[0]?.querySelectorAll("
+              "'rect.bar') ?? []].reduce((n, r) => n + Number(r.dataset.n), 0)")
+    page.wait_for_function(f"({binned}) > 0", timeout=60_000)
+    first = page.evaluate(binned)
+    page.wait_for_function(f"({binned}) > {first}", timeout=60_000)
+    assert page.inner_text("#campaign-state") == "running"
+    shot("campaign-live-1280")
     page.click("#cancel")
     page.wait_for_selector(".campaign-page[data-ended=cancelled]", timeout=60_000)
     assert page.inner_text("#campaign-state") == "cancelled"
