@@ -108,27 +108,32 @@ class MetricsAccumulator:
 
     Frequencies are those of the generator (converter terminal) buses; RoCoF is the largest
     ``|d omega / dt|`` between consecutive intervals in Hz/s; nadir/zenith are the min/max bus
-    frequency after ``t_d`` (pu); min/max voltage over every bus after ``t_d`` (pu)."""
+    frequency after ``t_d`` (pu); min/max voltage over every bus after ``t_d`` (pu).
+
+    The per-bus sums are kept transposed, ``(k, B)``: each step gathers the few columns it
+    needs once, as contiguous rows, and works on them with whole-array operations."""
 
     def __init__(self, layout, gen_bus_pos: np.ndarray, omega_b: float, f_n: float, t_d: float):
         self.th_cols = layout.theta_col(gen_bus_pos)
         self.v_cols = layout.v_col(gen_bus_pos)
         self.all_v_cols = layout.v_col(np.arange(layout.n_bus))
         self.omega_b, self.f_n, self.t_d = omega_b, f_n, t_d
+        self._cols = np.concatenate([self.v_cols, self.th_cols])  # gathered per step
+        self._k = self.v_cols.size
 
     def start(self, t: float, z: np.ndarray, offset: np.ndarray) -> None:
         B, k = z.shape[0], self.v_cols.size
-        zeros = np.zeros((B, k))
-        self.s = {name: zeros.copy() for name in ("h", "w1", "w2", "r1", "r2")}
-        self.v_o = z[:, self.v_cols].copy()
+        zeros = np.zeros((k, B))
+        self.s = {name: zeros.copy() for name in ("h", "w1", "w2", "r1", "r2")}  # (k, B)
+        self.v_o = z.T[self.v_cols]  # (k, B), like every per-bus array below
         self.v_f = self.v_o.copy()
-        self.omega_o = np.ones((B, k))
-        self.omega_f = np.ones((B, k))
-        self.rho_f = np.zeros((B, k))
-        self.prev_omega = np.full((B, k), np.nan)
-        self.prev_rho = np.full((B, k), np.nan)
-        self.before_omega = np.full((B, k), np.nan)  # the interval before the last one
-        self.before_rho = np.full((B, k), np.nan)
+        self.omega_o = np.ones((k, B))
+        self.omega_f = np.ones((k, B))
+        self.rho_f = np.zeros((k, B))
+        self.prev_omega = np.full((k, B), np.nan)
+        self.prev_rho = np.full((k, B), np.nan)
+        self.before_omega = np.full((k, B), np.nan)  # the interval before the last one
+        self.before_rho = np.full((k, B), np.nan)
         self.prev_h = 0.0
         self.before_h = 0.0
         self.rocof = np.zeros(B)
@@ -143,63 +148,69 @@ class MetricsAccumulator:
 
     def step(self, t0, t1, z0, z1, offset, alive) -> None:
         h = t1 - t0
-        a = alive
+        # every realisation is computed (failed ones may hold NaN), only the alive ones stored
+        m = True if np.all(alive) else alive  # the ``where`` of every update
+        with np.errstate(all="ignore"):
+            self._step(t0, t1, h, z0, z1, m)
+
+    def _step(self, t0, t1, h, z0, z1, m) -> None:
         if h <= 0:  # the jump at an event: no interval, the derivative chain restarts
             if abs(t0 - self.t_d) <= 1e-12 * max(1.0, self.t_d):
-                self.v_o[a] = z0[a][:, self.v_cols]
+                np.copyto(self.v_o, z0.T[self.v_cols], where=m)
             self.prev_omega[:] = np.nan
             self.prev_rho[:] = np.nan
-            self._extremes(t1, z1, a)
+            self._extremes(t1, z1, m)
             return
-        if np.all(a):
-            a = slice(None)
-        v0, v1 = z0[a][:, self.v_cols], z1[a][:, self.v_cols]
+        k = self._k
+        u0, u1 = z0.T[self._cols], z1.T[self._cols]  # (2k, B): v, then theta
+        v0, v1 = u0[:k], u1[:k]
         rho = (np.log(v1) - np.log(v0)) / h
-        omega = 1.0 + (z1[a][:, self.th_cols] - z0[a][:, self.th_cols]) / (self.omega_b * h)
+        omega = 1.0 + (u1[k:] - u0[k:]) / (self.omega_b * h)
         post = t0 >= self.t_d - 1e-12 * max(1.0, self.t_d)
+        s = self.s
         if post:
             dw = omega - 1.0
-            self.s["h"][a] += h
-            self.s["w1"][a] += h * dw
-            self.s["w2"][a] += h * dw * dw
-            self.s["r1"][a] += h * rho
-            self.s["r2"][a] += h * rho * rho
-            prev = self.prev_omega[a]
-            if np.any(np.isfinite(prev)):
-                slope = np.abs(omega - prev) / (0.5 * (h + self.prev_h)) * self.f_n
+            for name, inc in (("h", h), ("w1", h * dw), ("w2", h * dw * dw), ("r1", h * rho),
+                              ("r2", h * rho * rho)):
+                np.add(s[name], inc, out=s[name], where=m)
+            if np.any(np.isfinite(self.prev_omega)):  # else every slope is 0: no change
+                slope = np.abs(omega - self.prev_omega) / (0.5 * (h + self.prev_h)) * self.f_n
                 slope = np.where(np.isfinite(slope), slope, 0.0)
-                self.rocof[a] = np.maximum(self.rocof[a], slope.max(axis=1))
-            self.nadir[a] = np.minimum(self.nadir[a], omega.min(axis=1))
-            self.zenith[a] = np.maximum(self.zenith[a], omega.max(axis=1))
+                np.maximum(self.rocof, slope.max(axis=0), out=self.rocof, where=m)
+            np.minimum(self.nadir, omega.min(axis=0), out=self.nadir, where=m)
+            np.maximum(self.zenith, omega.max(axis=0), out=self.zenith, where=m)
         else:
-            self.omega_o[a] = omega
-        self.before_omega[a] = self.prev_omega[a]
-        self.before_rho[a] = self.prev_rho[a]
+            np.copyto(self.omega_o, omega, where=m)
+        np.copyto(self.before_omega, self.prev_omega, where=m)
+        np.copyto(self.before_rho, self.prev_rho, where=m)
         self.before_h = self.prev_h
-        self.prev_omega[a] = omega
-        self.prev_rho[a] = rho
+        np.copyto(self.prev_omega, omega, where=m)
+        np.copyto(self.prev_rho, rho, where=m)
         self.prev_h = h
-        self.omega_f[a] = extrapolate_to_end(omega, self.before_omega[a], h, self.before_h)
-        self.rho_f[a] = extrapolate_to_end(rho, self.before_rho[a], h, self.before_h)
-        self.v_f[a] = v1
-        self._extremes(t1, z1, a)
+        np.copyto(self.omega_f, extrapolate_to_end(omega, self.before_omega, h, self.before_h),
+                  where=m)
+        np.copyto(self.rho_f, extrapolate_to_end(rho, self.before_rho, h, self.before_h),
+                  where=m)
+        np.copyto(self.v_f, v1, where=m)
+        self._extremes(t1, z1, m)
 
-    def _extremes(self, t1, z1, a) -> None:
+    def _extremes(self, t1, z1, m) -> None:
         if t1 >= self.t_d - 1e-12 * max(1.0, self.t_d):
-            vall = z1[a][:, self.all_v_cols]
-            self.v_min[a] = np.minimum(self.v_min[a], vall.min(axis=1))
-            self.v_max[a] = np.maximum(self.v_max[a], vall.max(axis=1))
+            vall = z1.T[self.all_v_cols]
+            np.minimum(self.v_min, vall.min(axis=0), out=self.v_min, where=m)
+            np.maximum(self.v_max, vall.max(axis=0), out=self.v_max, where=m)
 
     def mu(self, include: np.ndarray, weights: MetricWeights | None = None) -> dict:
         """``mu`` per bus and summed; ``include (B, k)`` drops buses (tripped converters)."""
-        s = self.s
-        wf = self.omega_f - 1.0
+        s = {name: np.ascontiguousarray(val.T) for name, val in self.s.items()}  # (B, k)
+        omega_f, rho_f = self.omega_f.T, self.rho_f.T
+        wf = omega_f - 1.0
         # int (x - x_f)^2 = S2 - 2 x_f S1 + x_f^2 S0, on deviations from 1 to limit cancellation
         parts = {
             "int_omega": np.maximum(s["w2"] - 2 * wf * s["w1"] + wf**2 * s["h"], 0.0),
-            "int_rho": np.maximum(s["r2"] - 2 * self.rho_f * s["r1"] + self.rho_f**2 * s["h"],
-                                  0.0),
-            "d_omega": self.omega_o - self.omega_f,
-            "d_v": self.v_o - self.v_f,
+            "int_rho": np.maximum(s["r2"] - 2 * rho_f * s["r1"] + rho_f**2 * s["h"], 0.0),
+            "d_omega": self.omega_o.T - omega_f,
+            "d_v": self.v_o.T - self.v_f.T,
         }
+        parts = {name: np.ascontiguousarray(val) for name, val in parts.items()}
         return combine_mu(parts, include, weights or MetricWeights())
