@@ -101,9 +101,14 @@ class EvalContext:
         return self.y[:, self.layout.n_bus : 2 * self.layout.n_bus]
 
     def add_bus_power_real(self, bus_pos: np.ndarray, p: np.ndarray, q: np.ndarray,
-                           unique: bool = False) -> None:
-        """:meth:`add_bus_power` with the active and reactive parts given apart."""
+                           unique: bool = False, as_slice: slice | None = None) -> None:
+        """:meth:`add_bus_power` with the active and reactive parts given apart; ``as_slice``
+        (optional) is ``bus_pos`` as a slice, when it is a range (faster basic indexing)."""
         n = self.layout.n_bus
+        if as_slice is not None:
+            self.g[:, as_slice] += p
+            self.g[:, n + as_slice.start : n + as_slice.stop] += q
+            return
         if unique:
             self.g[:, bus_pos] += p
             self.g[:, n + bus_pos] += q
@@ -171,7 +176,7 @@ class NetworkModel:
 
     def residual(self, ctx: EvalContext) -> None:
         # real arithmetic: V = Vr + j Vi, I = Y V, S = V conj(I) (faster than complex exp)
-        v, theta = ctx.v, ctx.theta
+        v, theta = ctx.v.copy(), ctx.theta.copy()  # contiguous: faster arithmetic below
         vr, vi = v * np.cos(theta), v * np.sin(theta)
         ir = vr @ self._GT - vi @ self._BT
         ii = vr @ self._BT + vi @ self._GT

@@ -36,6 +36,7 @@ import numpy as np
 
 from simcore.events import Event, validate_events
 from simcore.linsolve import DenseBatchedSolver, LinearSolver
+from simcore.rowwise import row_all, row_max, row_min
 from simcore.system import DynamicSystem
 
 FAIL_NONE = ""
@@ -151,10 +152,17 @@ class MassRows:
             return np.einsum("bij,bj->bi", self.Ut[sel], v)
         return self.Ut[sel] @ v
 
-    def t_times(self, dx: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    def t_times(self, dx: np.ndarray, sel: np.ndarray, out: np.ndarray | None = None
+                ) -> np.ndarray:
+        """``U^T T dx`` (b, nx); ``out`` may be ``dx`` itself."""
         if self.diagonal:
-            return (self.Tt if sel.size == self.Tt.shape[0] else self.Tt[sel]) * dx
-        return np.einsum("bij,bj->bi", self.Tt[sel], dx)
+            Tt = self.Tt if sel.size == self.Tt.shape[0] else self.Tt[sel]
+            return np.multiply(Tt, dx, out=out)
+        prod = np.einsum("bij,bj->bi", self.Tt[sel], dx)
+        if out is None:
+            return prod
+        out[...] = prod
+        return out
 
     def t_matrix(self, sel: np.ndarray) -> np.ndarray:
         if self.diagonal:
@@ -199,13 +207,16 @@ class TrapezoidIntegrator:
         return z[:, : self.nx], z[:, self.nx :]
 
     def _residual(self, z, x0, fterm, h, sel):
-        """Residual of the step equations and the rotated ``f`` at ``z``."""
+        """Residual of the step equations and the rotated ``f`` at ``z``:
+        ``[U^T T (x - x0) - c U^T f - fterm, g]`` (b, N), built in one buffer."""
         x, y = self._split(z)
         f, g = self.sys.residual(x, y, sel)
         self.stats.residual_calls += 1
         fr = self.mass.rotate(f, sel)
-        cf = self.mass.row_factor(h, sel)
-        rx = self.mass.t_times(x - x0, sel) - cf * fr - fterm
+        rx = x - x0
+        self.mass.t_times(rx, sel, out=rx)
+        rx -= self.mass.row_factor(h, sel) * fr
+        rx -= fterm
         return np.concatenate([rx, g], axis=1), fr
 
     def _refresh(self, z, h, sel):
@@ -251,19 +262,27 @@ class TrapezoidIntegrator:
             if n_act >= GATHER_BELOW * b:
                 # evaluate everybody (no gather), apply the updates of the active ones only
                 r, fr = self._residual(z, x0, fterm, h, sel)
-                dz = -self.solver.solve(self.factor if whole else self.factor[self.slot[sel]],
-                                        r)
-                norm = np.max(np.abs(dz), axis=1)
+                # the update is dz = -step: z - step is z + dz exactly, without the negation
+                step = self.solver.solve(self.factor if whole else self.factor[self.slot[sel]],
+                                         r)
+                norm = row_max(np.abs(step))
                 bad = ~(norm <= DIVERGED)  # also NaN
-                np.add(z, dz, out=z, where=(act & ~bad)[:, None])
-                np.copyto(fr_out, fr, where=act[:, None])
+                upd = act & ~bad
+                if upd.all():  # masked ufuncs cost several plain passes
+                    z -= step
+                else:
+                    np.subtract(z, step, out=z, where=upd[:, None])
+                if act.all():
+                    fr_out = fr  # a fresh array of this call
+                else:
+                    np.copyto(fr_out, fr, where=act[:, None])
             else:
                 idx = np.nonzero(act)[0]
                 gsel = sel[idx]
                 r, fr = self._residual(z[idx], x0[idx], fterm[idx], h, gsel)
                 dz = -self.solver.solve(self.factor[self.slot[gsel]], r)
                 norm = np.full(b, np.inf)
-                norm[idx] = np.max(np.abs(dz), axis=1)
+                norm[idx] = row_max(np.abs(dz))
                 bad = ~(norm <= DIVERGED)
                 z[idx] += np.where(bad[idx, None], 0.0, dz)
                 fr_out[idx] = fr
@@ -351,7 +370,7 @@ class TrapezoidIntegrator:
                 t_new = t + h_try
                 self._accept(z, fr_n, z_new, fr_new, ok, alive, failed, reason, fail_time,
                              t_new)
-                z_prev = np.array(history[-1][1])
+                z_prev = history[-1][1]  # observers read it before _wrap_angles shifts it
                 for ob in observers:
                     ob.step(t, t_new, z_prev, z, offset, ~failed)
                 self._wrap_angles(z, offset, history)
@@ -412,14 +431,13 @@ class TrapezoidIntegrator:
         self._check_bounds(z, good, failed, reason, fail_time, t)
 
     def _check_bounds(self, z, idx, failed, reason, fail_time, t):
-        zz = z[idx]
-        nan = ~np.all(np.isfinite(zz), axis=1)
+        zz = z if idx.size == z.shape[0] else z[idx]  # idx is sorted: all rows, in order
+        nan = ~row_all(np.isfinite(zz))
         self._mark(idx[nan], FAIL_NAN, failed, reason, fail_time, t)
-        low = ~nan & (np.min(zz[:, self.v_cols], axis=1) < self.opt.v_floor)
+        low = ~nan & (row_min(zz[:, self.v_cols]) < self.opt.v_floor)
         self._mark(idx[low], FAIL_VFLOOR, failed, reason, fail_time, t)
         if self.l_cols.size:
-            high = ~nan & ~low & (np.max(zz[:, self.l_cols], axis=1)
-                                  > np.log(self.opt.e_ceiling))
+            high = ~nan & ~low & (row_max(zz[:, self.l_cols]) > np.log(self.opt.e_ceiling))
             self._mark(idx[high], FAIL_ECEIL, failed, reason, fail_time, t)
 
     @staticmethod

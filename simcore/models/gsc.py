@@ -112,7 +112,9 @@ class GSCModel:
         self._unique_bus_groups = _groups_with_unique_buses(self.bus_pos)
         self._buses_unique = len(self._unique_bus_groups) == 1
         self._packed: np.ndarray | None = None  # parameters are fixed for the model's life
+        self._terms: tuple | None = None  # the D, K terms that are non-zero somewhere
         self._pattern: dict | None = None  # static Jacobian positions
+        self._bus_slice = _as_slice(self.bus_pos)  # basic indexing where the buses are a range
 
     # ---------------------------------------------------------------- initialisation
     def init(self, v: np.ndarray, theta: np.ndarray, s_gen_sys: np.ndarray) -> np.ndarray:
@@ -138,11 +140,15 @@ class GSCModel:
         return x0
 
     # ---------------------------------------------------------------- equations
-    def _unpack(self, ctx: EvalContext):
+    def _unpack(self, ctx: EvalContext, copy: bool = False):
+        """``l, delta, rho, omega, v, theta``, each ``(b, n)``; the states are strided views of
+        ``ctx.x`` unless ``copy`` (contiguous arrays: faster arithmetic on large batches)."""
         s0 = self.x_idx[0, 0]
         xv = ctx.x[:, s0 : s0 + 4 * self.n].reshape(-1, self.n, 4)  # a view: states are contiguous
         v = ctx.v[:, self.bus_pos]
         theta = ctx.theta[:, self.bus_pos]
+        if copy:
+            return (*(xv[..., k].copy() for k in range(4)), v, theta)
         return xv[..., 0], xv[..., 1], xv[..., 2], xv[..., 3], v, theta
 
     def _powers(self, l, delta, v, theta):
@@ -164,10 +170,11 @@ class GSCModel:
         d_int = e * e - X
         v2 = v * v
         d_bus = X - v2
-        p_int = ar * d_int + ai * Yv
-        q_int = ai * d_int - ar * Yv
-        p_bus = ar * d_bus + ai * Yv
-        q_bus = ai * d_bus - ar * Yv + self.filt.b * v2
+        aiY, arY = ai * Yv, ar * Yv
+        p_int = ar * d_int + aiY
+        q_int = ai * d_int - arY
+        p_bus = ar * d_bus + aiY
+        q_bus = ai * d_bus - arY + self.filt.b * v2
         return p_int, q_int, p_bus, q_bus
 
     def internal_power(self, ctx: EvalContext) -> np.ndarray:
@@ -175,38 +182,56 @@ class GSCModel:
         l, delta, _, _, v, theta = self._unpack(ctx)
         return self._powers(l, delta, v, theta)[3] * self.status[ctx.sel]
 
-    def _coefficients(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
-        """``(b, n, 9)`` D11, D12, D21, D22, K11, K12, K21, K22, dual; and ``status (b, n)``."""
+    def _packed_coefficients(self) -> np.ndarray:
+        """``(9, B, n)`` D11, D12, D21, D22, K11, K12, K21, K22, dual (built once)."""
         if self._packed is None:
             prm = self.params
-            self._packed = np.concatenate(
+            packed = np.concatenate(
                 [prm.D.reshape(*prm.D.shape[:2], 4), prm.K.reshape(*prm.K.shape[:2], 4),
                  prm.dual[..., None].astype(float)], axis=-1)
+            self._packed = np.ascontiguousarray(np.moveaxis(packed, -1, 0))
+        return self._packed
+
+    def _coefficients(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_packed_coefficients` of ``ctx.sel``, ``(9, b, n)``; and ``status (b, n)``."""
         if ctx.full:
-            return self._packed, self.status
-        return self._packed[ctx.sel], self.status[ctx.sel]
+            return self._packed_coefficients(), self.status
+        return self._packed_coefficients()[:, ctx.sel], self.status[ctx.sel]
+
+    def _control_terms(self) -> tuple[tuple[tuple[int, int], ...], ...]:
+        """Per row of ``sigma - D [rho, w] - K [dl, dd]``: the (coefficient, variable) pairs
+        whose coefficient is non-zero in some realisation (variables 0..3 = rho, w, dl, dd).
+        A coefficient that is zero everywhere contributes an exact zero and is skipped."""
+        if self._terms is None:
+            c = self._packed_coefficients()
+            rows = (((0, 0), (1, 1), (4, 2), (5, 3)), ((2, 0), (3, 1), (6, 2), (7, 3)))
+            self._terms = tuple(tuple((k, var) for k, var in row if np.any(c[k] != 0))
+                                for row in rows)
+        return self._terms
 
     def residual(self, ctx: EvalContext) -> None:
         c, status = self._coefficients(ctx)
-        D11, D12, D21, D22, K11, K12, K21, K22, dual = np.moveaxis(c, -1, 0)
-        l, delta, rho, omega, v, theta = self._unpack(ctx)
+        dual = c[8]
+        l, delta, rho, omega, v, theta = self._unpack(ctx, copy=True)
         p_int, q_int, p_bus, q_bus = self._powers_real(l, delta, v, theta)
         sp = self.setpoints
         dp = (sp["p_o"] - p_int) * status
         dq = (sp["q_o"] - q_int) * status
-        s1 = dq + dual * (dp - dq)
-        s2 = dp + dual * (dq - dp)
         w = omega - 1.0
-        dl = l - sp["l_o"]
-        dd = delta - sp["delta_o"]
+        variables = (rho, w, l - sp["l_o"], delta - sp["delta_o"])
         s0 = self.x_idx[0, 0]
         fv = ctx.f[:, s0 : s0 + 4 * self.n].reshape(-1, self.n, 4)
         fv[..., 0] = rho
         fv[..., 1] = self.omega_b * w
-        fv[..., 2] = s1 - D11 * rho - D12 * w - K11 * dl - K12 * dd
-        fv[..., 3] = s2 - D21 * rho - D22 * w - K21 * dl - K22 * dd
+        sigma = (dq + dual * (dp - dq), dp + dual * (dq - dp))
+        for i, terms in enumerate(self._control_terms()):
+            acc = sigma[i]
+            for k, j in terms:
+                acc = acc - c[k] * variables[j]
+            fv[..., 2 + i] = acc
         w_bus = status * self.scale
-        ctx.add_bus_power_real(self.bus_pos, p_bus * w_bus, q_bus * w_bus, self._buses_unique)
+        ctx.add_bus_power_real(self.bus_pos, p_bus * w_bus, q_bus * w_bus, self._buses_unique,
+                               self._bus_slice)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         prm = self.params.take(ctx.sel)
@@ -313,3 +338,10 @@ def _groups_with_unique_buses(bus_pos: np.ndarray) -> list[np.ndarray]:
         else:
             groups.append([k])
     return [np.array(g) for g in groups]
+
+
+def _as_slice(pos: np.ndarray) -> slice | None:
+    """``pos`` as an equivalent slice when it is a range of step 1, else None."""
+    if pos.size and np.array_equal(pos, np.arange(pos[0], pos[0] + pos.size)):
+        return slice(int(pos[0]), int(pos[0]) + pos.size)
+    return None
