@@ -196,5 +196,8 @@ class NetworkModel:
             rows = np.concatenate([lay.p_row(net.rows), lay.q_row(net.rows)] * 2)
             cols = np.concatenate([lay.theta_col(net.cols)] * 2 + [lay.v_col(net.cols)] * 2)
             self._pattern = (rows, cols, rows * lay.n + cols)
-        vals = -np.concatenate([d_theta.real, d_theta.imag, d_v.real, d_v.imag], axis=1)
+        k = net.rows.size
+        vals = np.empty((d_v.shape[0], 4 * k))
+        for j, part in enumerate((d_theta.real, d_theta.imag, d_v.real, d_v.imag)):
+            np.negative(part, out=vals[:, j * k : (j + 1) * k])
         return [Block(*self._pattern[:2], vals, self._pattern[2])]

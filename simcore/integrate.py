@@ -125,6 +125,7 @@ class MassRows:
         off[:, idx, idx] = 0.0
         scale = np.maximum(1.0, np.abs(T).max(axis=(1, 2)))[:, None]
         self._cf_h: float | None = None
+        self._t_dense: np.ndarray | None = None
         self.diagonal = not np.any(off)
         if self.diagonal:
             d = T[:, idx, idx]
@@ -165,12 +166,14 @@ class MassRows:
         return out
 
     def t_matrix(self, sel: np.ndarray) -> np.ndarray:
+        """``U^T T`` of realisations ``sel``, ``(b, nx, nx)``."""
         if self.diagonal:
-            b, nx = self.Tt[sel].shape
-            out = np.zeros((b, nx, nx))
-            idx = np.arange(nx)
-            out[:, idx, idx] = self.Tt[sel]
-            return out
+            if self._t_dense is None:  # built once
+                B, nx = self.Tt.shape
+                self._t_dense = np.zeros((B, nx, nx))
+                idx = np.arange(nx)
+                self._t_dense[:, idx, idx] = self.Tt
+            return self._t_dense[sel]
         return self.Tt[sel]
 
 
@@ -223,10 +226,14 @@ class TrapezoidIntegrator:
         x, y = self._split(z)
         J = self.sys.jacobian_dense(x, y, sel)
         nx = self.nx
-        cf = np.where(self.mass.alg[sel], 1.0, 0.5 * h)[:, :, None]
-        top = -cf * self.mass.rotate(J[:, :nx, :], sel)
-        top[:, :, :nx] += self.mass.t_matrix(sel)
-        J[:, :nx, :] = top
+        neg_cf = -self.mass.row_factor(h, sel)[:, :, None]
+        if self.mass.Ut is None:  # the f rows in place: -c J_f + [T, 0]
+            np.multiply(neg_cf, J[:, :nx, :], out=J[:, :nx, :])
+            J[:, :nx, :nx] += self.mass.t_matrix(sel)
+        else:
+            top = neg_cf * self.mass.rotate(J[:, :nx, :], sel)
+            top[:, :, :nx] += self.mass.t_matrix(sel)
+            J[:, :nx, :] = top
         self.factor[self.slot[sel]] = self.solver.factorize(J)
         self.factor_h[sel] = h
         self.stats.jacobian_updates += sel.size

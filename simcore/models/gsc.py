@@ -182,15 +182,17 @@ class GSCModel:
         l, delta, _, _, v, theta = self._unpack(ctx)
         return self._powers(l, delta, v, theta)[3] * self.status[ctx.sel]
 
-    def _packed_coefficients(self) -> np.ndarray:
-        """``(9, B, n)`` D11, D12, D21, D22, K11, K12, K21, K22, dual (built once)."""
+    def _packed_coefficients(self, last: bool = False) -> np.ndarray:
+        """``(9, B, n)`` D11, D12, D21, D22, K11, K12, K21, K22, dual (built once); with
+        ``last`` the same as ``(B, n, 9)``."""
         if self._packed is None:
             prm = self.params
             packed = np.concatenate(
                 [prm.D.reshape(*prm.D.shape[:2], 4), prm.K.reshape(*prm.K.shape[:2], 4),
                  prm.dual[..., None].astype(float)], axis=-1)
             self._packed = np.ascontiguousarray(np.moveaxis(packed, -1, 0))
-        return self._packed
+            self._packed_last = packed
+        return self._packed_last if last else self._packed
 
     def _coefficients(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_packed_coefficients` of ``ctx.sel``, ``(9, b, n)``; and ``status (b, n)``."""
@@ -234,50 +236,54 @@ class GSCModel:
                                self._bus_slice)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
-        prm = self.params.take(ctx.sel)
-        status = self.status[ctx.sel]
+        c = self._packed_coefficients(last=True)
+        c, status = (c, self.status) if ctx.full else (c[ctx.sel], self.status[ctx.sel])
+        dual = c[..., 8:9] != 0
         b = ctx.x.shape[0]
         l, delta, _, _, v, theta = self._unpack(ctx)
-        _, _, EcV, _, _ = self._powers(l, delta, v, theta)
-        a, e2 = self.a, np.exp(2 * l)
-        # d s_int / d (l, delta, v, theta), device base
-        ds_int = np.stack([a * (2 * e2 - EcV), -1j * a * EcV, -a * EcV / v, 1j * a * EcV], -1)
+        EcV = np.exp(l + 1j * delta) * np.conj(v * np.exp(1j * theta))  # as in _powers
+        k = self._jacobian_constants()
+        e2 = np.exp(2 * l)
         cEcV = np.conj(EcV)
-        ds_bus = np.stack(
-            [a * cEcV, -1j * a * cEcV, a * cEcV / v - 2 * a * v + 2j * self.filt.b * v,
-             1j * a * cEcV], -1
-        ) * (status * self.scale)[..., None]
-        # sigma_1, sigma_2 derivatives: -dq, -dp (VSM) or -dp, -dq (dual)
-        dual = prm.dual[..., None]
-        dsig1 = np.where(dual, -ds_int.real, -ds_int.imag) * status[..., None]
-        dsig2 = np.where(dual, -ds_int.imag, -ds_int.real) * status[..., None]
-        ones = np.ones((b, self.n))
-        D, K = prm.D, prm.K
+        # d s_int / d (l, delta, v, theta), device base
+        ds_int = np.stack([self.a * (2 * e2 - EcV), k["-ja"] * EcV, k["-a"] * EcV / v,
+                           k["ja"] * EcV], -1)
+        ds_bus = np.stack([self.a * cEcV, k["-ja"] * cEcV,
+                           self.a * cEcV / v - k["2a"] * v + k["2jb"] * v, k["ja"] * cEcV], -1
+                          ) * (status * self.scale)[..., None]
         # per device, in the order of _jacobian_pattern
-        vals = np.stack(
-            [
-                ones, self.omega_b * ones,
-                dsig1[..., 0] - K[:, :, 0, 0], dsig1[..., 1] - K[:, :, 0, 1],
-                -D[:, :, 0, 0], -D[:, :, 0, 1], dsig1[..., 2], dsig1[..., 3],
-                dsig2[..., 0] - K[:, :, 1, 0], dsig2[..., 1] - K[:, :, 1, 1],
-                -D[:, :, 1, 0], -D[:, :, 1, 1], dsig2[..., 2], dsig2[..., 3],
-                ds_bus[..., 0].real, ds_bus[..., 0].imag, ds_bus[..., 1].real, ds_bus[..., 1].imag,
-                ds_bus[..., 2].real, ds_bus[..., 2].imag, ds_bus[..., 3].real, ds_bus[..., 3].imag,
-            ],
-            -1,
-        )  # (b, n, 22)
+        main = np.empty((b, self.n, 18))
+        main[..., 0] = 1.0
+        main[..., 1] = self.omega_b
+        # sigma_1, sigma_2 derivatives: -dq, -dp (VSM) or -dp, -dq (dual)
+        re, im = -ds_int.real, -ds_int.imag
+        main[..., 2:6] = np.where(dual, re, im) * status[..., None]
+        main[..., 6:10] = np.where(dual, im, re) * status[..., None]
+        main[..., 2:4] -= c[..., 4:6]  # K11, K12
+        main[..., 6:8] -= c[..., 6:8]  # K21, K22
+        np.negative(c[..., 0:4], out=main[..., 10:14])  # D11, D12, D21, D22
+        bus = ds_bus.view(np.float64)  # (b, n, 8): re, im of each derivative
+        main[..., 14:18] = bus[..., :4]
         pattern = self._jacobian_pattern()
-        out = [Block(pattern["rows"], pattern["cols"], vals[:, :, :18].reshape(b, -1),
-                     pattern["flat"])]
+        out = [Block(pattern["rows"], pattern["cols"], main.reshape(b, -1), pattern["flat"])]
         for grp in pattern["groups"]:  # bus v/theta entries: a block must not repeat a position
-            out.append(Block(grp["rows"], grp["cols"], vals[:, grp["devices"], 18:].reshape(b, -1),
-                             grp["flat"]))
+            vals = bus[:, :, 4:] if self._buses_unique else bus[:, grp["devices"], 4:]
+            out.append(Block(grp["rows"], grp["cols"], vals.reshape(b, -1), grp["flat"]))
         return out
+
+    def _jacobian_constants(self) -> dict[str, np.ndarray]:
+        """Per-device complex factors of the Jacobian, ``(n,)`` (computed once)."""
+        if not hasattr(self, "_jac_k"):
+            a = self.a
+            self._jac_k = {"-ja": -1j * a, "-a": -a, "ja": 1j * a, "2a": 2 * a,
+                           "2jb": 2j * self.filt.b}
+        return self._jac_k
 
     def _jacobian_pattern(self) -> dict:
         """Static positions of the Jacobian entries (built once): per device 14 ``f`` entries
-        and 4 bus entries in ``l, delta``, then per group of distinct buses the 4 bus entries in
-        ``v, theta``."""
+        (``l, delta`` rows; ``rho, omega`` rows x ``l, delta, v, theta``; ``rho, omega`` rows x
+        ``rho, omega``) and 4 bus entries in ``l, delta``, then per group of distinct buses the
+        4 bus entries in ``v, theta``."""
         if self._pattern is not None:
             return self._pattern
         lay = self.layout
@@ -287,9 +293,11 @@ class GSCModel:
         pr, qr = lay.p_row(self.bus_pos), lay.q_row(self.bus_pos)
         rows, cols = [], []
         for i in range(self.n):
-            six = [cx[i, 0], cx[i, 1], cx[i, 2], cx[i, 3], vc[i], tc[i]]
-            rows += [cx[i, 0], cx[i, 1]] + [cx[i, 2]] * 6 + [cx[i, 3]] * 6
-            cols += [cx[i, 2], cx[i, 3], *six, *six]
+            four = [cx[i, 0], cx[i, 1], vc[i], tc[i]]  # l, delta, v, theta
+            rows += [cx[i, 0], cx[i, 1]] + [cx[i, 2]] * 4 + [cx[i, 3]] * 4
+            cols += [cx[i, 2], cx[i, 3], *four, *four]
+            rows += [cx[i, 2]] * 2 + [cx[i, 3]] * 2  # rho, omega rows x rho, omega columns
+            cols += [cx[i, 2], cx[i, 3]] * 2
             rows += [pr[i], qr[i], pr[i], qr[i]]
             cols += [cx[i, 0], cx[i, 0], cx[i, 1], cx[i, 1]]
         rows_a, cols_a = np.array(rows), np.array(cols)
