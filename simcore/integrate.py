@@ -432,8 +432,12 @@ class TrapezoidIntegrator:
         ok = ok & ~failed[alive]
         good = alive[ok]
         bad = alive[~ok]
-        z[good] = z_new[ok]
-        fr_n[good] = fr_new[ok]
+        if alive.size == z.shape[0]:  # every row, in order: a masked copy, no gather
+            np.copyto(z, z_new, where=ok[:, None])
+            np.copyto(fr_n, fr_new, where=ok[:, None])
+        else:
+            z[good] = z_new[ok]
+            fr_n[good] = fr_new[ok]
         self._mark(bad, FAIL_NEWTON, failed, reason, fail_time, t)
         self._check_bounds(z, good, failed, reason, fail_time, t)
 

@@ -198,7 +198,9 @@ class GSCModel:
         """:meth:`_packed_coefficients` of ``ctx.sel``, ``(9, b, n)``; and ``status (b, n)``."""
         if ctx.full:
             return self._packed_coefficients(), self.status
-        return self._packed_coefficients()[:, ctx.sel], self.status[ctx.sel]
+        # a first-axis gather (cheap), returned as a (9, b, n) view
+        return (self._packed_coefficients(last=True)[ctx.sel].transpose(2, 0, 1),
+                self.status[ctx.sel])
 
     def _control_terms(self) -> tuple[tuple[tuple[int, int], ...], ...]:
         """Per row of ``sigma - D [rho, w] - K [dl, dd]``: the (coefficient, variable) pairs
