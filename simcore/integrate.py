@@ -264,7 +264,7 @@ class TrapezoidIntegrator:
         iters = np.zeros(b, dtype=int)
         refreshes = np.zeros(b, dtype=int)  # fresh matrices in this step (stale ones excluded)
         whole = b == self.members.size  # sel is the working set (alive positions are sorted)
-        n_act = int(act.sum())
+        n_act = np.count_nonzero(act)
         while n_act:
             if n_act >= GATHER_BELOW * b:
                 # evaluate everybody (no gather), apply the updates of the active ones only
@@ -298,9 +298,9 @@ class TrapezoidIntegrator:
             self.stats.newton_iterations += n_act
             # converged when the error left after this update, estimated from the contraction
             # rate on the same matrix (theta / (1 - theta) |dz|), is below the tolerance
-            with np.errstate(invalid="ignore", divide="ignore"):
-                theta = np.where(age >= 2, norm / prev, np.inf)
-                left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
+            # (_newton runs this under np.errstate(all="ignore"))
+            theta = np.where(age >= 2, norm / prev, np.inf)
+            left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
             conv = act & ~bad & ((norm <= opt.newton_tol) | (left <= opt.newton_tol))
             ok |= conv
             give_up = act & ~conv & ((bad & exact) | (iters >= opt.max_newton)
@@ -309,7 +309,7 @@ class TrapezoidIntegrator:
             refresh = act & ~conv & ~give_up & (
                 bad | (norm > opt.refresh_ratio * prev) | (age >= REFRESH_EVERY)
             )
-            if np.any(refresh):
+            if refresh.any():
                 self._refresh(z[refresh], h, sel[refresh])
                 refreshes += refresh
                 age[refresh] = 0
@@ -317,7 +317,7 @@ class TrapezoidIntegrator:
                 norm[refresh] = np.inf
             prev = np.where(act, norm, prev)
             act &= ~(conv | give_up)
-            n_act = int(act.sum())
+            n_act = np.count_nonzero(act)
         return z, fr_out, ok
 
     # ------------------------------------------------------------- driver
