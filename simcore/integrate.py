@@ -264,7 +264,7 @@ class TrapezoidIntegrator:
         iters = np.zeros(b, dtype=int)
         refreshes = np.zeros(b, dtype=int)  # fresh matrices in this step (stale ones excluded)
         whole = b == self.members.size  # sel is the working set (alive positions are sorted)
-        n_act = np.count_nonzero(act)
+        n_act = int(np.count_nonzero(act))
         while n_act:
             if n_act >= GATHER_BELOW * b:
                 # evaluate everybody (no gather), apply the updates of the active ones only
@@ -317,7 +317,7 @@ class TrapezoidIntegrator:
                 norm[refresh] = np.inf
             prev = np.where(act, norm, prev)
             act &= ~(conv | give_up)
-            n_act = np.count_nonzero(act)
+            n_act = int(np.count_nonzero(act))
         return z, fr_out, ok
 
     # ------------------------------------------------------------- driver
