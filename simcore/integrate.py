@@ -36,6 +36,7 @@ import numpy as np
 
 from simcore.events import Event, validate_events
 from simcore.linsolve import DenseBatchedSolver, LinearSolver
+from simcore.rowwise import row_all, row_max, row_min
 from simcore.system import DynamicSystem
 
 FAIL_NONE = ""
@@ -124,6 +125,7 @@ class MassRows:
         off[:, idx, idx] = 0.0
         scale = np.maximum(1.0, np.abs(T).max(axis=(1, 2)))[:, None]
         self._cf_h: float | None = None
+        self._t_dense: np.ndarray | None = None
         self.diagonal = not np.any(off)
         if self.diagonal:
             d = T[:, idx, idx]
@@ -151,18 +153,27 @@ class MassRows:
             return np.einsum("bij,bj->bi", self.Ut[sel], v)
         return self.Ut[sel] @ v
 
-    def t_times(self, dx: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    def t_times(self, dx: np.ndarray, sel: np.ndarray, out: np.ndarray | None = None
+                ) -> np.ndarray:
+        """``U^T T dx`` (b, nx); ``out`` may be ``dx`` itself."""
         if self.diagonal:
-            return (self.Tt if sel.size == self.Tt.shape[0] else self.Tt[sel]) * dx
-        return np.einsum("bij,bj->bi", self.Tt[sel], dx)
+            Tt = self.Tt if sel.size == self.Tt.shape[0] else self.Tt[sel]
+            return np.multiply(Tt, dx, out=out)
+        prod = np.einsum("bij,bj->bi", self.Tt[sel], dx)
+        if out is None:
+            return prod
+        out[...] = prod
+        return out
 
     def t_matrix(self, sel: np.ndarray) -> np.ndarray:
+        """``U^T T`` of realisations ``sel``, ``(b, nx, nx)``."""
         if self.diagonal:
-            b, nx = self.Tt[sel].shape
-            out = np.zeros((b, nx, nx))
-            idx = np.arange(nx)
-            out[:, idx, idx] = self.Tt[sel]
-            return out
+            if self._t_dense is None:  # built once
+                B, nx = self.Tt.shape
+                self._t_dense = np.zeros((B, nx, nx))
+                idx = np.arange(nx)
+                self._t_dense[:, idx, idx] = self.Tt
+            return self._t_dense[sel]
         return self.Tt[sel]
 
 
@@ -199,23 +210,30 @@ class TrapezoidIntegrator:
         return z[:, : self.nx], z[:, self.nx :]
 
     def _residual(self, z, x0, fterm, h, sel):
-        """Residual of the step equations and the rotated ``f`` at ``z``."""
+        """Residual of the step equations and the rotated ``f`` at ``z``:
+        ``[U^T T (x - x0) - c U^T f - fterm, g]`` (b, N), built in one buffer."""
         x, y = self._split(z)
         f, g = self.sys.residual(x, y, sel)
         self.stats.residual_calls += 1
         fr = self.mass.rotate(f, sel)
-        cf = self.mass.row_factor(h, sel)
-        rx = self.mass.t_times(x - x0, sel) - cf * fr - fterm
+        rx = x - x0
+        self.mass.t_times(rx, sel, out=rx)
+        rx -= self.mass.row_factor(h, sel) * fr
+        rx -= fterm
         return np.concatenate([rx, g], axis=1), fr
 
     def _refresh(self, z, h, sel):
         x, y = self._split(z)
         J = self.sys.jacobian_dense(x, y, sel)
         nx = self.nx
-        cf = np.where(self.mass.alg[sel], 1.0, 0.5 * h)[:, :, None]
-        top = -cf * self.mass.rotate(J[:, :nx, :], sel)
-        top[:, :, :nx] += self.mass.t_matrix(sel)
-        J[:, :nx, :] = top
+        neg_cf = -self.mass.row_factor(h, sel)[:, :, None]
+        if self.mass.Ut is None:  # the f rows in place: -c J_f + [T, 0]
+            np.multiply(neg_cf, J[:, :nx, :], out=J[:, :nx, :])
+            J[:, :nx, :nx] += self.mass.t_matrix(sel)
+        else:
+            top = neg_cf * self.mass.rotate(J[:, :nx, :], sel)
+            top[:, :, :nx] += self.mass.t_matrix(sel)
+            J[:, :nx, :] = top
         self.factor[self.slot[sel]] = self.solver.factorize(J)
         self.factor_h[sel] = h
         self.stats.jacobian_updates += sel.size
@@ -246,24 +264,32 @@ class TrapezoidIntegrator:
         iters = np.zeros(b, dtype=int)
         refreshes = np.zeros(b, dtype=int)  # fresh matrices in this step (stale ones excluded)
         whole = b == self.members.size  # sel is the working set (alive positions are sorted)
-        n_act = int(act.sum())
+        n_act = int(np.count_nonzero(act))
         while n_act:
             if n_act >= GATHER_BELOW * b:
                 # evaluate everybody (no gather), apply the updates of the active ones only
                 r, fr = self._residual(z, x0, fterm, h, sel)
-                dz = -self.solver.solve(self.factor if whole else self.factor[self.slot[sel]],
-                                        r)
-                norm = np.max(np.abs(dz), axis=1)
+                # the update is dz = -step: z - step is z + dz exactly, without the negation
+                step = self.solver.solve(self.factor if whole else self.factor[self.slot[sel]],
+                                         r)
+                norm = row_max(np.abs(step))
                 bad = ~(norm <= DIVERGED)  # also NaN
-                np.add(z, dz, out=z, where=(act & ~bad)[:, None])
-                np.copyto(fr_out, fr, where=act[:, None])
+                upd = act & ~bad
+                if upd.all():  # masked ufuncs cost several plain passes
+                    z -= step
+                else:
+                    np.subtract(z, step, out=z, where=upd[:, None])
+                if act.all():
+                    fr_out = fr  # a fresh array of this call
+                else:
+                    np.copyto(fr_out, fr, where=act[:, None])
             else:
                 idx = np.nonzero(act)[0]
                 gsel = sel[idx]
                 r, fr = self._residual(z[idx], x0[idx], fterm[idx], h, gsel)
                 dz = -self.solver.solve(self.factor[self.slot[gsel]], r)
                 norm = np.full(b, np.inf)
-                norm[idx] = np.max(np.abs(dz), axis=1)
+                norm[idx] = row_max(np.abs(dz))
                 bad = ~(norm <= DIVERGED)
                 z[idx] += np.where(bad[idx, None], 0.0, dz)
                 fr_out[idx] = fr
@@ -272,9 +298,9 @@ class TrapezoidIntegrator:
             self.stats.newton_iterations += n_act
             # converged when the error left after this update, estimated from the contraction
             # rate on the same matrix (theta / (1 - theta) |dz|), is below the tolerance
-            with np.errstate(invalid="ignore", divide="ignore"):
-                theta = np.where(age >= 2, norm / prev, np.inf)
-                left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
+            # (_newton runs this under np.errstate(all="ignore"))
+            theta = np.where(age >= 2, norm / prev, np.inf)
+            left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
             conv = act & ~bad & ((norm <= opt.newton_tol) | (left <= opt.newton_tol))
             ok |= conv
             give_up = act & ~conv & ((bad & exact) | (iters >= opt.max_newton)
@@ -283,7 +309,7 @@ class TrapezoidIntegrator:
             refresh = act & ~conv & ~give_up & (
                 bad | (norm > opt.refresh_ratio * prev) | (age >= REFRESH_EVERY)
             )
-            if np.any(refresh):
+            if refresh.any():
                 self._refresh(z[refresh], h, sel[refresh])
                 refreshes += refresh
                 age[refresh] = 0
@@ -291,7 +317,7 @@ class TrapezoidIntegrator:
                 norm[refresh] = np.inf
             prev = np.where(act, norm, prev)
             act &= ~(conv | give_up)
-            n_act = int(act.sum())
+            n_act = int(np.count_nonzero(act))
         return z, fr_out, ok
 
     # ------------------------------------------------------------- driver
@@ -351,7 +377,7 @@ class TrapezoidIntegrator:
                 t_new = t + h_try
                 self._accept(z, fr_n, z_new, fr_new, ok, alive, failed, reason, fail_time,
                              t_new)
-                z_prev = np.array(history[-1][1])
+                z_prev = history[-1][1]  # observers read it before _wrap_angles shifts it
                 for ob in observers:
                     ob.step(t, t_new, z_prev, z, offset, ~failed)
                 self._wrap_angles(z, offset, history)
@@ -406,20 +432,23 @@ class TrapezoidIntegrator:
         ok = ok & ~failed[alive]
         good = alive[ok]
         bad = alive[~ok]
-        z[good] = z_new[ok]
-        fr_n[good] = fr_new[ok]
+        if alive.size == z.shape[0]:  # every row, in order: a masked copy, no gather
+            np.copyto(z, z_new, where=ok[:, None])
+            np.copyto(fr_n, fr_new, where=ok[:, None])
+        else:
+            z[good] = z_new[ok]
+            fr_n[good] = fr_new[ok]
         self._mark(bad, FAIL_NEWTON, failed, reason, fail_time, t)
         self._check_bounds(z, good, failed, reason, fail_time, t)
 
     def _check_bounds(self, z, idx, failed, reason, fail_time, t):
-        zz = z[idx]
-        nan = ~np.all(np.isfinite(zz), axis=1)
+        zz = z if idx.size == z.shape[0] else z[idx]  # idx is sorted: all rows, in order
+        nan = ~row_all(np.isfinite(zz))
         self._mark(idx[nan], FAIL_NAN, failed, reason, fail_time, t)
-        low = ~nan & (np.min(zz[:, self.v_cols], axis=1) < self.opt.v_floor)
+        low = ~nan & (row_min(zz[:, self.v_cols]) < self.opt.v_floor)
         self._mark(idx[low], FAIL_VFLOOR, failed, reason, fail_time, t)
         if self.l_cols.size:
-            high = ~nan & ~low & (np.max(zz[:, self.l_cols], axis=1)
-                                  > np.log(self.opt.e_ceiling))
+            high = ~nan & ~low & (row_max(zz[:, self.l_cols]) > np.log(self.opt.e_ceiling))
             self._mark(idx[high], FAIL_ECEIL, failed, reason, fail_time, t)
 
     @staticmethod

@@ -112,7 +112,9 @@ class GSCModel:
         self._unique_bus_groups = _groups_with_unique_buses(self.bus_pos)
         self._buses_unique = len(self._unique_bus_groups) == 1
         self._packed: np.ndarray | None = None  # parameters are fixed for the model's life
+        self._terms: tuple | None = None  # the D, K terms that are non-zero somewhere
         self._pattern: dict | None = None  # static Jacobian positions
+        self._bus_slice = _as_slice(self.bus_pos)  # basic indexing where the buses are a range
 
     # ---------------------------------------------------------------- initialisation
     def init(self, v: np.ndarray, theta: np.ndarray, s_gen_sys: np.ndarray) -> np.ndarray:
@@ -138,11 +140,15 @@ class GSCModel:
         return x0
 
     # ---------------------------------------------------------------- equations
-    def _unpack(self, ctx: EvalContext):
+    def _unpack(self, ctx: EvalContext, copy: bool = False):
+        """``l, delta, rho, omega, v, theta``, each ``(b, n)``; the states are strided views of
+        ``ctx.x`` unless ``copy`` (contiguous arrays: faster arithmetic on large batches)."""
         s0 = self.x_idx[0, 0]
         xv = ctx.x[:, s0 : s0 + 4 * self.n].reshape(-1, self.n, 4)  # a view: states are contiguous
         v = ctx.v[:, self.bus_pos]
         theta = ctx.theta[:, self.bus_pos]
+        if copy:
+            return (*(xv[..., k].copy() for k in range(4)), v, theta)
         return xv[..., 0], xv[..., 1], xv[..., 2], xv[..., 3], v, theta
 
     def _powers(self, l, delta, v, theta):
@@ -164,10 +170,11 @@ class GSCModel:
         d_int = e * e - X
         v2 = v * v
         d_bus = X - v2
-        p_int = ar * d_int + ai * Yv
-        q_int = ai * d_int - ar * Yv
-        p_bus = ar * d_bus + ai * Yv
-        q_bus = ai * d_bus - ar * Yv + self.filt.b * v2
+        aiY, arY = ai * Yv, ar * Yv
+        p_int = ar * d_int + aiY
+        q_int = ai * d_int - arY
+        p_bus = ar * d_bus + aiY
+        q_bus = ai * d_bus - arY + self.filt.b * v2
         return p_int, q_int, p_bus, q_bus
 
     def internal_power(self, ctx: EvalContext) -> np.ndarray:
@@ -175,84 +182,110 @@ class GSCModel:
         l, delta, _, _, v, theta = self._unpack(ctx)
         return self._powers(l, delta, v, theta)[3] * self.status[ctx.sel]
 
-    def _coefficients(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
-        """``(b, n, 9)`` D11, D12, D21, D22, K11, K12, K21, K22, dual; and ``status (b, n)``."""
+    def _packed_coefficients(self, last: bool = False) -> np.ndarray:
+        """``(9, B, n)`` D11, D12, D21, D22, K11, K12, K21, K22, dual (built once); with
+        ``last`` the same as ``(B, n, 9)``."""
         if self._packed is None:
             prm = self.params
-            self._packed = np.concatenate(
+            packed = np.concatenate(
                 [prm.D.reshape(*prm.D.shape[:2], 4), prm.K.reshape(*prm.K.shape[:2], 4),
                  prm.dual[..., None].astype(float)], axis=-1)
+            self._packed = np.ascontiguousarray(np.moveaxis(packed, -1, 0))
+            self._packed_last = packed
+        return self._packed_last if last else self._packed
+
+    def _coefficients(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_packed_coefficients` of ``ctx.sel``, ``(9, b, n)``; and ``status (b, n)``."""
         if ctx.full:
-            return self._packed, self.status
-        return self._packed[ctx.sel], self.status[ctx.sel]
+            return self._packed_coefficients(), self.status
+        # a first-axis gather (cheap), returned as a (9, b, n) view
+        return (self._packed_coefficients(last=True)[ctx.sel].transpose(2, 0, 1),
+                self.status[ctx.sel])
+
+    def _control_terms(self) -> tuple[tuple[tuple[int, int], ...], ...]:
+        """Per row of ``sigma - D [rho, w] - K [dl, dd]``: the (coefficient, variable) pairs
+        whose coefficient is non-zero in some realisation (variables 0..3 = rho, w, dl, dd).
+        A coefficient that is zero everywhere contributes an exact zero and is skipped."""
+        if self._terms is None:
+            c = self._packed_coefficients()
+            rows = (((0, 0), (1, 1), (4, 2), (5, 3)), ((2, 0), (3, 1), (6, 2), (7, 3)))
+            self._terms = tuple(tuple((k, var) for k, var in row if np.any(c[k] != 0))
+                                for row in rows)
+        return self._terms
 
     def residual(self, ctx: EvalContext) -> None:
         c, status = self._coefficients(ctx)
-        D11, D12, D21, D22, K11, K12, K21, K22, dual = np.moveaxis(c, -1, 0)
-        l, delta, rho, omega, v, theta = self._unpack(ctx)
+        dual = c[8]
+        l, delta, rho, omega, v, theta = self._unpack(ctx, copy=True)
         p_int, q_int, p_bus, q_bus = self._powers_real(l, delta, v, theta)
         sp = self.setpoints
         dp = (sp["p_o"] - p_int) * status
         dq = (sp["q_o"] - q_int) * status
-        s1 = dq + dual * (dp - dq)
-        s2 = dp + dual * (dq - dp)
         w = omega - 1.0
-        dl = l - sp["l_o"]
-        dd = delta - sp["delta_o"]
+        variables = (rho, w, l - sp["l_o"], delta - sp["delta_o"])
         s0 = self.x_idx[0, 0]
         fv = ctx.f[:, s0 : s0 + 4 * self.n].reshape(-1, self.n, 4)
         fv[..., 0] = rho
         fv[..., 1] = self.omega_b * w
-        fv[..., 2] = s1 - D11 * rho - D12 * w - K11 * dl - K12 * dd
-        fv[..., 3] = s2 - D21 * rho - D22 * w - K21 * dl - K22 * dd
+        sigma = (dq + dual * (dp - dq), dp + dual * (dq - dp))
+        for i, terms in enumerate(self._control_terms()):
+            acc = sigma[i]
+            for k, j in terms:
+                acc = acc - c[k] * variables[j]
+            fv[..., 2 + i] = acc
         w_bus = status * self.scale
-        ctx.add_bus_power_real(self.bus_pos, p_bus * w_bus, q_bus * w_bus, self._buses_unique)
+        ctx.add_bus_power_real(self.bus_pos, p_bus * w_bus, q_bus * w_bus, self._buses_unique,
+                               self._bus_slice)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
-        prm = self.params.take(ctx.sel)
-        status = self.status[ctx.sel]
+        c = self._packed_coefficients(last=True)
+        c, status = (c, self.status) if ctx.full else (c[ctx.sel], self.status[ctx.sel])
+        dual = c[..., 8:9] != 0
         b = ctx.x.shape[0]
         l, delta, _, _, v, theta = self._unpack(ctx)
-        _, _, EcV, _, _ = self._powers(l, delta, v, theta)
-        a, e2 = self.a, np.exp(2 * l)
-        # d s_int / d (l, delta, v, theta), device base
-        ds_int = np.stack([a * (2 * e2 - EcV), -1j * a * EcV, -a * EcV / v, 1j * a * EcV], -1)
+        EcV = np.exp(l + 1j * delta) * np.conj(v * np.exp(1j * theta))  # as in _powers
+        k = self._jacobian_constants()
+        e2 = np.exp(2 * l)
         cEcV = np.conj(EcV)
-        ds_bus = np.stack(
-            [a * cEcV, -1j * a * cEcV, a * cEcV / v - 2 * a * v + 2j * self.filt.b * v,
-             1j * a * cEcV], -1
-        ) * (status * self.scale)[..., None]
-        # sigma_1, sigma_2 derivatives: -dq, -dp (VSM) or -dp, -dq (dual)
-        dual = prm.dual[..., None]
-        dsig1 = np.where(dual, -ds_int.real, -ds_int.imag) * status[..., None]
-        dsig2 = np.where(dual, -ds_int.imag, -ds_int.real) * status[..., None]
-        ones = np.ones((b, self.n))
-        D, K = prm.D, prm.K
+        # d s_int / d (l, delta, v, theta), device base
+        ds_int = np.stack([self.a * (2 * e2 - EcV), k["-ja"] * EcV, k["-a"] * EcV / v,
+                           k["ja"] * EcV], -1)
+        ds_bus = np.stack([self.a * cEcV, k["-ja"] * cEcV,
+                           self.a * cEcV / v - k["2a"] * v + k["2jb"] * v, k["ja"] * cEcV], -1
+                          ) * (status * self.scale)[..., None]
         # per device, in the order of _jacobian_pattern
-        vals = np.stack(
-            [
-                ones, self.omega_b * ones,
-                dsig1[..., 0] - K[:, :, 0, 0], dsig1[..., 1] - K[:, :, 0, 1],
-                -D[:, :, 0, 0], -D[:, :, 0, 1], dsig1[..., 2], dsig1[..., 3],
-                dsig2[..., 0] - K[:, :, 1, 0], dsig2[..., 1] - K[:, :, 1, 1],
-                -D[:, :, 1, 0], -D[:, :, 1, 1], dsig2[..., 2], dsig2[..., 3],
-                ds_bus[..., 0].real, ds_bus[..., 0].imag, ds_bus[..., 1].real, ds_bus[..., 1].imag,
-                ds_bus[..., 2].real, ds_bus[..., 2].imag, ds_bus[..., 3].real, ds_bus[..., 3].imag,
-            ],
-            -1,
-        )  # (b, n, 22)
+        main = np.empty((b, self.n, 18))
+        main[..., 0] = 1.0
+        main[..., 1] = self.omega_b
+        # sigma_1, sigma_2 derivatives: -dq, -dp (VSM) or -dp, -dq (dual)
+        re, im = -ds_int.real, -ds_int.imag
+        main[..., 2:6] = np.where(dual, re, im) * status[..., None]
+        main[..., 6:10] = np.where(dual, im, re) * status[..., None]
+        main[..., 2:4] -= c[..., 4:6]  # K11, K12
+        main[..., 6:8] -= c[..., 6:8]  # K21, K22
+        np.negative(c[..., 0:4], out=main[..., 10:14])  # D11, D12, D21, D22
+        bus = ds_bus.view(np.float64)  # (b, n, 8): re, im of each derivative
+        main[..., 14:18] = bus[..., :4]
         pattern = self._jacobian_pattern()
-        out = [Block(pattern["rows"], pattern["cols"], vals[:, :, :18].reshape(b, -1),
-                     pattern["flat"])]
+        out = [Block(pattern["rows"], pattern["cols"], main.reshape(b, -1), pattern["flat"])]
         for grp in pattern["groups"]:  # bus v/theta entries: a block must not repeat a position
-            out.append(Block(grp["rows"], grp["cols"], vals[:, grp["devices"], 18:].reshape(b, -1),
-                             grp["flat"]))
+            vals = bus[:, :, 4:] if self._buses_unique else bus[:, grp["devices"], 4:]
+            out.append(Block(grp["rows"], grp["cols"], vals.reshape(b, -1), grp["flat"]))
         return out
+
+    def _jacobian_constants(self) -> dict[str, np.ndarray]:
+        """Per-device complex factors of the Jacobian, ``(n,)`` (computed once)."""
+        if not hasattr(self, "_jac_k"):
+            a = self.a
+            self._jac_k = {"-ja": -1j * a, "-a": -a, "ja": 1j * a, "2a": 2 * a,
+                           "2jb": 2j * self.filt.b}
+        return self._jac_k
 
     def _jacobian_pattern(self) -> dict:
         """Static positions of the Jacobian entries (built once): per device 14 ``f`` entries
-        and 4 bus entries in ``l, delta``, then per group of distinct buses the 4 bus entries in
-        ``v, theta``."""
+        (``l, delta`` rows; ``rho, omega`` rows x ``l, delta, v, theta``; ``rho, omega`` rows x
+        ``rho, omega``) and 4 bus entries in ``l, delta``, then per group of distinct buses the
+        4 bus entries in ``v, theta``."""
         if self._pattern is not None:
             return self._pattern
         lay = self.layout
@@ -262,9 +295,11 @@ class GSCModel:
         pr, qr = lay.p_row(self.bus_pos), lay.q_row(self.bus_pos)
         rows, cols = [], []
         for i in range(self.n):
-            six = [cx[i, 0], cx[i, 1], cx[i, 2], cx[i, 3], vc[i], tc[i]]
-            rows += [cx[i, 0], cx[i, 1]] + [cx[i, 2]] * 6 + [cx[i, 3]] * 6
-            cols += [cx[i, 2], cx[i, 3], *six, *six]
+            four = [cx[i, 0], cx[i, 1], vc[i], tc[i]]  # l, delta, v, theta
+            rows += [cx[i, 0], cx[i, 1]] + [cx[i, 2]] * 4 + [cx[i, 3]] * 4
+            cols += [cx[i, 2], cx[i, 3], *four, *four]
+            rows += [cx[i, 2]] * 2 + [cx[i, 3]] * 2  # rho, omega rows x rho, omega columns
+            cols += [cx[i, 2], cx[i, 3]] * 2
             rows += [pr[i], qr[i], pr[i], qr[i]]
             cols += [cx[i, 0], cx[i, 0], cx[i, 1], cx[i, 1]]
         rows_a, cols_a = np.array(rows), np.array(cols)
@@ -313,3 +348,10 @@ def _groups_with_unique_buses(bus_pos: np.ndarray) -> list[np.ndarray]:
         else:
             groups.append([k])
     return [np.array(g) for g in groups]
+
+
+def _as_slice(pos: np.ndarray) -> slice | None:
+    """``pos`` as an equivalent slice when it is a range of step 1, else None."""
+    if pos.size and np.array_equal(pos, np.arange(pos[0], pos[0] + pos.size)):
+        return slice(int(pos[0]), int(pos[0]) + pos.size)
+    return None
