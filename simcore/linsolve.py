@@ -35,4 +35,6 @@ class DenseBatchedSolver:
             return out
 
     def solve(self, factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """``A^-1 rhs`` for ``rhs (b, N)``: a batched matrix-vector product (``factor`` may also
+        be a wider operator, ``(b, N_r, N)``, see simcore.reduction)."""
         return np.einsum("bij,bj->bi", factor, rhs)

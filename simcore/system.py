@@ -72,6 +72,16 @@ class DynamicSystem:
                 T[:, blk.rows * nx + blk.cols] += blk.values
         return T.reshape(self.B, nx, nx)
 
+    def kinematic_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """States whose equation is ``x_k' = c_k x_d + const`` with a unit mass row (``l' = rho``,
+        ``delta' = Omega_b (omega - 1)``): ``(rows, drivers, coefficients)``, global positions.
+        The integrator eliminates them from its iteration matrix."""
+        parts = [m.kinematic_states() for m in self.models if hasattr(m, "kinematic_states")]
+        if not parts:
+            return np.array([], int), np.array([], int), np.array([])
+        rows, drivers, coef = (np.concatenate(p) for p in zip(*parts, strict=True))
+        return rows.astype(int), drivers.astype(int), coef.astype(float)
+
     def angle_stiff(self) -> np.ndarray:
         """``(B,)``: True where some element fixes the angle reference."""
         out = np.zeros(self.B, dtype=bool)

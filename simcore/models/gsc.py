@@ -327,6 +327,13 @@ class GSCModel:
                 )
         return blocks
 
+    def kinematic_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``l' = rho`` and ``delta' = Omega_b omega + const``: (rows, drivers, coefficients)."""
+        rows = np.concatenate([self.x_idx[:, 0], self.x_idx[:, 1]])
+        drivers = np.concatenate([self.x_idx[:, 2], self.x_idx[:, 3]])
+        coef = np.concatenate([np.ones(self.n), np.full(self.n, self.omega_b)])
+        return rows, drivers, coef
+
     def angle_stiff(self) -> np.ndarray:
         """``(B,)``: True where some converter has angle stiffness (``K12`` or ``K22`` != 0)."""
         K = self.params.K

@@ -229,6 +229,10 @@ class SynchronousMachine:
         ]
         return self._builder.blocks(ent, b)
 
+    def kinematic_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``delta' = Omega_b omega + const``: (rows, drivers, coefficients)."""
+        return self.col("delta"), self.col("omega"), np.full(self.n, self.omega_b)
+
     def mass_blocks(self, B: int) -> list[Block]:
         out = [Block(self.col("delta"), self.col("delta"), np.ones((B, self.n))),
                Block(self.col("omega"), self.col("omega"), 2.0 * self.p["H"])]

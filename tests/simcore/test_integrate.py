@@ -224,19 +224,22 @@ def _batch_parameters():
     return M, D, K, dual, sign
 
 
-def _batch_scenario(case, M, D, K, dual, sign):
+def _batch_scenario(case, M, D, K, dual, sign, backend="auto"):
     return Scenario(
         case,
         GSCSpec(M=M, D=D, K=K, dual=dual),
         B=len(sign),
         events=(LoadStep(1.0, 5, 0.5, 0.2, sign=sign),),
-        integrator=IntegratorOptions(t_end=4.0),
+        integrator=IntegratorOptions(t_end=4.0, backend=backend),
     )
 
 
-def test_batch_matches_single_runs_and_masks_a_diverging_realisation(case):
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_batch_matches_single_runs_and_masks_a_diverging_realisation(case, backend):
     M, D, K, dual, sign = _batch_parameters()
-    batch = simulate(_batch_scenario(case, M, D, K, dual, sign), record=False)
+    if backend == "compiled":  # the kernel needs a diagonal M
+        M[4, :, 0, 1] = M[4, :, 1, 0] = 0.0
+    batch = simulate(_batch_scenario(case, M, D, K, dual, sign, backend), record=False)
     tab = batch.table()
     bad = 3
     assert batch.integration.failed[bad]
@@ -251,7 +254,8 @@ def test_batch_matches_single_runs_and_masks_a_diverging_realisation(case):
     for b in good:
         sl = slice(b, b + 1)
         single = simulate(
-            _batch_scenario(case, M[sl], D[sl], K[sl], dual[sl], sign[sl]), record=False
+            _batch_scenario(case, M[sl], D[sl], K[sl], dual[sl], sign[sl], backend),
+            record=False,
         )
         row = single.table().loc[0]
         for c in other:
@@ -516,8 +520,9 @@ def test_load_step_size_per_realisation_and_chosen_recording():
         simulate(bad, record=False)
 
 
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
 @pytest.mark.parametrize("max_refresh", [1, 3])
-def test_newton_gives_up_after_max_refresh_fresh_matrices(case, max_refresh):
+def test_newton_gives_up_after_max_refresh_fresh_matrices(case, max_refresh, backend):
     """A hopeless guess (voltages near collapse, scrambled angles) for realisation 0 fails
     after ``max_refresh`` matrices refreshed in the step; realisation 1 (the equilibrium)
     converges. Without the cap the same guess wanders until ``max_newton``."""
@@ -529,7 +534,7 @@ def test_newton_gives_up_after_max_refresh_fresh_matrices(case, max_refresh):
     guess[0, lay.theta_col(np.arange(lay.n_bus))] += np.random.default_rng(0).uniform(-3, 3, 9)
 
     def solve(**opts):
-        integ = TrapezoidIntegrator(system, IntegratorOptions(**opts))
+        integ = TrapezoidIntegrator(system, IntegratorOptions(backend=backend, **opts))
         nx = integ.nx
         _, _, ok = integ._newton(guess, z[:, :nx], np.zeros((2, nx)), 0.01, np.arange(2))
         return ok, integ.stats

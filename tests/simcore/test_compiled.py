@@ -1,0 +1,108 @@
+"""The compiled Newton kernel against the numpy models and the numpy integrator."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from campaigns.presets import get_preset
+from simcore import compiled
+from simcore.build import GSCSpec, build_system
+from simcore.events import BranchOutage, DeviceTrip, LoadStep
+from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
+from simcore.run import Scenario, simulate
+
+pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba is not installed")
+
+
+def _random_params(B: int, rng: np.random.Generator):
+    """Coupled D and K, diagonal M with a singular entry, some dual converters."""
+    M = np.zeros((B, 3, 2, 2))
+    M[..., 0, 0] = rng.choice([0.0, 0.3], size=(B, 3))
+    M[..., 1, 1] = rng.uniform(0.5, 5.0, (B, 3))
+    D = rng.uniform(-1.0, 5.0, (B, 3, 2, 2))
+    K = rng.uniform(0.0, 5.0, (B, 3, 2, 2))
+    dual = rng.random((B, 3)) < 0.3
+    return GSCSpec(M=M, D=D, K=K, dual=dual)
+
+
+def _perturbed(system, rng):
+    z = np.concatenate([system.x0, system.y0], axis=1)
+    return z + rng.normal(0.0, 0.05, z.shape)
+
+
+@pytest.mark.parametrize("load_model", ["p", "z", "i"])
+def test_residual_and_jacobian_equal_the_numpy_models(case, load_model):
+    rng = np.random.default_rng(11)
+    B = 6
+    system = build_system(case, _random_params(B, rng), B=B, load_model=load_model)
+    LoadStep(1.0, 5, 0.4, 0.3, sign=rng.choice([-1.0, 1.0], B)).apply(system)
+    BranchOutage(1.0, 4).apply(system)
+    DeviceTrip(1.0, 1).apply(system)
+    integ = TrapezoidIntegrator(system, IntegratorOptions(backend="numpy"))
+    nx = integ.nx
+    z = _perturbed(system, rng)
+    x0 = z[:, :nx] + rng.normal(0.0, 0.01, (B, nx))
+    fterm = rng.normal(0.0, 0.01, (B, nx))
+    sel = np.array([4, 0, 2])  # a subset, out of order
+    h = 0.01
+    r_np, fr_np = integ._residual(z[sel], x0[sel], fterm[sel], h, sel)
+    arrays = compiled.kernel_arrays(system)
+    r_c, fr_c = compiled.residual(arrays, z[sel], x0[sel], fterm[sel], h, sel,
+                                  integ.mass.Tt, integ.mass.alg)
+    np.testing.assert_allclose(r_c, r_np, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fr_c, fr_np, rtol=1e-12, atol=1e-12)
+    J_np = system.jacobian_dense(z[sel, :nx], z[sel, nx:], sel)
+    J_c = compiled.jacobian(arrays, z[sel], sel)
+    np.testing.assert_allclose(J_c, J_np, rtol=1e-12, atol=1e-12)
+
+
+def _scenario(case, backend: str, B: int = 6) -> Scenario:
+    rng = np.random.default_rng(5)
+    mats = {k: np.broadcast_to(v, (B, 3, 2, 2)).copy()
+            for k, v in get_preset("vsm").matrices().items()}
+    mats["M"][..., 1, 1] = np.exp(rng.uniform(np.log(0.05), np.log(20.0), (B, 3)))
+    mats["D"][..., 1, 1] = np.exp(rng.uniform(np.log(0.5), np.log(50.0), (B, 3)))
+    mats["D"][3, :, 1, 1] = -60.0  # diverges: masked in both back-ends
+    return Scenario(
+        case, GSCSpec(mats["M"], mats["D"], mats["K"]), B=B,
+        events=(LoadStep(1.0, 5, 0.5, 0.5, sign=np.where(rng.random(B) < 0.5, 1.0, -1.0)),
+                BranchOutage(2.0, 7), DeviceTrip(2.5, 2)),
+        integrator=IntegratorOptions(t_end=4.0, backend=backend),
+    )
+
+
+def test_runs_match_the_numpy_integrator(case):
+    runs = {b: simulate(_scenario(case, b), record=False) for b in ("numpy", "compiled")}
+    a, c = (runs[b].table() for b in ("numpy", "compiled"))
+    assert runs["compiled"].integration.failed[3] and runs["numpy"].integration.failed[3]
+    num = [col for col in a.columns if a[col].dtype.kind == "f"]
+    other = [col for col in a.columns if col not in num and col != "wall_s"]
+    assert (a[other] == c[other]).all().all()
+    np.testing.assert_allclose(c[num].to_numpy(float), a[num].to_numpy(float),
+                               rtol=1e-8, atol=1e-10)
+    st_a, st_c = (runs[b].integration.stats for b in ("numpy", "compiled"))
+    assert abs(st_c.newton_iterations - st_a.newton_iterations) <= 0.01 * st_a.newton_iterations
+
+
+def test_auto_picks_the_compiled_kernel_and_numpy_can_be_forced(case):
+    system = build_system(case, GSCSpec(**get_preset("vsm").matrices()), B=2)
+    assert TrapezoidIntegrator(system, IntegratorOptions()).compiled
+    assert not TrapezoidIntegrator(system, IntegratorOptions(backend="numpy")).compiled
+
+
+def test_unsupported_systems_use_numpy_or_refuse_the_compiled_backend(case):
+    mats = get_preset("vsm").matrices()
+    mats["M"] = np.array([[0.5, 0.1], [0.1, 2.0]])  # non-diagonal M: rotated rows
+    system = build_system(case, GSCSpec(**mats), B=1)
+    assert not TrapezoidIntegrator(system, IntegratorOptions()).compiled
+    with pytest.raises(ValueError, match="backend"):
+        TrapezoidIntegrator(system, IntegratorOptions(backend="compiled"))
+
+
+def test_backend_option_is_validated():
+    with pytest.raises(ValueError, match="backend"):
+        IntegratorOptions(backend="gpu")
+    assert dataclasses.replace(IntegratorOptions(), backend="numpy").backend == "numpy"
