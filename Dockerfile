@@ -15,7 +15,9 @@ COPY simcore simcore
 COPY campaigns campaigns
 COPY storage storage
 COPY service service
+# the second line compiles the Newton kernel (simcore/compiled.py) into numba's cache
 RUN pip install . \
+    && gsc simulate --no-event --t-end 0.5 --json > /dev/null \
     && useradd --create-home --uid 10001 gsc \
     && mkdir -p /data \
     && chown gsc /data

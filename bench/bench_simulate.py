@@ -5,12 +5,16 @@ WSCC 9-bus, every generator a GSC converter, VSM preset with the paper's four pa
 at t = 1 s, t_f = 20 s, h = 0.01 s, eigen check + simulation for every realisation.
 
 Prints realisations/s for each batch size (B = 1: the first ``--single`` draws run one at a
-time), the ratios to B = 1 (measured in the same run, as the machines are noisy), a time
-profile by category for the largest batch, the rate with eigen screening (realisations failing
-criterion 2 or 3 skip the time domain; verdicts identical), and whether the batched verdicts
-equal the single-realisation verdicts of the same draws.
+time) with the default Newton back-end (the compiled kernel, simcore.compiled), the ratios to
+B = 1 (measured in the same run, as the machines are noisy), a time profile by category for the
+largest batch, the same batch with the numpy back-end (rate, ratio, profile, verdicts equal),
+the rate with eigen screening (realisations failing criterion 2 or 3 skip the time domain;
+verdicts identical), and whether the batched verdicts equal the single-realisation verdicts.
 
-    python bench/bench_simulate.py [--sizes 1 256 1024] [--t-end 20] [--single 16]
+The compiled kernel's profile splits its time by its counts (iterations, matrices) times the
+unit costs of its residual, solve, Jacobian and factorisation measured in the same run.
+
+    python bench/bench_simulate.py [--sizes 1 256 1024] [--t-end 20] [--single 16] [--no-numpy]
 """
 
 from __future__ import annotations
@@ -27,10 +31,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
 from campaigns.presets import get_preset
-from simcore.build import GSCSpec
+from simcore import compiled
+from simcore.build import GSCSpec, build_system
 from simcore.cases import load_case
 from simcore.events import LoadStep
-from simcore.integrate import IntegratorOptions
+from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
 from simcore.linsolve import DenseBatchedSolver
 from simcore.run import Scenario, simulate
 from simcore.system import DynamicSystem
@@ -48,11 +53,12 @@ def draw(B: int, seed: int = 7):
     return mats, sign
 
 
-def scenario(mats, sign, t_end: float, dt: float, screen: bool = False) -> Scenario:
+def scenario(mats, sign, t_end: float, dt: float, screen: bool = False,
+             backend: str = "auto") -> Scenario:
     return Scenario(
         load_case("wscc9"), GSCSpec(mats["M"], mats["D"], mats["K"]), B=sign.size,
         events=(LoadStep(1.0, 5, 0.5, 0.5, sign=sign),),
-        integrator=IntegratorOptions(t_end=t_end, dt=dt), screen_eigen=screen,
+        integrator=IntegratorOptions(t_end=t_end, dt=dt, backend=backend), screen_eigen=screen,
     )
 
 
@@ -91,18 +97,102 @@ class Profiler:
             setattr(cls, attr, orig)
 
 
-def run(B: int, t_end: float, dt: float, profile: bool = False, screen: bool = False):
+class KernelProfiler(Profiler):
+    """The compiled kernel's wall time (one call per step), split afterwards by unit costs."""
+
+    TARGETS: ClassVar[dict[str, tuple[type, str]]] = {
+        "kernel": (TrapezoidIntegrator, "_newton_compiled"),
+    }
+
+    def split(self, stats, units: dict[str, float]) -> None:
+        """Replace ``kernel`` by residuals/solves (per iteration) and Jacobian/factorisation
+        (per matrix), scaled so that they add up to the measured kernel time."""
+        total = self.times.pop("kernel")
+        est = {"residuals": stats.newton_iterations * units["residual"],
+               "solves": stats.newton_iterations * units["solve"],
+               "jacobian": stats.jacobian_updates * units["jacobian"],
+               "factorisation": stats.jacobian_updates * units["factorisation"]}
+        scale = total / max(sum(est.values()), 1e-300)
+        for name, sec in est.items():
+            self.times[name] = sec * scale
+
+
+def kernel_unit_costs(reps: int = 20000) -> dict[str, float]:
+    """Seconds per call of the kernel's residual, solve, Jacobian and factorisation (with the
+    inverse), on the bench's system at its initial point."""
+    import numba
+
+    mats, _ = draw(64)
+    system = build_system(load_case("wscc9"), GSCSpec(mats["M"], mats["D"], mats["K"]), B=64)
+    integ = TrapezoidIntegrator(system, IntegratorOptions())
+    args, t_diag, alg = integ.kernel.args(), integ.mass.Tt, integ.mass.alg
+    z = np.concatenate([system.x0, system.y0], axis=1)
+    z += np.random.default_rng(0).normal(0.0, 1e-3, z.shape)  # off equilibrium: r != 0
+    x0, fterm = z[:, : integ.nx].copy(), np.zeros((64, integ.nx))
+    N = z.shape[1]
+
+    @numba.njit
+    def loop(kind, n, z, x0, fterm, nx, nb, G, Bm, s0, dev, coef, st, ob, ldd, ldz, ldc, td,
+             alg):
+        r, fr, out = np.zeros(N), np.zeros(nx), np.zeros(N)
+        J, X, piv = np.zeros((N, N)), np.zeros((N, N)), np.zeros(N, dtype=np.int64)
+        compiled._refresh(0, z[0], 0.01, nx, nb, G, Bm, s0, dev, coef, st, ob, ldd, ldz, td,
+                          alg, J, piv, X)
+        check = 0.0  # every result is used: nothing is optimised away
+        for it in range(n):
+            b = it % z.shape[0]
+            if kind == 0:
+                compiled._residual(b, z[b], x0[b], fterm[b], 0.01, nx, nb, G, Bm, s0, dev,
+                                   coef, st, ob, ldd, ldz, ldc, td, alg, r, fr)
+                check += r[it % N]
+            elif kind == 1:
+                compiled._matvec(X, r, out)
+                check += out[it % N]
+                r[it % N] += 1e-9 * out[(it + 1) % N]
+            elif kind == 2:
+                compiled._jacobian(b, z[b], nx, nb, G, Bm, s0, dev, coef, st, ob, ldd, ldz, J)
+                check += J[it % N, (it * 7) % N]
+            else:
+                compiled._refresh(b, z[b], 0.01, nx, nb, G, Bm, s0, dev, coef, st, ob, ldd,
+                                  ldz, td, alg, J, piv, X)
+                check += X[it % N, (it * 7) % N]
+        return check
+
+    costs = {}
+    for kind, name in enumerate(("residual", "solve", "jacobian", "refresh")):
+        loop(kind, 10, z, x0, fterm, *args, t_diag, alg)
+        t0 = time.perf_counter()
+        loop(kind, reps, z, x0, fterm, *args, t_diag, alg)
+        costs[name] = (time.perf_counter() - t0) / reps
+    costs["factorisation"] = max(costs.pop("refresh") - costs["jacobian"], 0.0)
+    return costs
+
+
+def run(B: int, t_end: float, dt: float, profile: bool = False, screen: bool = False,
+        backend: str = "auto"):
     mats, sign = draw(B)
-    sc = scenario(mats, sign, t_end, dt, screen)
+    sc = scenario(mats, sign, t_end, dt, screen, backend)
+    kernel = backend != "numpy" and compiled.available()
     t0 = time.perf_counter()
     if profile:
-        with Profiler() as prof:
+        with (KernelProfiler() if kernel else Profiler()) as prof:
             res = simulate(sc, record=False)
+        if kernel:
+            prof.split(res.integration.stats, kernel_unit_costs())
     else:
         prof = None
         res = simulate(sc, record=False)
     wall = time.perf_counter() - t0
     return res, wall, prof
+
+
+def print_profile(prof, res, wall: float, label: str) -> None:
+    prof.times["eigenvalues"] = res.wall_s["eigen"]
+    rest = wall - sum(prof.times.values())
+    print(f"  profile of {label} ({wall:.2f} s):")
+    for name, sec in sorted(prof.times.items(), key=lambda kv: -kv[1]):
+        print(f"    {name:14s} {sec:8.2f} s  {sec / wall:6.1%}")
+    print(f"    {'bookkeeping':14s} {rest:8.2f} s  {rest / wall:6.1%}")
 
 
 def run_singly(n: int, B_draw: int, t_end: float, dt: float):
@@ -125,9 +215,15 @@ def main() -> None:
     ap.add_argument("--t-end", type=float, default=20.0)
     ap.add_argument("--dt", type=float, default=0.01)
     ap.add_argument("--single", type=int, default=16, help="draws run one at a time (B = 1)")
+    ap.add_argument("--no-numpy", action="store_true",
+                    help="skip the numpy back-end's run of the largest batch")
     args = ap.parse_args()
     sizes = sorted(b for b in args.sizes if b > 1)
     biggest = max(sizes)
+    t0 = time.perf_counter()
+    simulate(scenario(*draw(2), 1.05, args.dt), record=False)  # compiles or loads the kernel
+    print(f"kernel {'compiled' if compiled.available() else 'unavailable (numpy back-end)'}: "
+          f"first call {time.perf_counter() - t0:.2f} s (compilation or cache load)")
     single_stable, single_wall = run_singly(args.single, biggest, args.t_end, args.dt)
     rates = {1: args.single / single_wall}
     print(f"B =     1: {single_wall:8.2f} s for {args.single} draws  "
@@ -142,15 +238,18 @@ def main() -> None:
               f"{st.newton_iterations / max(st.steps, 1) / size:.2f}  "
               f"matrices {st.jacobian_updates}")
         if prof is not None:
-            prof.times["eigenvalues"] = res.wall_s["eigen"]
-            rest = wall - sum(prof.times.values())
-            print(f"  profile of B = {size} ({wall:.2f} s):")
-            for name, sec in sorted(prof.times.items(), key=lambda kv: -kv[1]):
-                print(f"    {name:14s} {sec:8.2f} s  {sec / wall:6.1%}")
-            print(f"    {'bookkeeping':14s} {rest:8.2f} s  {rest / wall:6.1%}")
+            print_profile(prof, res, wall, f"B = {size}")
             big = tab
     for size in sizes:
         print(f"ratio B={size} / B=1: {rates[size] / rates[1]:.1f}x")
+    if not args.no_numpy and compiled.available():
+        res_n, wall_n, prof_n = run(biggest, args.t_end, args.dt, profile=True, backend="numpy")
+        tab_n = res_n.table()
+        same_n = int(np.sum(tab_n.stable.to_numpy() == big.stable.to_numpy()))
+        print(f"B = {biggest:5d}, numpy back-end: {wall_n:8.2f} s  "
+              f"{biggest / wall_n:8.2f} realisations/s  (compiled / numpy: "
+              f"{rates[biggest] * wall_n / biggest:.2f}x; verdicts equal: {same_n}/{biggest})")
+        print_profile(prof_n, res_n, wall_n, f"B = {biggest}, numpy back-end")
     res_s, wall_s, _ = run(biggest, args.t_end, args.dt, screen=True)
     same_screen = int(np.sum(res_s.verdict.stable == big.stable.to_numpy()))
     print(f"B = {biggest:5d} with eigen screening: {wall_s:8.2f} s  "
