@@ -134,7 +134,7 @@ def kernel_unit_costs(reps: int = 20000) -> dict[str, float]:
     @numba.njit
     def loop(kind, n, z, x0, fterm, nx, nb, G, Bm, s0, dev, coef, st, ob, ldd, ldz, ldc, td,
              alg):
-        r, fr, out = np.zeros(N), np.zeros(nx), np.zeros(N)
+        r, fr, out, work = np.zeros(N), np.zeros(nx), np.zeros(N), np.zeros(2 * nb)
         J, X, piv = np.zeros((N, N)), np.zeros((N, N)), np.zeros(N, dtype=np.int64)
         compiled._refresh(0, z[0], 0.01, nx, nb, G, Bm, s0, dev, coef, st, ob, ldd, ldz, td,
                           alg, J, piv, X)
@@ -143,7 +143,7 @@ def kernel_unit_costs(reps: int = 20000) -> dict[str, float]:
             b = it % z.shape[0]
             if kind == 0:
                 compiled._residual(b, z[b], x0[b], fterm[b], 0.01, nx, nb, G, Bm, s0, dev,
-                                   coef, st, ob, ldd, ldz, ldc, td, alg, r, fr)
+                                   coef, st, ob, ldd, ldz, ldc, td, alg, r, fr, work)
                 check += r[it % N]
             elif kind == 1:
                 compiled._matvec(X, r, out)
@@ -177,12 +177,12 @@ def run(B: int, t_end: float, dt: float, profile: bool = False, screen: bool = F
     if profile:
         with (KernelProfiler() if kernel else Profiler()) as prof:
             res = simulate(sc, record=False)
-        if kernel:
-            prof.split(res.integration.stats, kernel_unit_costs())
     else:
         prof = None
         res = simulate(sc, record=False)
     wall = time.perf_counter() - t0
+    if profile and kernel:  # after the clock: the unit-cost loops compile first
+        prof.split(res.integration.stats, kernel_unit_costs())
     return res, wall, prof
 
 

@@ -42,8 +42,9 @@ def _njit(fn):
 # ---------------------------------------------------------------------------- equations
 @_njit
 def _residual(b, z, x0, fterm, h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_status,
-              omega_b, ld_dev, ld_zip, ld_const, t_diag, alg, r, fr):
-    """Step residual ``r (N,)`` and ``f (nx,)`` of realisation ``b`` at ``z (N,)``."""
+              omega_b, ld_dev, ld_zip, ld_const, t_diag, alg, r, fr, work):
+    """Step residual ``r (N,)`` and ``f (nx,)`` of realisation ``b`` at ``z (N,)``;
+    ``work (2 n_bus,)`` is scratch."""
     N = z.shape[0]
     for i in range(N):
         r[i] = 0.0
@@ -51,8 +52,8 @@ def _residual(b, z, x0, fterm, h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_
         fr[i] = 0.0
     g = r[nx:]
     # network: g_P -= Re(V conj(Y V)), g_Q -= Im(...)
-    vr = np.empty(nb)
-    vi = np.empty(nb)
+    vr = work[:nb]
+    vi = work[nb:]
     for i in range(nb):
         v = z[nx + nb + i]
         th = z[nx + i]
@@ -302,6 +303,7 @@ def newton(z, x0, fterm, h, sel, skip, slot, inverse, factor_h, tol, max_newton,
     r = np.empty(N)
     step = np.empty(N)
     fr = np.empty(nx)
+    work = np.empty(2 * nb)
     LU = np.empty((N, N))
     piv = np.empty(N, dtype=np.int64)
     for i in range(sel.shape[0]):
@@ -326,7 +328,7 @@ def newton(z, x0, fterm, h, sel, skip, slot, inverse, factor_h, tol, max_newton,
         refreshes = 0
         while True:
             _residual(b, zi, x0[i], fterm[i], h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef,
-                      gsc_status, omega_b, ld_dev, ld_zip, ld_const, t_diag, alg, r, fr)
+                      gsc_status, omega_b, ld_dev, ld_zip, ld_const, t_diag, alg, r, fr, work)
             _matvec(inverse[w], r, step)
             norm = 0.0
             for j in range(N):
@@ -430,8 +432,9 @@ def residual(arrays: KernelArrays, z: np.ndarray, x0: np.ndarray, fterm: np.ndar
     r = np.empty_like(z)
     fr = np.empty((z.shape[0], arrays.nx))
     a = arrays.args()
+    work = np.empty(2 * arrays.nb)
     for i, b in enumerate(sel):
-        _residual(int(b), z[i], x0[i], fterm[i], h, *a, t_diag, alg, r[i], fr[i])
+        _residual(int(b), z[i], x0[i], fterm[i], h, *a, t_diag, alg, r[i], fr[i], work)
     return r, fr
 
 
