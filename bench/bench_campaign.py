@@ -23,7 +23,7 @@ Prints:
   chunk's verdicts equal the in-process run's.
 
     python bench/bench_campaign.py [--preset vsm] [--n 20000] [--workers 2] [--chunk-size 256]
-                                   [--t-end 20] [--seed 1] [--keep DIR] [--progress]
+                                   [--t-end 20] [--seed 1] [--keep DIR] [--progress] [--no-screen]
 """
 
 from __future__ import annotations
@@ -99,7 +99,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=20000, help="realisations (default 20000)")
     ap.add_argument("--workers", type=int, default=2, help="embedded cluster size (default 2)")
     ap.add_argument("--chunk-size", type=int, default=None,
-                    help="realisations per task (default: the preset's, 256)")
+                    help="realisations per task (default: the preset's, 1000)")
     ap.add_argument("--t-end", type=float, default=None,
                     help="simulated time in s (default: the preset's, 20)")
     ap.add_argument("--seed", type=int, default=1)
@@ -107,13 +107,21 @@ def main() -> None:
                     help="keep the data directory here instead of a deleted temporary one")
     ap.add_argument("--progress", action="store_true",
                     help="a progress line on stderr after each chunk")
+    ap.add_argument("--no-screen", action="store_true",
+                    help="simulate every realisation (the presets skip the time domain of those "
+                         "failing criterion 2 or 3 at the operating point)")
     args = ap.parse_args()
 
     overrides = {"n_realisations": args.n, "seed": args.seed}
     if args.chunk_size is not None:
         overrides["chunk_size"] = args.chunk_size
+    simulation = {}
     if args.t_end is not None:
-        overrides["simulation"] = {"t_end": args.t_end}
+        simulation["t_end"] = args.t_end
+    if args.no_screen:
+        simulation["screen_eigen"] = False
+    if simulation:
+        overrides["simulation"] = simulation
     spec = spec_from_preset(args.preset, **overrides)
     K = args.workers
     print(f"campaign {args.preset}: {spec.n_realisations} realisations, chunks of "
