@@ -366,6 +366,38 @@ def newton(z, x0, fterm, h, sel, skip, slot, inverse, factor_h, tol, max_newton,
             stats[2] = iters
 
 
+# ---------------------------------------------------------------------------- predictor
+def _extrapolate_loop(buf, slots, w, rows, out):
+    """``out[i] = sum_p w[p] buf[slots[p], rows[i]]``, summed in the order of ``p``."""
+    for i in range(rows.shape[0]):
+        b = rows[i]
+        for j in range(buf.shape[2]):
+            acc = w[0] * buf[slots[0], b, j]
+            for p in range(1, slots.shape[0]):
+                acc = acc + w[p] * buf[slots[p], b, j]
+            out[i, j] = acc
+
+
+if numba is not None:  # no fastmath: the same rounding as the numpy sum below
+    _extrapolate_loop = numba.njit(cache=True, nogil=True)(_extrapolate_loop)
+
+
+def extrapolate(buf: np.ndarray, slots: np.ndarray, w: np.ndarray, rows: np.ndarray
+                ) -> np.ndarray:
+    """Weighted sum of history points ``buf[slots] (p, B, N)`` at ``rows``: ``(b, N)``; the
+    compiled loop and the numpy fallback give the same bits (term by term, in order)."""
+    if numba is not None:
+        out = np.empty((rows.size, buf.shape[2]))
+        _extrapolate_loop(buf, slots, w, rows, out)
+        return out
+    whole = rows.size == buf.shape[1]
+    guess = None
+    for p, slot in enumerate(slots):
+        term = w[p] * (buf[slot] if whole else buf[slot, rows])
+        guess = term if guess is None else guess + term
+    return guess
+
+
 # ---------------------------------------------------------------------------- Python side
 @dataclass
 class KernelArrays:

@@ -94,7 +94,8 @@ class IntegratorOptions:
 
 
 class Observer(Protocol):
-    """Receives every accepted step; ``h = 0`` marks the jump at an event."""
+    """Receives every accepted step; ``h = 0`` marks the jump at an event. ``z0`` and ``z1``
+    are the integrator's own buffers, valid during the call only: copy what you keep."""
 
     def start(self, t: float, z: np.ndarray, offset: np.ndarray) -> None: ...
 
@@ -188,6 +189,45 @@ class MassRows:
                 self._t_dense[:, idx, idx] = self.Tt
             return self._t_dense[sel]
         return self.Tt[sel]
+
+
+class History:
+    """The last ``PREDICTOR_POINTS`` accepted points of the current segment (ring buffer)."""
+
+    def __init__(self, z: np.ndarray, t: float):
+        self.buf = np.empty((PREDICTOR_POINTS, *z.shape))
+        self.restart(z, t)
+
+    def restart(self, z: np.ndarray, t: float) -> None:
+        self.times: list[float] = []
+        self.slots: list[int] = []
+        self.push(z, t)
+
+    def push(self, z: np.ndarray, t: float) -> None:
+        slot = (self.slots[-1] + 1) % PREDICTOR_POINTS if self.slots else 0
+        self.buf[slot] = z
+        self.times = [*self.times, t][-PREDICTOR_POINTS:]
+        self.slots = [*self.slots, slot][-PREDICTOR_POINTS:]
+
+    def last(self) -> np.ndarray:
+        return self.buf[self.slots[-1]]
+
+    def shift(self, rows: np.ndarray, cols: np.ndarray, shift: np.ndarray) -> None:
+        """Subtract ``shift (rows,)`` from columns ``cols`` of every stored point."""
+        used = np.array(self.slots)
+        self.buf[used[:, None, None], rows[None, :, None], cols[None, None, :]] -= \
+            shift[None, :, None]
+
+    def predict(self, t_new: float, rows: np.ndarray) -> np.ndarray:
+        """Polynomial extrapolation to ``t_new`` through the stored points (Lagrange form,
+        any spacing), at ``rows``."""
+        ts = self.times
+        w = np.ones(len(ts))
+        for i, ti in enumerate(ts):
+            for j, tj in enumerate(ts):
+                if j != i:
+                    w[i] *= (t_new - tj) / (ti - tj)
+        return compiled.extrapolate(self.buf, np.array(self.slots), w, rows)
 
 
 class TrapezoidIntegrator:
@@ -414,7 +454,7 @@ class TrapezoidIntegrator:
             ob.start(0.0, z, offset)
         t = 0.0
         h = opt.dt
-        history: list[tuple[float, np.ndarray]] = [(t, z.copy())]
+        history = History(z, t)
         bounds = [ev.time for ev in events] + [opt.t_end]
         ev_i = 0
         for t_stop in bounds:
@@ -430,7 +470,7 @@ class TrapezoidIntegrator:
                     t = t_stop
                     break
                 alive = self._working_set(alive)  # failed members are carried, masked
-                z_guess = self._predict(history, t + h_try, alive)
+                z_guess = history.predict(t + h_try, alive)
                 x0 = z[alive, : self.nx]
                 fterm = self._fterm(fr_n[alive], h_try, alive)
                 z_new, fr_new, ok = self._newton(z_guess, x0, fterm, h_try, alive,
@@ -445,18 +485,17 @@ class TrapezoidIntegrator:
                 t_new = t + h_try
                 self._accept(z, fr_n, z_new, fr_new, ok, alive, failed, reason, fail_time,
                              t_new)
-                z_prev = history[-1][1]  # observers read it before _wrap_angles shifts it
+                z_prev = history.last()  # observers read it before _wrap_angles shifts it
                 for ob in observers:
                     ob.step(t, t_new, z_prev, z, offset, ~failed)
                 self._wrap_angles(z, offset, history)
-                history.append((t_new, z.copy()))
-                history = history[-PREDICTOR_POINTS:]
+                history.push(z, t_new)
                 t = t_new
                 self.stats.steps += 1
             if ev_i < len(events) and abs(t - events[ev_i].time) < 1e-9:
                 self._apply_event(events[ev_i], z, fr_n, failed, reason, fail_time, observers,
                                   offset, t)
-                history = [(t, z.copy())]
+                history.restart(z, t)
                 ev_i += 1
         return IntegrationResult(opt.t_end, z, failed, reason, fail_time, self.stats)
 
@@ -471,21 +510,6 @@ class TrapezoidIntegrator:
             self.slot[alive] = np.arange(alive.size)
             self.members = alive
         return self.members
-
-    def _predict(self, history, t_new, alive) -> np.ndarray:
-        """Newton guess: polynomial extrapolation through the last (up to) three points of this
-        segment (Lagrange form, any spacing); the history restarts at each event."""
-        pts = history[-PREDICTOR_POINTS:]
-        ts = [p[0] for p in pts]
-        guess = None
-        for i, (ti, zi) in enumerate(pts):
-            w = 1.0
-            for j, tj in enumerate(ts):
-                if j != i:
-                    w *= (t_new - tj) / (ti - tj)
-            term = w * (zi if alive.size == zi.shape[0] else zi[alive])
-            guess = term if guess is None else guess + term
-        return guess
 
     def _error_estimate(self, z_corr, z_pred, sel) -> float:
         """Largest weighted local error over the batch (differential variables)."""
@@ -534,11 +558,9 @@ class TrapezoidIntegrator:
         if rows.size == 0:
             return
         shift = 2 * np.pi * turns[rows]
-        grid = np.ix_(rows, self.angle_cols)
-        z[grid] -= shift[:, None]
+        z[np.ix_(rows, self.angle_cols)] -= shift[:, None]
         offset[rows] += shift
-        for _, zh in history:
-            zh[grid] -= shift[:, None]
+        history.shift(rows, self.angle_cols, shift)
 
     def _apply_event(self, event, z, fr_n, failed, reason, fail_time, observers, offset, t):
         z_before = z.copy()
