@@ -390,6 +390,12 @@ def extrapolate(buf: np.ndarray, slots: np.ndarray, w: np.ndarray, rows: np.ndar
         out = np.empty((rows.size, buf.shape[2]))
         _extrapolate_loop(buf, slots, w, rows, out)
         return out
+    return extrapolate_numpy(buf, slots, w, rows)
+
+
+def extrapolate_numpy(buf: np.ndarray, slots: np.ndarray, w: np.ndarray, rows: np.ndarray
+                      ) -> np.ndarray:
+    """:func:`extrapolate` in numpy (used without numba)."""
     whole = rows.size == buf.shape[1]
     guess = None
     for p, slot in enumerate(slots):
@@ -441,8 +447,8 @@ def kernel_arrays(system) -> KernelArrays:
         ld_dev, ld_zip = np.zeros((0, 4)), np.zeros(6)
         ld_const = np.zeros((system.B, 2 * lay.n_bus))
     else:
-        ld_const = loads._constant_demand()
-        if loads._constant_power:  # included in ld_const
+        ld_const = loads.constant_demand()
+        if loads.constant_power:  # included in ld_const
             ld_dev, ld_zip = np.zeros((0, 4)), np.zeros(6)
         else:
             ld_dev = np.stack([loads.bus_pos.astype(float), loads.p0, loads.q0, loads.v0], 1)
@@ -451,7 +457,7 @@ def kernel_arrays(system) -> KernelArrays:
         nx=lay.nx, nb=lay.n_bus,
         G=np.ascontiguousarray(net.Y.real), Bm=np.ascontiguousarray(net.Y.imag),
         gsc_s0=int(gsc.x_idx[0, 0]), gsc_dev=np.ascontiguousarray(gsc_dev),
-        gsc_coef=np.ascontiguousarray(gsc._packed_coefficients(last=True)),
+        gsc_coef=np.ascontiguousarray(gsc.packed_coefficients(last=True)),
         gsc_status=np.ascontiguousarray(gsc.status, dtype=float), omega_b=float(gsc.omega_b),
         ld_dev=np.ascontiguousarray(ld_dev), ld_zip=ld_zip,
         ld_const=np.ascontiguousarray(ld_const),

@@ -10,6 +10,10 @@ like ``g``::
 The trapezoidal rule is A-stable and second order; with ``h = 0`` the same equations are the
 consistent re-initialisation after an event (``T x`` continuous, algebraic parts re-solved).
 
+Back-ends. The Newton iteration of a step runs in the compiled kernel (simcore.compiled) for
+systems of GSC converters and ZIP loads with a diagonal ``T``, and over the whole batch in
+numpy for every system (``IntegratorOptions.backend``); both follow the rules below.
+
 Newton. Each realisation keeps the inverse of its iteration matrix and refreshes it only when
 the contraction slows (ratio above ``refresh_ratio``), after ``REFRESH_EVERY`` iterations on
 one matrix, when ``h`` changes, or after an event.
@@ -237,6 +241,7 @@ class TrapezoidIntegrator:
                  solver: LinearSolver | None = None):
         self.sys = system
         self.opt = options or IntegratorOptions()
+        self.own_solver = solver is None  # a caller's solver keeps Newton in numpy
         self.solver = solver or DenseBatchedSolver()
         lay = system.layout
         self.nx, self.N = lay.nx, lay.n
@@ -270,10 +275,10 @@ class TrapezoidIntegrator:
 
     def _use_compiled(self) -> bool:
         """Whether Newton runs in the compiled kernel (see ``IntegratorOptions.backend``)."""
-        possible = compiled.supports(self.sys) and self.mass.diagonal
+        possible = compiled.supports(self.sys) and self.mass.diagonal and self.own_solver
         if self.opt.backend == "compiled" and not possible:
-            raise ValueError("backend: 'compiled' needs numba and a system of GSC converters "
-                             "and ZIP loads only, with a diagonal M")
+            raise ValueError("backend: 'compiled' needs numba, a system of GSC converters "
+                             "and ZIP loads only with a diagonal M, and the default solver")
         return possible and self.opt.backend != "numpy"
 
     def _order(self) -> int:

@@ -182,7 +182,7 @@ class GSCModel:
         l, delta, _, _, v, theta = self._unpack(ctx)
         return self._powers(l, delta, v, theta)[3] * self.status[ctx.sel]
 
-    def _packed_coefficients(self, last: bool = False) -> np.ndarray:
+    def packed_coefficients(self, last: bool = False) -> np.ndarray:
         """``(9, B, n)`` D11, D12, D21, D22, K11, K12, K21, K22, dual (built once); with
         ``last`` the same as ``(B, n, 9)``."""
         if self._packed is None:
@@ -195,11 +195,11 @@ class GSCModel:
         return self._packed_last if last else self._packed
 
     def _coefficients(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_packed_coefficients` of ``ctx.sel``, ``(9, b, n)``; and ``status (b, n)``."""
+        """:meth:`packed_coefficients` of ``ctx.sel``, ``(9, b, n)``; and ``status (b, n)``."""
         if ctx.full:
-            return self._packed_coefficients(), self.status
+            return self.packed_coefficients(), self.status
         # a first-axis gather (cheap), returned as a (9, b, n) view
-        return (self._packed_coefficients(last=True)[ctx.sel].transpose(2, 0, 1),
+        return (self.packed_coefficients(last=True)[ctx.sel].transpose(2, 0, 1),
                 self.status[ctx.sel])
 
     def _control_terms(self) -> tuple[tuple[tuple[int, int], ...], ...]:
@@ -207,7 +207,7 @@ class GSCModel:
         whose coefficient is non-zero in some realisation (variables 0..3 = rho, w, dl, dd).
         A coefficient that is zero everywhere contributes an exact zero and is skipped."""
         if self._terms is None:
-            c = self._packed_coefficients()
+            c = self.packed_coefficients()
             rows = (((0, 0), (1, 1), (4, 2), (5, 3)), ((2, 0), (3, 1), (6, 2), (7, 3)))
             self._terms = tuple(tuple((k, var) for k, var in row if np.any(c[k] != 0))
                                 for row in rows)
@@ -238,7 +238,7 @@ class GSCModel:
                                self._bus_slice)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
-        c = self._packed_coefficients(last=True)
+        c = self.packed_coefficients(last=True)
         c, status = (c, self.status) if ctx.full else (c[ctx.sel], self.status[ctx.sel])
         dual = c[..., 8:9] != 0
         b = ctx.x.shape[0]

@@ -52,7 +52,7 @@ class ZIPLoadModel:
         self.v0 = np.ones(self.bus_pos.size)
         self._extra = np.zeros((B, layout.n_bus), dtype=complex)  # constant-power steps, pu sys
         self._unique = np.unique(self.bus_pos).size == self.bus_pos.size
-        self._constant_power = coeffs == ZIPCoefficients()
+        self.constant_power = coeffs == ZIPCoefficients()
         self._g_const: np.ndarray | None = None  # (B, 2 n_bus) constant demand, see residual
 
     @property
@@ -85,27 +85,27 @@ class ZIPLoadModel:
         ds_dv = (self.p0 * dfp + 1j * self.q0 * dfq) / self.v0
         return s, ds_dv
 
-    def _constant_demand(self) -> np.ndarray:
+    def constant_demand(self) -> np.ndarray:
         """``(B, 2 n_bus)``: the voltage-independent demand (steps, and constant-power loads)
         as it enters the P and Q balances."""
         if self._g_const is None:
             n = self.layout.n_bus
             s = self._extra.copy()
-            if self._constant_power:
+            if self.constant_power:
                 np.add.at(s, (slice(None), self.bus_pos), self.p0 + 1j * self.q0)
             self._g_const = np.concatenate([s.real, s.imag], axis=1)
             assert self._g_const.shape[1] == 2 * n
         return self._g_const
 
     def residual(self, ctx: EvalContext) -> None:
-        if not self._constant_power:
+        if not self.constant_power:
             s, _ = self.demand(ctx.v)
             ctx.add_bus_power(self.bus_pos, -s, self._unique)
-        const = self._constant_demand()
+        const = self.constant_demand()
         ctx.g[:, : 2 * self.layout.n_bus] -= const if ctx.full else const[ctx.sel]
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
-        if self._constant_power:
+        if self.constant_power:
             return []
         _, ds_dv = self.demand(ctx.v)
         blocks: list[Block] = []

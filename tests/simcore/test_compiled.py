@@ -12,6 +12,7 @@ from simcore import compiled
 from simcore.build import GSCSpec, build_system
 from simcore.events import BranchOutage, DeviceTrip, LoadStep
 from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
+from simcore.linsolve import DenseBatchedSolver
 from simcore.run import Scenario, simulate
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba is not installed")
@@ -91,6 +92,8 @@ def test_auto_picks_the_compiled_kernel_and_numpy_can_be_forced(case):
     system = build_system(case, GSCSpec(**get_preset("vsm").matrices()), B=2)
     assert TrapezoidIntegrator(system, IntegratorOptions()).compiled
     assert not TrapezoidIntegrator(system, IntegratorOptions(backend="numpy")).compiled
+    own = TrapezoidIntegrator(system, IntegratorOptions(), solver=DenseBatchedSolver())
+    assert not own.compiled  # a caller's linear solver is used, in the numpy back-end
 
 
 def test_unsupported_systems_use_numpy_or_refuse_the_compiled_backend(case):
@@ -106,3 +109,13 @@ def test_backend_option_is_validated():
     with pytest.raises(ValueError, match="backend"):
         IntegratorOptions(backend="gpu")
     assert dataclasses.replace(IntegratorOptions(), backend="numpy").backend == "numpy"
+
+
+def test_compiled_extrapolation_has_the_bits_of_the_numpy_sum():
+    rng = np.random.default_rng(2)
+    buf = rng.normal(size=(5, 40, 7))
+    slots = np.array([3, 4, 0, 1])
+    w = rng.normal(size=4)
+    for rows in (np.arange(40), np.array([1, 5, 39])):
+        assert np.array_equal(compiled.extrapolate(buf, slots, w, rows),
+                              compiled.extrapolate_numpy(buf, slots, w, rows))
