@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from simcore.case import Branch, Bus, Case, CaseError, Generator, Load, Shunt
+from simcore.cases.bus_kinds import BusKindWording, reconcile_bus_kinds
 from simcore.cases.errors import CaseFileError, parse_float, parse_int
 
 BUS_COLUMNS = ("BUS_I", "BUS_TYPE", "PD", "QD", "GS", "BS", "BUS_AREA", "VM", "VA", "BASE_KV")
@@ -196,23 +197,19 @@ def _build_case(path: Path, parsed: _Parsed, f_hz: float, notes: list[str]) -> C
     buses, loads, shunts, isolated, bus_line = _buses(path, parsed, base, names, notes)
     gens = _generators(path, parsed, base, bus_line, isolated, notes)
     branches = _branches(path, parsed, bus_line, isolated, notes)
-    gen_buses = {g.bus for g in gens}
-    kind_of = {b.number: b.kind for b in buses}
-    for gen in gens:
-        if kind_of[gen.bus] == "pq":
-            notes.append(f"{path.name}: {gen.name} at PQ bus {gen.bus}: a fixed P + jQ "
-                         "injection (PG, QG) in the power flow")
-    for k, bus in enumerate(buses):
-        if bus.kind == "slack" and bus.number not in gen_buses:
-            raise CaseFileError(path, bus_line[bus.number], f"mpc.bus bus {bus.number}",
-                                "reference bus (type 3) without an in-service generator")
-        if bus.kind == "pv" and bus.number not in gen_buses:
-            notes.append(f"{path.name}: line {bus_line[bus.number]}: PV bus {bus.number} has "
-                         "no in-service generator; treated as PQ")
-            buses[k] = Bus(bus.number, "pq", bus.base_kv, bus.vm, bus.va_deg, bus.name)
-    if not any(b.kind == "slack" for b in buses):
-        raise CaseFileError(path, parsed.matrices["bus"][0], "mpc.bus",
-                            "no reference bus (type 3)")
+    wording = BusKindWording(
+        generator_at_pq=lambda gen: (f"{path.name}: {gen.name} at PQ bus {gen.bus}: a fixed "
+                                     "P + jQ injection (PG, QG) in the power flow"),
+        slack_without_generator=lambda bus: CaseFileError(
+            path, bus_line[bus.number], f"mpc.bus bus {bus.number}",
+            "reference bus (type 3) without an in-service generator"),
+        pv_without_generator=lambda bus: (f"{path.name}: line {bus_line[bus.number]}: PV bus "
+                                          f"{bus.number} has no in-service generator; "
+                                          "treated as PQ"),
+        no_slack=lambda: CaseFileError(path, parsed.matrices["bus"][0], "mpc.bus",
+                                       "no reference bus (type 3)"),
+    )
+    reconcile_bus_kinds(buses, gens, wording, notes)
     try:
         return Case(name=parsed.name or path.stem, base_mva=base, f_hz=f_hz,
                     buses=tuple(buses), loads=tuple(loads), shunts=tuple(shunts),

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from simcore.case import Branch, Bus, Case, CaseError, Generator, Load, Shunt
+from simcore.cases.bus_kinds import BusKindWording, reconcile_bus_kinds
 from simcore.cases.errors import CaseFileError, parse_float, parse_int
 
 SUPPORTED_REVISIONS = (32, 33, 34)
@@ -388,22 +389,19 @@ def _build_case(path: Path, header: _Header, sections: dict[str, list[RawRecord]
         if star is not None:
             star_number += 1
             buses.append(star)
-    gen_buses = {g.bus for g in gens}
-    kind_of = {b.number: b.kind for b in buses}
-    for gen in gens:
-        if kind_of[gen.bus] == "pq":
-            notes.append(f"{name}: machine {gen.machine_id!r} at load bus {gen.bus} (IDE = 1): "
-                         "a fixed P + jQ injection (PG, QG) in the power flow")
-    for k, bus in enumerate(buses):
-        if bus.kind == "slack" and bus.number not in gen_buses:
-            raise CaseFileError(path, bus_line[bus.number], "bus IDE",
-                                f"swing bus {bus.number} (IDE = 3) has no in-service generator")
-        if bus.kind == "pv" and bus.number not in gen_buses:
-            notes.append(f"{name}: line {bus_line[bus.number]}: generator bus {bus.number} "
-                         "(IDE = 2) has no in-service generator; treated as a load bus")
-            buses[k] = Bus(bus.number, "pq", bus.base_kv, bus.vm, bus.va_deg, bus.name)
-    if not any(b.kind == "slack" for b in buses):
-        raise CaseFileError(path, None, "bus IDE", "no swing bus (IDE = 3)")
+    wording = BusKindWording(
+        generator_at_pq=lambda gen: (f"{name}: machine {gen.machine_id!r} at load bus "
+                                     f"{gen.bus} (IDE = 1): a fixed P + jQ injection (PG, QG) "
+                                     "in the power flow"),
+        slack_without_generator=lambda bus: CaseFileError(
+            path, bus_line[bus.number], "bus IDE",
+            f"swing bus {bus.number} (IDE = 3) has no in-service generator"),
+        pv_without_generator=lambda bus: (f"{name}: line {bus_line[bus.number]}: generator "
+                                          f"bus {bus.number} (IDE = 2) has no in-service "
+                                          "generator; treated as a load bus"),
+        no_slack=lambda: CaseFileError(path, None, "bus IDE", "no swing bus (IDE = 3)"),
+    )
+    reconcile_bus_kinds(buses, gens, wording, notes)
     try:
         return Case(name=path.stem, base_mva=sb, f_hz=header.f_hz, buses=tuple(buses),
                     loads=tuple(loads), shunts=tuple(shunts), generators=tuple(gens),

@@ -136,6 +136,8 @@ def test_generator_at_a_pq_bus_injects_its_q(tmp_path):
         (("mpc.version = '2';", "mpc.version = '1';"), 2, "mpc.version", "not supported"),
         (("mpc.baseMVA = 100;", "mpc.baseMVA = 0;"), 3, "mpc.baseMVA", "must be > 0"),
         (("  10  3  0", "  10  1  0"), 4, "mpc.bus", "no reference bus"),
+        (("  30  2  0   0   0  0  1  1.0", "  30  3  0   0   0  0  1  1.0"), 7,
+         "mpc.bus bus 30", "reference bus (type 3) without an in-service generator"),
     ],
 )
 def test_errors_name_file_line_and_field(tmp_path, edit, line, field, reason):

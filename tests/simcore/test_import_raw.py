@@ -248,6 +248,8 @@ T3_LINE1 = "3,     9,     0,'1 ',2,1,1,"
          "branch X", "R and X are both zero"),
         ("1,'GEN 1',  16.5000,3,", "1,'GEN 1',  16.5000,2,", None, "bus IDE",
          "no swing bus (IDE = 3)"),
+        ("5,'LOAD A', 230.0000,1,", "5,'LOAD A', 230.0000,3,", _line_of("5,'LOAD A'"),
+         "bus IDE", "swing bus 5 (IDE = 3) has no in-service generator"),
         # the header
         ("0,   100.00, 33, 0,", "0,   100.00, 30, 0,", 1, "case identification REV",
          "revision 30 is not supported"),
