@@ -18,7 +18,9 @@
   (resume) runs only the chunks that are not done.
 - Cancel is cooperative: ``cancel`` (a ``threading.Event``) or the campaign's state set to
   ``cancelling`` in the database (another process, e.g. the REST service, may set it) stops
-  the run within :data:`STATE_POLL_S`; finished chunks are kept. ``stop`` detaches instead,
+  the run within :data:`STATE_POLL_S`, and is checked again after every stored chunk; the
+  stored chunks are kept, results that landed together with the one that saw the cancel are
+  dropped (a resume runs them again). ``stop`` detaches instead,
   leaving the campaign ``running`` for a resume.
 - Fair share: each run's k-th chunk has dask priority ``-k``, so campaigns that run at once
   on one cluster take turns chunk by chunk.
@@ -287,10 +289,12 @@ def run_campaign(
                     left = rec.total - rec.done
                     progress(Progress(rec.total, rec.done, rec.stable, rec.unstable, rec.failed,
                                       rec.chunks_failed, rate, left / rate if rate > 0 else None))
-            next_check = time.monotonic() + STATE_POLL_S
-            if cancel_requested():
-                cancelled = True
+                if cancel_requested():  # after each chunk: the rest of the batch is not stored
+                    cancelled = True
+                    break
+            if cancelled:
                 break
+            next_check = time.monotonic() + STATE_POLL_S
     except KeyboardInterrupt:
         cancelled = True
     finally:
