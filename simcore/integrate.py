@@ -355,7 +355,7 @@ class TrapezoidIntegrator:
             np.ascontiguousarray(sel, dtype=np.int64), skip, self.slot, self.factor,
             self.factor_h, opt.newton_tol, opt.max_newton, opt.max_refresh,
             opt.refresh_ratio, REFRESH_EVERY, DIVERGED, *self.kernel.args(),
-            np.broadcast_to(self.mass.Tt, alg.shape), alg, fr_out, ok, counts)
+            self.mass.Tt, alg, fr_out, ok, counts)
         self.stats.newton_iterations += int(counts[0])
         self.stats.jacobian_updates += int(counts[1])
         self.stats.residual_calls += int(counts[2])  # as many passes as the slowest needed
