@@ -69,6 +69,11 @@ class Generator:
     the power flow sets it). ``machine_id`` is the PSS/E machine ID (``""`` where the format has
     none; DYR records refer to a machine by bus and ID). ``r_source, x_source`` are the PSS/E
     ``ZSORCE`` (pu on ``mbase``; 0 = not given).
+
+    Voltage control: the machine holds bus ``reg_bus`` at ``v_set`` (0 = its own bus; another
+    bus = remote regulation, PSS/E ``IREG``). All machines that regulate one bus, at one or
+    several plants, share the reactive power needed in proportion to ``rmpct`` (PSS/E
+    ``RMPCT``, percent, > 0), each within its own ``[q_min, q_max]``.
     """
 
     bus: int
@@ -82,11 +87,18 @@ class Generator:
     machine_id: str = ""
     r_source: float = 0.0
     x_source: float = 0.0
+    reg_bus: int = 0
+    rmpct: float = 100.0
 
 
 @dataclass(frozen=True)
 class Branch:
-    """Pi-section line or transformer; ``ratio`` (0 means 1) and ``shift_deg`` at the from side."""
+    """Pi-section line or transformer; ``ratio`` (0 means 1) and ``shift_deg`` at the from side.
+
+    ``r = x = 0`` is a zero-impedance branch (a jumper): the power flow merges its two buses
+    (:mod:`simcore.powerflow.merge`), the network model uses ``x = ZERO_IMPEDANCE_X``
+    (:mod:`simcore.network`).
+    """
 
     from_bus: int
     to_bus: int
@@ -183,11 +195,26 @@ class Case:
             for i, item in enumerate(items):
                 if item.bus not in known:
                     raise CaseError(f"{group}[{i}].bus: bus {item.bus} is not in the case")
+        regulated: dict[int, tuple[int, int]] = {}  # plant bus -> (first machine, reg bus)
         for i, gen in enumerate(self.generators):
             if not gen.mbase > 0:
                 raise CaseError(f"generators[{i}].mbase: must be > 0, got {gen.mbase}")
             if not gen.v_set > 0:
                 raise CaseError(f"generators[{i}].v_set: must be > 0, got {gen.v_set}")
+            if not gen.rmpct > 0:
+                raise CaseError(f"generators[{i}].rmpct: must be > 0 (percent), got "
+                                f"{gen.rmpct}")
+            if gen.q_min > gen.q_max:
+                raise CaseError(f"generators[{i}].q_min: {gen.q_min} is above q_max "
+                                f"{gen.q_max}")
+            if gen.reg_bus != 0 and gen.reg_bus not in known:
+                raise CaseError(f"generators[{i}].reg_bus: bus {gen.reg_bus} is not in the case")
+            target = gen.reg_bus or gen.bus
+            first = regulated.setdefault(gen.bus, (i, target))
+            if first[1] != target:
+                raise CaseError(f"generators[{i}].reg_bus: regulates bus {target}, but "
+                                f"generators[{first[0]}] at the same bus {gen.bus} regulates "
+                                f"bus {first[1]} (one plant, one regulated bus)")
         gen_buses = {g.bus for g in self.generators}
         for bus in self.buses:
             if bus.kind in ("slack", "pv") and bus.number not in gen_buses:
@@ -200,8 +227,6 @@ class Case:
                     )
             if br.from_bus == br.to_bus:
                 raise CaseError(f"branches[{i}]: from_bus and to_bus are both {br.from_bus}")
-            if br.r == 0.0 and br.x == 0.0:
-                raise CaseError(f"branches[{i}]: r and x are both zero (a zero-impedance branch)")
             if br.ratio < 0:
                 raise CaseError(f"branches[{i}].ratio: must be >= 0, got {br.ratio}")
 
@@ -210,7 +235,8 @@ _NUMERIC = {
     "buses": ("base_kv", "vm", "va_deg"),
     "loads": ("p", "q", "p_i", "q_i", "p_z", "q_z"),
     "shunts": ("g", "b"),
-    "generators": ("p", "v_set", "mbase", "q_min", "q_max", "q", "r_source", "x_source"),
+    "generators": ("p", "v_set", "mbase", "q_min", "q_max", "q", "r_source", "x_source",
+                   "rmpct"),
     "branches": ("r", "x", "b", "ratio", "shift_deg"),
 }
 
@@ -227,7 +253,7 @@ def _check_numbers(case: Case) -> None:
                 if not _finite(getattr(item, fld)):
                     raise CaseError(f"{group}[{i}].{fld}: must be a finite number, "
                                     f"got {getattr(item, fld)!r}")
-            for fld in ("number", "bus", "from_bus", "to_bus"):
+            for fld in ("number", "bus", "from_bus", "to_bus", "reg_bus"):
                 value = getattr(item, fld, 0)
                 if isinstance(value, bool) or not isinstance(value, int):
                     raise CaseError(f"{group}[{i}].{fld}: must be an integer bus number, "

@@ -40,6 +40,18 @@ class Network:
         return pos
 
 
+ZERO_IMPEDANCE_X = 1e-4
+"""pu reactance that a zero-impedance branch (``r = x = 0``) gets in the admittance matrix:
+PSS/E's zero-impedance threshold ``THRSHZ``. (The power flow merges such buses instead.)"""
+
+
+def series_impedance(case: Case) -> np.ndarray:
+    """Series ``r + jx`` of every branch, ``(n_branch,)`` pu; jumpers get ``ZERO_IMPEDANCE_X``."""
+    z = np.array([complex(br.r, br.x) for br in case.branches], dtype=complex)
+    z[z == 0] = 1j * ZERO_IMPEDANCE_X
+    return z
+
+
 def branch_admittances(case: Case, in_service: np.ndarray | None = None) -> tuple:
     """Per-branch (from, to, yff, yft, ytf, ytt); ``in_service`` overrides branch status."""
     status = np.array([br.in_service for br in case.branches], dtype=bool)
@@ -47,7 +59,7 @@ def branch_admittances(case: Case, in_service: np.ndarray | None = None) -> tupl
         status = np.asarray(in_service, dtype=bool)
     f = np.array([case.bus_index(br.from_bus) for br in case.branches], dtype=int)
     t = np.array([case.bus_index(br.to_bus) for br in case.branches], dtype=int)
-    ys = np.array([1.0 / complex(br.r, br.x) for br in case.branches])
+    ys = np.array([1.0 / z for z in series_impedance(case).tolist()], dtype=complex)
     bc = np.array([br.b for br in case.branches])
     tap = np.array([br.tap * np.exp(1j * np.deg2rad(br.shift_deg)) for br in case.branches])
     on = status.astype(float)
