@@ -105,6 +105,13 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
         choices=sorted(LOAD_MODELS),
         help="loads as constant power (p), current (i) or impedance (z); default %(default)s",
     )
+    g.add_argument(
+        "--no-q-limits",
+        dest="q_limits",
+        action="store_false",
+        help="power flow without generator reactive limits (by default a unit at its Q limit "
+        "stops holding its voltage)",
+    )
     m = p.add_argument_group("synchronous machines (instead of GSC converters)")
     m.add_argument(
         "--generators",

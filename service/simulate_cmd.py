@@ -29,7 +29,7 @@ from simcore.events import LoadStep
 from simcore.integrate import IntegratorOptions
 from simcore.machines_data import MACHINE_KINDS, DynamicDataError
 from simcore.models.gsc import GSCParams, ModelError
-from simcore.powerflow import PowerFlowError
+from simcore.powerflow import PowerFlowError, PowerFlowOptions, solve_power_flow
 from simcore.run import RunResult, Scenario, simulate
 
 DEFAULT_CASE = "wscc9"
@@ -59,6 +59,7 @@ class SimulateRequest:
     load_model: str
     machines: MachineSpec | None = None  # None: GSC converters
     generators: str = "gsc"  # the --generators choice
+    q_limits: bool = True  # --no-q-limits: False
 
     def scenario(self) -> Scenario:
         gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual)
@@ -100,6 +101,7 @@ class SimulateRequest:
             "governor": self.machines.governor if self.machines else None,
             "pss": self.machines.pss if self.machines else None,
             "damping": self.machines.damping if self.machines else None,
+            "q_limits": self.q_limits,
         }
 
 
@@ -187,6 +189,7 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         args.load_model,
         machines,
         args.generators,
+        getattr(args, "q_limits", True),
     )
 
 
@@ -288,7 +291,8 @@ def run(args: argparse.Namespace, stdout: TextIO | None = None) -> int:
         sys.stderr.write(f"gsc: warning: {note}\n")
     t0 = time.perf_counter()
     try:
-        result: RunResult = simulate(request.scenario())
+        pf = solve_power_flow(request.case, PowerFlowOptions(q_limits=request.q_limits))
+        result: RunResult = simulate(request.scenario(), pf=pf)
     except (CaseError, PowerFlowError) as exc:  # the case cannot be modelled or solved
         raise CLIError("--case", str(exc)) from None
     except DynamicDataError as exc:  # the machine data do not fit the case or the options

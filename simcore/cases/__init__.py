@@ -29,19 +29,38 @@ def loader_suffixes() -> list[str]:
     return sorted(_LOADERS)
 
 
+BUILTIN_FILES: dict[str, tuple[str, str | None]] = {
+    "activsg2000": ("activsg2000/ACTIVSg2000.raw", "activsg2000/ACTIVSg2000.dyr"),
+}
+"""Built-in cases shipped as case files (package data under ``simcore/cases/``): name ->
+(case file, DYR file or None). Origin and checksums: ``docs/cases.md``."""
+
+
 def builtin_cases() -> list[str]:
     """Names of the cases shipped with the package."""
     folder = resources.files("simcore.cases")
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
+    names = {p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json")}
+    return sorted(names | set(BUILTIN_FILES))
+
+
+def builtin_case_path(name: str) -> Path:
+    """The installed case file of built-in case ``name`` (one of :data:`BUILTIN_FILES`)."""
+    if name not in BUILTIN_FILES:
+        raise CaseError(f"case {name!r}: not a built-in case file ({', '.join(BUILTIN_FILES)})")
+    return Path(str(resources.files("simcore.cases").joinpath(BUILTIN_FILES[name][0])))
 
 
 def load_case(name_or_path: str | Path, dyr: str | Path | None = None) -> Case:
     """Load a built-in case by name, or a case file by path (format chosen by suffix).
 
     With ``dyr``, the PSS/E DYR file is read too: its records land in ``case.dynamics`` and
-    its warnings (unknown models, records without a machine) in ``case.notes``.
+    its warnings (unknown models, records without a machine) in ``case.notes``. A built-in
+    case shipped with a DYR file (``activsg2000``) comes with it unless ``dyr`` says otherwise.
     """
     case = _load_steady(name_or_path)
+    text = str(name_or_path)
+    if dyr is None and text in BUILTIN_FILES and BUILTIN_FILES[text][1] is not None:
+        dyr = Path(str(resources.files("simcore.cases").joinpath(BUILTIN_FILES[text][1])))
     if dyr is None:
         return case
     from simcore.cases.psse_dyr import attach_dyr
@@ -51,6 +70,9 @@ def load_case(name_or_path: str | Path, dyr: str | Path | None = None) -> Case:
 
 def _load_steady(name_or_path: str | Path) -> Case:
     text = str(name_or_path)
+    if text in BUILTIN_FILES:
+        path = builtin_case_path(text)
+        return _LOADERS[path.suffix.lower()](path)
     if text in builtin_cases():
         raw = resources.files("simcore.cases").joinpath(f"{text}.json").read_text()
         return case_from_dict(json.loads(raw), source=f"built-in case {text!r}")

@@ -324,8 +324,8 @@ def _branches(path, parsed, bus_line, isolated, notes):
             raise rd.error(1, f"from and to bus are both {f}")
         rr, x, b, tap, shift = rd.num(2), rd.num(3), rd.num(4), rd.num(8), rd.num(9)
         if rr == 0.0 and x == 0.0:
-            raise rd.error(3, "BR_R and BR_X are both zero (zero-impedance branches are not "
-                           "supported)")
+            notes.append(f"{path.name}: line {row.line}: branch {f}-{t} has BR_R = BR_X = 0: "
+                         "a zero-impedance branch (its buses are merged in the power flow)")
         if tap < 0:
             raise rd.error(8, f"tap ratio must be >= 0, got {tap}")
         branches.append(Branch(f, t, rr, x, b, ratio=tap, shift_deg=shift,

@@ -3,7 +3,10 @@
 Read: the case identification (``IC, SBASE, REV, XFRRAT, NXFRAT, BASFRQ`` and two title
 lines), then bus, load, fixed shunt, generator, non-transformer branch and transformer data
 (two-winding; three-winding as a star around a new bus), and switched shunts (held at their
-initial susceptance ``BINIT``). Each
+initial susceptance ``BINIT``, Mvar at 1 pu voltage, as PSS/E holds them when
+switched-shunt adjustment is off). Machines keep their regulated bus ``IREG`` and their share
+``RMPCT``; lines with ``|R + jX|`` below PSS/E's ``THRSHZ = 0.0001`` pu become zero-impedance
+branches (``r = x = 0``). Each
 section ends with a record whose first field is ``0`` (``0 / END OF ... DATA``); the file ends
 with ``Q`` (or its end). Sections that do not change the power flow (areas, zones, owners,
 inter-area transfers, impedance correction tables, multi-section line groupings) are skipped
@@ -27,6 +30,7 @@ from simcore.cases.bus_kinds import BusKindWording, reconcile_bus_kinds
 from simcore.cases.errors import CaseFileError, parse_float, parse_int
 
 SUPPORTED_REVISIONS = (32, 33, 34)
+THRSHZ = 1e-4  # pu: PSS/E's zero-impedance line threshold (its default)
 _KINDS = {1: "pq", 2: "pv", 3: "slack"}
 
 _SECTIONS_33 = ("bus", "load", "fixed shunt", "generator", "branch", "transformer", "area",
@@ -48,9 +52,9 @@ BUS_FIELDS = ("I", "NAME", "BASKV", "IDE", "AREA", "ZONE", "OWNER", "VM", "VA")
 LOAD_FIELDS = ("I", "ID", "STATUS", "AREA", "ZONE", "PL", "QL", "IP", "IQ", "YP", "YQ")
 SHUNT_FIELDS = ("I", "ID", "STATUS", "GL", "BL")
 GEN_FIELDS_33 = ("I", "ID", "PG", "QG", "QT", "QB", "VS", "IREG", "MBASE", "ZR", "ZX", "RT",
-                 "XT", "GTAP", "STAT")
+                 "XT", "GTAP", "STAT", "RMPCT")
 GEN_FIELDS_34 = ("I", "ID", "PG", "QG", "QT", "QB", "VS", "IREG", "NREG", "MBASE", "ZR", "ZX",
-                 "RT", "XT", "GTAP", "STAT")
+                 "RT", "XT", "GTAP", "STAT", "RMPCT")
 BRANCH_FIELDS_33 = ("I", "J", "CKT", "R", "X", "B", "RATEA", "RATEB", "RATEC", "GI", "BI",
                     "GJ", "BJ", "ST")
 BRANCH_FIELDS_34 = ("I", "J", "CKT", "R", "X", "B", "NAME", *(f"RATE{k}" for k in range(1, 13)),
@@ -374,7 +378,8 @@ def _build_case(path: Path, header: _Header, sections: dict[str, list[RawRecord]
         notes.append(f"{name}: line {rec.line}: switched shunt at bus {bus} held at BINIT = "
                      f"{binit:g} Mvar (no voltage control)")
         shunts.append(Shunt(bus, 0.0, binit / sb))
-    gens = _generators(path, header, sections["generator"], attached, notes)
+    kinds = {b.number: b.kind for b in buses}
+    gens = _generators(path, header, sections["generator"], attached, kinds, notes)
     branches: list[Branch] = []
     for rec in sections["branch"]:
         br = _branch(path, header, rec, attached, shunts, notes)
@@ -444,7 +449,7 @@ def _buses(path: Path, records: list[RawRecord], notes: list[str]):
 
 
 def _generators(path: Path, header: _Header, records: list[RawRecord], attached,
-                notes: list[str]) -> list[Generator]:
+                kinds: dict[int, str], notes: list[str]) -> list[Generator]:
     sb, name = header.sbase, path.name
     names = GEN_FIELDS_34 if header.rev == 34 else GEN_FIELDS_33
     off = 1 if header.rev == 34 else 0  # v34 puts NREG after IREG
@@ -465,10 +470,10 @@ def _generators(path: Path, header: _Header, records: list[RawRecord], attached,
             notes.append(f"{name}: line {rec.line}: machine {mid!r} at bus {bus} out of "
                          "service; left out")
             continue
-        ireg = fd.int(7, 0)
-        if ireg not in (0, bus):
-            notes.append(f"{name}: line {rec.line}: machine {mid!r} at bus {bus} regulates "
-                         f"bus {ireg} (IREG); simcore regulates the machine's own bus")
+        reg_bus = _regulated_bus(fd, bus, mid, kinds, notes)
+        rmpct = fd.num(15 + off, 100.0)
+        if not rmpct > 0:
+            raise fd.error(15 + off, f"must be > 0 (percent), got {rmpct:g}")
         mbase = fd.num(8 + off, sb)
         if not mbase > 0:
             raise fd.error(8 + off, f"must be > 0, got {mbase}")
@@ -489,8 +494,27 @@ def _generators(path: Path, header: _Header, records: list[RawRecord], attached,
             q_min=fd.num(5, -9999.0) / sb, q_max=fd.num(4, 9999.0) / sb,
             name=f"{bus}_{mid}", q=fd.num(3, 0.0) / sb, machine_id=mid,
             r_source=fd.num(9 + off, 0.0), x_source=fd.num(10 + off, 1.0),
+            reg_bus=reg_bus, rmpct=rmpct,
         ))
     return gens
+
+
+def _regulated_bus(fd: _Fields, bus: int, mid: str, kinds: dict[int, str],
+                   notes: list[str]) -> int:
+    """``Generator.reg_bus`` from ``IREG``: 0 (the machine's own bus) or a remote bus."""
+    ireg = fd.int(7, 0)
+    if ireg in (0, bus):
+        return 0
+    where = f"{fd.path.name}: line {fd.rec.line}: machine {mid!r} at bus {bus}"
+    if ireg not in kinds:
+        notes.append(f"{where} regulates bus {ireg} (IREG), which is not in service; it "
+                     "regulates its own bus")
+        return 0
+    if kinds[bus] == "slack":
+        notes.append(f"{where} is at the swing bus: its IREG = {ireg} is ignored (the swing "
+                     "bus holds its own voltage)")
+        return 0
+    return ireg
 
 
 def _branch(path: Path, header: _Header, rec: RawRecord, attached, shunts: list[Shunt],
@@ -510,8 +534,11 @@ def _branch(path: Path, header: _Header, rec: RawRecord, attached, shunts: list[
     if i == j:
         raise fd.error(1, f"both ends at bus {i}")
     r, x = fd.num(3, 0.0), fd.num(4)
-    if r == 0.0 and x == 0.0:
-        raise fd.error(4, "R and X are both zero (zero-impedance branches are not supported)")
+    if abs(complex(r, x)) < THRSHZ:
+        notes.append(f"{path.name}: line {rec.line}: branch {i}-{j} circuit {ckt!r} has |Z| "
+                     f"= {abs(complex(r, x)):.3g} pu < THRSHZ = {THRSHZ:g}: a zero-impedance "
+                     "line (its buses are merged in the power flow, as PSS/E does)")
+        r = x = 0.0
     for bus, kg in ((i, g0), (j, g0 + 2)):
         g, b = fd.num(kg, 0.0), fd.num(kg + 1, 0.0)
         if g or b:

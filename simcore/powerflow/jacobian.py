@@ -94,6 +94,7 @@ class Assembler:
         self._cols64 = (uniq // m).astype(np.int64)
         self._rows64 = (uniq % m).astype(np.int64)
         self._symbolic = None
+        self._kvx = None
 
     def matrix(self, d_theta: np.ndarray, d_v: np.ndarray) -> sp.csc_matrix:
         """The Jacobian from the pattern derivatives ``(nnz,)`` complex."""
@@ -111,8 +112,11 @@ class Assembler:
                 except RuntimeError as exc:  # "Factor is exactly singular"
                     raise SingularJacobian(str(exc)) from None
         else:
-            a = _kvx_spmatrix(jac.data, self._rows64, self._cols64, self.shape)
-            b = _kvx_matrix(rhs)
+            if self._kvx is None:
+                self._kvx = _kvx_spmatrix(jac.data, self._rows64, self._cols64, self.shape)
+            else:  # same CSC pattern: only the values change
+                self._kvx.V = _kvx_matrix(jac.data)
+            a, b = self._kvx, _kvx_matrix(rhs)
             try:
                 if self._symbolic is None:
                     self._symbolic = _klu.symbolic(a)

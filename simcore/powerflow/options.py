@@ -27,7 +27,7 @@ class PowerFlowOptions:
     stall_tol: float = 1e-9
     stall_iters: int = 3
     max_iter: int = 50
-    q_check_tol: float = 1e-4
+    q_check_tol: float = 0.1
     """Reactive limits are checked once the mismatch is below this (and at convergence)."""
     max_switch_rounds: int = 30
 

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from simcore.case import Case
-from simcore.network import Network, build_network, injection_jacobian, injections
+from simcore.network import Network, build_network
 from simcore.powerflow.controls import Structure, Units, structure, switch_limits, unit_q
 from simcore.powerflow.jacobian import Assembler, SingularJacobian
 from simcore.powerflow.merge import merge_zero_impedance
@@ -64,8 +64,30 @@ class _Problem:
         p_gen = np.zeros(case.n_bus)
         np.add.at(p_gen, self.units.bus, self.units.p)
         self.p_gen = p_gen
+        self.y = net.sparse()
         self.abs_y = sp.csr_matrix((np.abs(net.values), (net.rows, net.cols)),
                                    shape=(case.n_bus,) * 2)
+        self.diag = net.diagonal_positions
+
+    def injections(self, v: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """``S = V conj(Y V)`` (as :func:`simcore.network.injections`, Y kept)."""
+        V = v * np.exp(1j * theta)
+        return V * np.conj(self.y @ V)
+
+    def jacobian(self, v: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``dS/dtheta, dS/dv`` over the pattern (as :func:`simcore.network.injection_jacobian`),
+        with the voltage-dependent loads' ``dS/dv`` on the diagonal."""
+        net = self.net
+        V = v * np.exp(1j * theta)
+        term = V[net.rows] * np.conj(net.values * V[net.cols])
+        S = V * np.conj(self.y @ V)
+        d_theta = -1j * term
+        d_v = term / v[net.cols]
+        d_theta[self.diag] += 1j * S
+        d_v[self.diag] += S / v
+        if self.voltage_dependent:
+            d_v[self.diag] += self.cur + 2.0 * self.imp * v
+        return d_theta, d_v
 
     def spec(self, st: Structure, v: np.ndarray) -> np.ndarray:
         """Specified injection per bus (generation less demand), free plant Q excluded."""
@@ -88,7 +110,7 @@ def _solve(case: Case, solved: Case, options: PowerFlowOptions, net: Network,
            position: np.ndarray | None) -> PowerFlowResult:
     prob = _Problem(solved, net)
     units = prob.units
-    limit = np.zeros(units.n, dtype=np.int8)
+    limit = _initial_limits(units) if options.q_limits else np.zeros(units.n, dtype=np.int8)
     st = structure(prob.kinds, units, limit)
     asm: Assembler | None = None
     v = np.array([b.vm for b in solved.buses], dtype=float)
@@ -98,7 +120,7 @@ def _solve(case: Case, solved: Case, options: PowerFlowOptions, net: Network,
     release, rounds = True, 0
     best, stalled, mismatch, f = np.inf, 0, np.inf, np.zeros(0)
     for iteration in range(options.max_iter + 1):
-        s_calc = injections(net, v, theta)
+        s_calc = prob.injections(v, theta)
         ds = s_calc - prob.spec(st, v)
         f = _equations(st, ds)
         mismatch = float(np.max(np.abs(f))) if f.size else 0.0
@@ -137,10 +159,7 @@ def _solve(case: Case, solved: Case, options: PowerFlowOptions, net: Network,
             return _finish(case, prob, st, limit, v, theta, iteration, mismatch, position)
         if iteration == options.max_iter:
             break
-        d_theta, d_v, _ = injection_jacobian(net, v, theta)
-        if prob.voltage_dependent:
-            d_v = d_v.copy()
-            d_v[net.diagonal_positions] += prob.cur + 2.0 * prob.imp * v
+        d_theta, d_v = prob.jacobian(v, theta)
         try:
             if asm is None:
                 asm = Assembler(net, st)
@@ -157,6 +176,16 @@ def _solve(case: Case, solved: Case, options: PowerFlowOptions, net: Network,
     raise PowerFlowError(
         f"power flow of {case.name!r} did not converge in {options.max_iter} iterations: "
         f"max mismatch {mismatch:.3e} pu ({worst})")
+
+
+def _initial_limits(units: Units) -> np.ndarray:
+    """Units whose stored output ``q`` sits at a limit start held there (a solved case's
+    state; the iteration releases those that should not be)."""
+    limit = np.zeros(units.n, dtype=np.int8)
+    can = (units.reg >= 0) & ~units.at_slack
+    limit[can & (units.q >= units.q_max)] = 1
+    limit[can & (units.q <= units.q_min) & (units.q < units.q_max)] = -1
+    return limit
 
 
 def _worst(case: Case, st: Structure, f: np.ndarray) -> str:
@@ -180,7 +209,7 @@ def _finish(case: Case, prob: _Problem, st: Structure, limit: np.ndarray, v: np.
     """Per-unit outputs (P as scheduled, the slack's by ``mbase``; Q by ``rmpct`` within each
     plant, or as fixed), mapped back to the buses of ``case``."""
     units = prob.units
-    s_calc = injections(prob.net, v, theta)
+    s_calc = prob.injections(v, theta)
     demand = prob.load + prob.cur * v + prob.imp * v**2
     s_gen_bus = s_calc + demand
     free_q = s_gen_bus.imag - st.q_fixed
