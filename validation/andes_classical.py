@@ -45,6 +45,7 @@ from simcore.cases.psse_dyr import attach_dyr  # noqa: E402
 from simcore.cases.psse_raw import read_raw  # noqa: E402
 from simcore.events import LoadStep  # noqa: E402
 from simcore.integrate import IntegratorOptions  # noqa: E402
+from simcore.powerflow import PowerFlowOptions, solve_power_flow  # noqa: E402
 from simcore.run import Scenario, simulate  # noqa: E402
 from validation.andes_raw_check import andes_case_path, with_andes_regularisation  # noqa: E402
 
@@ -78,10 +79,11 @@ def simcore_run(case: Case, name: str) -> dict:
     ``omega`` ``{bus: (T,)}``."""
     case = attach_dyr(with_andes_regularisation(case), dyr_path(name))
     bus, p, q = STEPS[name]
+    pf = solve_power_flow(case, PowerFlowOptions(q_limits=False))  # as ANDES's power flow
     result = simulate(Scenario(
         case=case, gsc=None, machines=MachineSpec("classical"), load_model="p",
         events=(LoadStep(T_STEP, bus, p, q),),
-        integrator=IntegratorOptions(t_end=T_END, dt=DT)))
+        integrator=IntegratorOptions(t_end=T_END, dt=DT)), pf=pf)
     if result.integration.failed[0]:
         raise RuntimeError(f"{name}: simcore run failed ({result.integration.reason[0]})")
     tr = result.trajectory

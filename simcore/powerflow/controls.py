@@ -1,7 +1,7 @@
 """Voltage control by generators: which bus each unit regulates, reactive limits, sharing.
 
 Every in-service generator at a PV or slack bus regulates one bus (its own, or a remote one:
-``Generator.reg_bus``) at the ``v_set`` of the first unit that regulates it. The units that
+``Generator.reg_bus``) at the ``v_set`` of the last unit that regulates it. The units that
 regulate one bus share the reactive power it needs in proportion to ``rmpct``; the power
 flow sees each plant's free reactive power ``F_b`` (its generators' Q less the fixed part) and,
 per regulated bus with several plants, the sharing equations ``F_b - (w_b / w_0) F_0 = 0``
@@ -49,7 +49,7 @@ class Units:
         at_slack = kind == "slack"
         reg = np.where(at_slack, bus, np.where(kind == "pq", -1, reg))
         v_set = np.full(case.n_bus, np.nan)
-        for k in range(len(gens) - 1, -1, -1):  # the first unit of a regulated bus wins
+        for k in range(len(gens)):  # the last unit of a regulated bus wins (as importers note)
             if reg[k] >= 0:
                 v_set[reg[k]] = gens[k].v_set
         arr = [np.array([getattr(g, name) for g in gens], dtype=float)

@@ -31,7 +31,7 @@ except ImportError:  # pragma: no cover - kvxopt is a dependency; SuperLU is the
     _klu = None
 
 
-class SingularJacobian(ArithmeticError):
+class SingularJacobianError(ArithmeticError):
     """The Jacobian could not be factorised."""
 
 
@@ -84,7 +84,7 @@ class Assembler:
         m = n_p + n_q + st.share_bus.size
         self.shape = (m, n_th + st.v_cols.size)
         if self.shape[0] != self.shape[1]:
-            raise SingularJacobian(f"{self.shape[0]} equations for {self.shape[1]} unknowns")
+            raise SingularJacobianError(f"{self.shape[0]} equations for {self.shape[1]} unknowns")
         # canonical CSC order: by column, then row; duplicates (sharing rows) merge
         key = cols_a.astype(np.int64) * m + rows_a
         uniq, entry = np.unique(key, return_inverse=True)
@@ -103,14 +103,14 @@ class Assembler:
                              shape=self.shape)
 
     def solve(self, jac: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray:
-        """``jac^-1 rhs``; raises :class:`SingularJacobian`."""
+        """``jac^-1 rhs``; raises :class:`SingularJacobianError`."""
         if self.shape[0] < SMALL_SYSTEM or _klu is None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", spla.MatrixRankWarning)
                 try:
                     dx = spla.spsolve(jac, rhs)
                 except RuntimeError as exc:  # "Factor is exactly singular"
-                    raise SingularJacobian(str(exc)) from None
+                    raise SingularJacobianError(str(exc)) from None
         else:
             if self._kvx is None:
                 self._kvx = _kvx_spmatrix(jac.data, self._rows64, self._cols64, self.shape)
@@ -123,8 +123,8 @@ class Assembler:
                 numeric = _klu.numeric(a, self._symbolic)
                 _klu.solve(a, self._symbolic, numeric, b)
             except ArithmeticError as exc:
-                raise SingularJacobian(str(exc)) from None
+                raise SingularJacobianError(str(exc)) from None
             dx = np.array(b).ravel()
         if not np.all(np.isfinite(dx)):
-            raise SingularJacobian("the solution is not finite")
+            raise SingularJacobianError("the solution is not finite")
         return dx

@@ -73,7 +73,7 @@ def merge_zero_impedance(case: Case) -> MergedCase | None:
         buses.append(replace(case.buses[i], kind=kind))
     shunts = [replace(sh, bus=to(sh.bus)) for sh in case.shunts]
     branches: list[Branch] = []
-    f, t, yff, yft, ytf, ytt = branch_admittances(case)
+    _, _, yff, yft, ytf, ytt = branch_admittances(case)
     for k, br in enumerate(case.branches):
         if not br.in_service:
             continue

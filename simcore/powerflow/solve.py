@@ -17,7 +17,7 @@ import scipy.sparse as sp
 from simcore.case import Case
 from simcore.network import Network, build_network
 from simcore.powerflow.controls import Structure, Units, structure, switch_limits, unit_q
-from simcore.powerflow.jacobian import Assembler, SingularJacobian
+from simcore.powerflow.jacobian import Assembler, SingularJacobianError
 from simcore.powerflow.merge import merge_zero_impedance
 from simcore.powerflow.options import PowerFlowOptions
 from simcore.powerflow.result import PowerFlowError, PowerFlowResult
@@ -164,7 +164,7 @@ def _solve(case: Case, solved: Case, options: PowerFlowOptions, net: Network,
             if asm is None:
                 asm = Assembler(net, st)
             dx = asm.solve(asm.matrix(d_theta, d_v), -f)
-        except SingularJacobian:
+        except SingularJacobianError:
             raise PowerFlowError(
                 f"power flow of {case.name!r}: singular Jacobian at iteration {iteration} "
                 f"(an island or a bus without a path to the slack?); worst mismatch: "

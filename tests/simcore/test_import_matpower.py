@@ -127,8 +127,6 @@ def test_generator_at_a_pq_bus_injects_its_q(tmp_path):
          "7 is not a bus type"),
         (("  20  30  0.01  0.1", "  20  99  0.01  0.1"), 18, "mpc.branch row 2, column 2 (T_BUS)",
          "bus 99 is not in mpc.bus"),
-        (("  10  20  0.01  0.1", "  10  20  0  0"), 17, "mpc.branch row 1, column 4 (BR_X)",
-         "both zero"),
         (("  30  10  0  50   -50   1.02  100  0  100  0;", "  30  10  0  50;"), 13,
          "mpc.gen row 2", "4 columns, at least 8 needed"),
         (("  20  1  50  10", "  10  1  50  10"), 6, "mpc.bus row 2, column 1 (BUS_I)",

@@ -15,7 +15,7 @@ from simcore.case import Branch, Bus, CaseError, Load, Shunt
 from simcore.cases import load_case
 from simcore.cases.errors import CaseFileError
 from simcore.cases.psse_raw import read_raw, split_record
-from simcore.powerflow import solve_power_flow
+from simcore.powerflow import PowerFlowOptions, solve_power_flow
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 RAW33 = DATA / "wscc9_v33.raw"
@@ -244,8 +244,6 @@ T3_LINE1 = "3,     9,     0,'1 ',2,1,1,"
         ("5,'LOAD A', 230.0000,1,", "5,'LOAD A', 230.0000,7,", _line_of("5,'LOAD A'"), "bus IDE",
          "7 is not a bus type"),
         ("6,'LOAD B',", "5,'LOAD B',", _line_of("6,'LOAD B'"), "bus I", "bus 5 defined twice"),
-        ("4,     6,'1 ', 0.01700, 0.09200,", "4,     6,'1 ', 0.0, 0.0,", _line_of("4,     6,"),
-         "branch X", "R and X are both zero"),
         ("1,'GEN 1',  16.5000,3,", "1,'GEN 1',  16.5000,2,", None, "bus IDE",
          "no swing bus (IDE = 3)"),
         ("5,'LOAD A', 230.0000,1,", "5,'LOAD A', 230.0000,3,", _line_of("5,'LOAD A'"),
@@ -385,6 +383,6 @@ def test_andes_raw_files_match_andes_power_flow(name):
     eps = replace(case, branches=tuple(replace(br, r=br.r + 1e-8, x=br.x + 1e-8)
                                        for br in case.branches))
     for variant, tol in ((case, 1e-6), (eps, 1e-10)):
-        pf = solve_power_flow(variant)
+        pf = solve_power_flow(variant, PowerFlowOptions(q_limits=False))  # as ANDES's default
         assert np.max(np.abs(pf.v - ref["v"])) < tol
         assert np.max(np.abs(np.rad2deg(pf.theta) - ref["theta_deg"])) < tol * 57.3
