@@ -42,10 +42,10 @@ class Units:
     def of(cls, case: Case) -> Units:
         gens = case.generators
         kinds = np.array([b.kind for b in case.buses])
-        bus = np.array([case.bus_index(g.bus) for g in gens], dtype=int)
+        index = {b.number: i for i, b in enumerate(case.buses)}
+        bus = np.array([index[g.bus] for g in gens], dtype=int)
         kind = kinds[bus] if gens else np.array([], dtype=str)
-        reg = np.array([case.bus_index(g.reg_bus) if g.reg_bus else case.bus_index(g.bus)
-                        for g in gens], dtype=int)
+        reg = np.array([index[g.reg_bus or g.bus] for g in gens], dtype=int)
         at_slack = kind == "slack"
         reg = np.where(at_slack, bus, np.where(kind == "pq", -1, reg))
         v_set = np.full(case.n_bus, np.nan)
@@ -103,24 +103,24 @@ def structure(kinds: np.ndarray, units: Units, limit: np.ndarray) -> Structure:
     held = np.zeros(n, dtype=bool)
     held[units.reg[free]] = True
     held |= slack
-    share_bus, share_ref, share_ratio = [], [], []
     plant_reg = np.full(n, -1)
     plant_reg[units.bus[free]] = units.reg[free]
     plant_reg[slack] = np.nonzero(slack)[0]
-    for r in np.nonzero(held)[0]:
-        members = np.nonzero(plant & (plant_reg == r))[0]
-        if members.size < 2:
-            continue
-        ref = members[0]
-        for b in members[1:]:
-            share_bus.append(b)
-            share_ref.append(ref)
-            share_ratio.append(w_bus[b] / w_bus[ref] if w_bus[ref] > 0 else 0.0)
+    # plants grouped by regulated bus: each plant after the first of its group shares
+    plants = np.nonzero(plant)[0]
+    order = plants[np.lexsort((plants, plant_reg[plants]))]
+    group = plant_reg[order]
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = group[1:] != group[:-1]
+    ref_of = order[np.maximum.accumulate(np.where(first, np.arange(order.size), 0))]
+    share_bus, share_ref = order[~first], ref_of[~first]
+    w_ref = w_bus[share_ref]
+    share_ratio = np.divide(w_bus[share_bus], w_ref, out=np.zeros(share_bus.size),
+                            where=w_ref > 0)
     return Structure(
         p_rows=np.nonzero(~slack)[0], q_rows=np.nonzero(~plant)[0],
         theta_cols=np.nonzero(~slack)[0], v_cols=np.nonzero(~held)[0],
-        share_bus=np.array(share_bus, dtype=int), share_ref=np.array(share_ref, dtype=int),
-        share_ratio=np.array(share_ratio, dtype=float),
+        share_bus=share_bus, share_ref=share_ref, share_ratio=share_ratio,
         free=free, w_bus=w_bus, q_fixed=q_fixed, held=held)
 
 
@@ -153,7 +153,8 @@ def switch_limits(units: Units, st: Structure, limit: np.ndarray, free_q: np.nda
     np.add.at(w_reg, units.reg[free], units.rmpct[free])
     t_reg = np.zeros(n)  # free Q per regulated bus
     np.add.at(t_reg, units.reg[free], q[free])
-    for k in np.nonzero((limit != 0) & (units.reg >= 0))[0]:
+    ranged = units.q_max - units.q_min > Q_EPS  # a unit without a range stays where it is
+    for k in np.nonzero((limit != 0) & (units.reg >= 0) & ranged)[0]:
         r = units.reg[k]
         if w_reg[r] > 0:
             share = units.rmpct[k] / (w_reg[r] + units.rmpct[k]) * (t_reg[r] + q[k])

@@ -34,6 +34,8 @@ def is_jumper(br: Branch) -> bool:
 
 def merge_zero_impedance(case: Case) -> MergedCase | None:
     """``case`` with the buses of its jumpers merged, or None when it has none."""
+    if all(br.r != 0.0 or br.x != 0.0 for br in case.branches):
+        return None
     jumpers = [k for k, br in enumerate(case.branches) if is_jumper(br)]
     if not jumpers:
         return None

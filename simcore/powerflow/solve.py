@@ -43,12 +43,13 @@ def _bus_arrays(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per bus: constant-power load (drawn), and the constant-current and constant-impedance
     load at 1 pu: the demand is ``load + cur v + imp v^2``."""
     n = case.n_bus
-    pos = np.array([case.bus_index(ld.bus) for ld in case.loads], dtype=int)
+    index = {b.number: i for i, b in enumerate(case.buses)}
+    pos = np.array([index[ld.bus] for ld in case.loads], dtype=int)
+    data = np.array([(ld.p, ld.q, ld.p_i, ld.q_i, ld.p_z, ld.q_z) for ld in case.loads],
+                    dtype=float).reshape(-1, 6)
     load, cur, imp = (np.zeros(n, dtype=complex) for _ in range(3))
-    for arr, (fp, fq) in ((load, ("p", "q")), (cur, ("p_i", "q_i")), (imp, ("p_z", "q_z"))):
-        val = np.array([complex(getattr(ld, fp), getattr(ld, fq)) for ld in case.loads],
-                       dtype=complex)
-        np.add.at(arr, pos, val)
+    for k, arr in enumerate((load, cur, imp)):
+        np.add.at(arr, pos, data[:, 2 * k] + 1j * data[:, 2 * k + 1])
     return load, cur, imp
 
 

@@ -182,3 +182,16 @@ def test_case_error_pickles():
     err = CaseFileError("x.m", 3, "mpc.bus", "bad")
     back = pickle.loads(pickle.dumps(err))
     assert (back.file, back.line, back.field, str(back)) == ("x.m", 3, "mpc.bus", str(err))
+
+
+def test_a_zero_impedance_branch_is_read_and_its_buses_merged(tmp_path):
+    text = TINY.replace("  20  30  0.01  0.1  0.02  0  0  0  0.98  5", "  20  30  0  0  0  0  0  0  0  0")
+    text = text.replace("  30  10  0  50   -50   1.02  100  0", "  30  10  0  50   -50   1.02  100  1")
+    case = read_matpower(_write(tmp_path, text))
+    br = next(b for b in case.branches if (b.from_bus, b.to_bus) == (20, 30))
+    assert (br.r, br.x) == (0.0, 0.0)
+    assert "branch 20-30 has BR_R = BR_X = 0: a zero-impedance branch" in "\n".join(case.notes)
+    pf = solve_power_flow(case)
+    i, j = case.bus_index(20), case.bus_index(30)
+    assert pf.v[i] == pf.v[j] == pytest.approx(1.02, abs=1e-12)  # the PV bus holds both
+    assert pf.max_mismatch < 1e-12

@@ -140,6 +140,47 @@ def test_v34_impedance_correction_tables_and_switching_devices(tmp_path, builtin
         read_raw(path)
 
 
+def test_remote_regulation_and_rmpct_are_read(tmp_path):
+    text = _edit(",    0,   192.000,", ",    7,   192.000,").replace(
+        ",1,  100.0,   300.000", ",1,   40.0,   300.000")
+    case = read_raw(_write(tmp_path, text))
+    g2 = next(g for g in case.generators if g.bus == 2)
+    assert (g2.reg_bus, g2.rmpct) == (7, 40.0)
+    assert all((g.reg_bus, g.rmpct) == (0, 100.0) for g in case.generators if g.bus != 2)
+    pf = solve_power_flow(case)
+    assert pf.v[case.bus_index(7)] == pytest.approx(1.025, abs=1e-12)  # VS of the machine
+    assert pf.v[case.bus_index(2)] != pytest.approx(1.025, abs=1e-4)
+
+
+@pytest.mark.parametrize(("ireg", "note"), [
+    ("1", "is at the swing bus: its IREG = 5 is ignored"),
+    ("99", "regulates bus 99 (IREG), which is not in service; it regulates its own bus"),
+])
+def test_remote_regulation_that_cannot_apply_is_noted(tmp_path, ireg, note):
+    if ireg == "1":  # the swing machine pointing at bus 5
+        text = _edit(",    0,   247.500,", ",    5,   247.500,")
+    else:
+        text = _edit(",    0,   192.000,", f",   {ireg},   192.000,")
+    case = read_raw(_write(tmp_path, text))
+    assert all(g.reg_bus == 0 for g in case.generators)
+    assert note in "\n".join(case.notes)
+
+
+def test_a_line_below_thrshz_is_a_zero_impedance_line(tmp_path):
+    text = _edit("4,     6,'1 ', 0.01700, 0.09200,", "4,     6,'1 ', 0.00000, 0.00005,")
+    case = read_raw(_write(tmp_path, text))
+    br = next(b for b in case.branches if (b.from_bus, b.to_bus) == (4, 6))
+    assert (br.r, br.x, br.b) == (0.0, 0.0, 0.158)
+    assert "|Z| = 5e-05 pu < THRSHZ = 0.0001: a zero-impedance line" in "\n".join(case.notes)
+    pf = solve_power_flow(case)
+    i, j = case.bus_index(4), case.bus_index(6)
+    assert (pf.v[i], pf.theta[i]) == (pf.v[j], pf.theta[j])
+    # the same grid with the line's 5e-5 pu kept: nearly the same point
+    kept = replace(case, branches=tuple(replace(b, x=5e-5) if b is br else b
+                                        for b in case.branches))
+    assert np.max(np.abs(solve_power_flow(kept).v - pf.v)) < 1e-4
+
+
 def test_machine_at_a_load_bus_is_a_fixed_injection(tmp_path):
     text = _edit("0 / END OF GENERATOR DATA", "5,'9', 20.0, 5.0, 10.0, -10.0, 1.0, 0, 50.0\n"
                  "5,'8', 10.0, -1.0, 10.0, -10.0, 1.0, 0, 500.0\n"
@@ -231,6 +272,8 @@ T3_LINE1 = "3,     9,     0,'1 ',2,1,1,"
         # a bad number: line and field named
         (GEN2, GEN2.replace("192.000", "19x.000"), _line_of("2,'1 '"), "generator MBASE",
          "'19x.000' is not a number"),
+        (",1,  100.0,   300.000", ",1,    0.0,   300.000", _line_of("2,'1 '"),
+         "generator RMPCT", "must be > 0 (percent), got 0"),
         # unsupported transformer codes
         (T3_LINE1, T3_LINE1.replace(",2,1,1,", ",3,1,1,"), _line_of(T3_LINE1), "transformer CW",
          "CW = 3 is not supported"),
