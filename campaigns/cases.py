@@ -14,7 +14,7 @@ import re
 from dataclasses import dataclass
 
 from simcore.case import Case, CaseError
-from simcore.cases import builtin_cases, load_case, loader_suffixes
+from simcore.cases import BUILTIN_FILES, builtin_cases, load_case, loader_suffixes
 from simcore.powerflow import solve_power_flow
 from storage import Store
 from storage.repository import CaseRecord, NotFound
@@ -62,8 +62,13 @@ def builtin_case_infos() -> list[CaseInfo]:
     for name in builtin_cases():
         case = load_case(name)
         out.append(CaseInfo(id=name, name=case.name, source="builtin",
-                            format=KNOWN_FORMATS[".json"], **_counts(case)))
+                            format=KNOWN_FORMATS[_builtin_suffix(name)], **_counts(case)))
     return out
+
+
+def _builtin_suffix(name: str) -> str:
+    """``.json``, or the suffix of a built-in shipped as a case file (``activsg2000``: ``.raw``)."""
+    return "." + BUILTIN_FILES[name][0].rsplit(".", 1)[1] if name in BUILTIN_FILES else ".json"
 
 
 def uploaded_case_info(rec: CaseRecord) -> CaseInfo:

@@ -229,6 +229,10 @@ class Case:
                 raise CaseError(f"branches[{i}]: from_bus and to_bus are both {br.from_bus}")
             if br.ratio < 0:
                 raise CaseError(f"branches[{i}].ratio: must be >= 0, got {br.ratio}")
+            if br.r == 0.0 and br.x == 0.0 and (br.tap != 1.0 or br.shift_deg != 0.0):
+                raise CaseError(f"branches[{i}].ratio: a zero-impedance branch (r = x = 0) "
+                                f"joins two buses at one voltage; it cannot have ratio "
+                                f"{br.ratio} or shift_deg {br.shift_deg}")
 
 
 _NUMERIC = {

@@ -52,6 +52,8 @@ def test_valid_dict_builds_a_case():
         (lambda d: d["buses"][1].update(base_kv=0.0), r"buses\[1\].*base_kv"),
         (lambda d: d["buses"][1].update(kind="pv"), "bus 20: a pv bus needs a generator"),
         (lambda d: d["loads"][0].update(bus=7), r"loads\[0\]\.bus: bus 7"),
+        (lambda d: d["branches"][0].update(r=0.0, x=0.0, ratio=1.05),
+         r"branches\[0\]\.ratio: a zero-impedance branch"),
         (lambda d: d["generators"][0].update(rmpct=0.0), r"generators\[0\]\.rmpct: must be > 0"),
         (lambda d: d["generators"][0].update(reg_bus=77),
          r"generators\[0\]\.reg_bus: bus 77 is not in the case"),

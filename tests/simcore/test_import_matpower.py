@@ -185,8 +185,10 @@ def test_case_error_pickles():
 
 
 def test_a_zero_impedance_branch_is_read_and_its_buses_merged(tmp_path):
-    text = TINY.replace("  20  30  0.01  0.1  0.02  0  0  0  0.98  5", "  20  30  0  0  0  0  0  0  0  0")
-    text = text.replace("  30  10  0  50   -50   1.02  100  0", "  30  10  0  50   -50   1.02  100  1")
+    text = TINY.replace("  20  30  0.01  0.1  0.02  0  0  0  0.98  5",
+                        "  20  30  0  0  0  0  0  0  0  0")
+    text = text.replace("  30  10  0  50   -50   1.02  100  0",
+                        "  30  10  0  50   -50   1.02  100  1")  # the PV unit in service
     case = read_matpower(_write(tmp_path, text))
     br = next(b for b in case.branches if (b.from_bus, b.to_bus) == (20, 30))
     assert (br.r, br.x) == (0.0, 0.0)
