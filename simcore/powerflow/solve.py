@@ -111,18 +111,17 @@ def _solve(case: Case, solved: Case, options: PowerFlowOptions, net: Network,
            position: np.ndarray | None) -> PowerFlowResult:
     prob = _Problem(solved, net)
     units = prob.units
+    switcher = _Switcher(units, options) if options.q_limits else None
     limit = _initial_limits(units) if options.q_limits else np.zeros(units.n, dtype=np.int8)
     st = structure(prob.kinds, units, limit)
     asm: Assembler | None = None
     v = np.array([b.vm for b in solved.buses], dtype=float)
     theta = np.deg2rad([b.va_deg for b in solved.buses])
     v[st.held] = units.v_set[st.held]
-    seen = {limit.tobytes()}
-    release, rounds = True, 0
     best, stalled, mismatch, f = np.inf, 0, np.inf, np.zeros(0)
-    for iteration in range(options.max_iter + 1):
-        s_calc = prob.injections(v, theta)
-        ds = s_calc - prob.spec(st, v)
+    steps = 0  # Newton steps (factorisations) taken
+    while True:
+        ds = prob.injections(v, theta) - prob.spec(st, v)
         f = _equations(st, ds)
         mismatch = float(np.max(np.abs(f))) if f.size else 0.0
         if not np.isfinite(mismatch):
@@ -135,30 +134,20 @@ def _solve(case: Case, solved: Case, options: PowerFlowOptions, net: Network,
         if not converged and stalled >= options.stall_iters:
             if mismatch >= options.stall_tol:
                 raise PowerFlowError(
-                    f"power flow of {case.name!r} stagnated at iteration {iteration}: no "
+                    f"power flow of {case.name!r} stagnated at iteration {steps}: no "
                     f"progress in {stalled} iterations, max mismatch {mismatch:.3e} pu "
                     f"({_worst(solved, st, f)})")
-            converged = True
-        if options.q_limits and (converged or mismatch < options.q_check_tol) \
-                and rounds < options.max_switch_rounds:
-            new = switch_limits(units, st, limit, ds.imag, v, release)
-            if np.any(new != limit):
-                rounds += 1
-                key = new.tobytes()
-                if key in seen:  # a cycle: from now on units are only held, never released
-                    release = False
-                    new = switch_limits(units, st, limit, ds.imag, v, release)
-                seen.add(new.tobytes())
-                if np.any(new != limit):
-                    limit = new
-                    st = structure(prob.kinds, units, limit)
-                    asm = None
-                    v[st.held] = units.v_set[st.held]
-                    best, stalled = np.inf, 0
-                    continue
+            converged = True  # at the round-off floor
+        if switcher is not None and (converged or mismatch < options.q_check_tol):
+            new = switcher.next(st, limit, ds.imag, v)
+            if new is not None:  # other equations: evaluate them at the same point
+                limit, st, asm = new, structure(prob.kinds, units, new), None
+                v[st.held] = units.v_set[st.held]
+                best, stalled = np.inf, 0
+                continue
         if converged:
-            return _finish(case, prob, st, limit, v, theta, iteration, mismatch, position)
-        if iteration == options.max_iter:
+            return _finish(case, prob, st, limit, v, theta, steps, mismatch, position)
+        if steps == options.max_iter:
             break
         d_theta, d_v = prob.jacobian(v, theta)
         try:
@@ -167,16 +156,44 @@ def _solve(case: Case, solved: Case, options: PowerFlowOptions, net: Network,
             dx = asm.solve(asm.matrix(d_theta, d_v), -f)
         except SingularJacobianError:
             raise PowerFlowError(
-                f"power flow of {case.name!r}: singular Jacobian at iteration {iteration} "
+                f"power flow of {case.name!r}: singular Jacobian at iteration {steps} "
                 f"(an island or a bus without a path to the slack?); worst mismatch: "
                 f"{_worst(solved, st, f)} ({mismatch:.3e} pu)") from None
         n_th = st.theta_cols.size
         theta[st.theta_cols] += dx[:n_th]
         v[st.v_cols] += dx[n_th:]
+        steps += 1
     worst = _worst(solved, st, f) if np.isfinite(mismatch) else "NaN"
     raise PowerFlowError(
         f"power flow of {case.name!r} did not converge in {options.max_iter} iterations: "
         f"max mismatch {mismatch:.3e} pu ({worst})")
+
+
+class _Switcher:
+    """The reactive-limit outer loop: at most ``max_switch_rounds`` changes of the limit
+    state; once a state comes back (a cycle), units are only held, never released."""
+
+    def __init__(self, units: Units, options: PowerFlowOptions):
+        self.units, self.rounds_left = units, options.max_switch_rounds
+        self.release = True
+        self.seen: set[bytes] = set()
+
+    def next(self, st: Structure, limit: np.ndarray, free_q: np.ndarray,
+             v: np.ndarray) -> np.ndarray | None:
+        """The new limit state, or None where nothing changes."""
+        if self.rounds_left <= 0:
+            return None
+        self.seen.add(limit.tobytes())
+        new = switch_limits(self.units, st, limit, free_q, v, self.release)
+        if np.array_equal(new, limit):
+            return None
+        if new.tobytes() in self.seen:
+            self.release = False
+            new = switch_limits(self.units, st, limit, free_q, v, release=False)
+            if np.array_equal(new, limit):
+                return None
+        self.rounds_left -= 1
+        return new
 
 
 def _initial_limits(units: Units) -> np.ndarray:
