@@ -154,23 +154,50 @@ def bus_power_block(
     ]
 
 
+NETWORK_SPARSE_ABOVE = 150  # buses: larger networks keep Y sparse (CSR products, no dense Y)
+
+
 class NetworkModel:
-    """The network's power flows, subtracted from every bus balance."""
+    """The network's power flows, subtracted from every bus balance.
+
+    Up to ``NETWORK_SPARSE_ABOVE`` buses ``Y`` is dense and the residual a dense matrix
+    product (the small grids' arithmetic, kept bit for bit); above, ``Y`` stays sparse (CSR)
+    and ``I = Y V`` is a sparse product: memory and time grow with the branches, not ``n^2``.
+    """
 
     def __init__(self, network: Network, layout: Layout):
         self.layout = layout
         self.set_network(network)
 
+    @property
+    def sparse(self) -> bool:
+        return self.network.n_bus > NETWORK_SPARSE_ABOVE
+
     def set_network(self, network: Network) -> None:
         self.network = network
-        self.Y = network.dense()
-        self._GT = np.ascontiguousarray(self.Y.real.T)
-        self._BT = np.ascontiguousarray(self.Y.imag.T)
+        self._Y: np.ndarray | None = None
+        if self.sparse:
+            Ys = network.sparse()
+            self._Ys = Ys
+            self._Gs = Ys.real.tocsr()
+            self._Bs = Ys.imag.tocsr()
+        else:
+            self._GT = np.ascontiguousarray(self.Y.real.T)
+            self._BT = np.ascontiguousarray(self.Y.imag.T)
         self._diag = network.diagonal_positions
         self._pattern: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
+    @property
+    def Y(self) -> np.ndarray:
+        """Dense ``Y (n_bus, n_bus)`` complex (built on first use for a sparse network)."""
+        if self._Y is None:
+            self._Y = self.network.dense()
+        return self._Y
+
     def _term(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
         V = ctx.v * np.exp(1j * ctx.theta)
+        if self.sparse:
+            return V, V * np.conj((self._Ys @ V.T).T)
         S = V * np.conj(V @ self.Y.T)
         return V, S
 
@@ -178,8 +205,13 @@ class NetworkModel:
         # real arithmetic: V = Vr + j Vi, I = Y V, S = V conj(I) (faster than complex exp)
         v, theta = ctx.v.copy(), ctx.theta.copy()  # contiguous: faster arithmetic below
         vr, vi = v * np.cos(theta), v * np.sin(theta)
-        ir = vr @ self._GT - vi @ self._BT
-        ii = vr @ self._BT + vi @ self._GT
+        if self.sparse:
+            vrT, viT = vr.T, vi.T
+            ir = (self._Gs @ vrT - self._Bs @ viT).T
+            ii = (self._Bs @ vrT + self._Gs @ viT).T
+        else:
+            ir = vr @ self._GT - vi @ self._BT
+            ii = vr @ self._BT + vi @ self._GT
         n = self.layout.n_bus
         ctx.g[:, :n] -= vr * ir + vi * ii
         ctx.g[:, n : 2 * n] -= vi * ir - vr * ii

@@ -40,9 +40,10 @@ import numpy as np
 
 from simcore import compiled
 from simcore.events import Event, validate_events
-from simcore.linsolve import DenseBatchedSolver, LinearSolver
+from simcore.linsolve import DenseBatchedSolver, LinearSolver, SparseLUSolver
 from simcore.reduction import KinematicReduction
 from simcore.rowwise import row_all, row_max, row_min
+from simcore.sparse import IterationPattern
 from simcore.system import DynamicSystem
 
 FAIL_NONE = ""
@@ -53,6 +54,8 @@ FAIL_ECEIL = "internal_voltage_ceiling"
 FAIL_SKIPPED = "not_simulated"  # excluded by the caller before the run (e.g. eigen screening)
 
 BACKENDS = ("auto", "compiled", "numpy")
+LINEAR_SOLVERS = ("auto", "dense", "sparse")
+SPARSE_ABOVE = 400  # variables: "auto" picks the sparse solver above (measured, docs/model.md)
 REFRESH_EVERY = 4  # iterations on one matrix before it is rebuilt at the current iterate
 DIVERGED = 1e3  # an update larger than this (inf-norm) counts as divergence
 GATHER_BELOW = 0.5  # below this share of pending realisations, Newton gathers them
@@ -77,6 +80,7 @@ class IntegratorOptions:
     v_floor: float = 0.2  # pu: any bus voltage below fails the realisation
     e_ceiling: float = 10.0  # pu: any GSC internal voltage above fails it
     backend: str = "auto"  # Newton: "compiled" (simcore.compiled), "numpy", or "auto"
+    linear_solver: str = "auto"  # "dense" (batched inverses), "sparse" (LU per realisation)
 
     def __post_init__(self) -> None:
         checks = {
@@ -91,6 +95,7 @@ class IntegratorOptions:
             "v_floor": self.v_floor >= 0,
             "e_ceiling": self.e_ceiling > 0,
             "backend": self.backend in BACKENDS,
+            "linear_solver": self.linear_solver in LINEAR_SOLVERS,
         }
         for name, ok in checks.items():
             if not ok:
@@ -155,6 +160,24 @@ class MassRows:
             self.Ut = np.swapaxes(U, 1, 2)
             self.alg = s <= SINGULAR_TOL * scale
             self.Tt = self.Ut @ T  # (B, nx, nx)
+
+    @classmethod
+    def from_diagonal(cls, d: np.ndarray) -> MassRows:
+        """The rows of a diagonal ``T`` given as its diagonal ``d (B, nx)`` (no dense matrix:
+        the sparse path); the same ``alg`` as the dense constructor."""
+        self = cls.__new__(cls)
+        self._cf_h = None
+        self._t_dense = None
+        self.diagonal = True
+        self.Ut = None
+        scale = np.maximum(1.0, np.abs(d).max(axis=1, initial=0.0))[:, None]
+        self.alg = np.abs(d) <= SINGULAR_TOL * scale
+        self.Tt = d
+        return self
+
+    def t_diagonal(self, sel: np.ndarray) -> np.ndarray:
+        """The diagonal of ``U^T T = T`` of realisations ``sel``, ``(b, nx)`` (diagonal only)."""
+        return self.Tt if sel.size == self.Tt.shape[0] else self.Tt[sel]
 
     def row_factor(self, h: float, sel: np.ndarray) -> np.ndarray:
         """``(b, nx)``: the weight of ``f(z1)`` per row, ``h/2`` (differential) or 1 (algebraic)."""
@@ -242,9 +265,11 @@ class TrapezoidIntegrator:
         self.sys = system
         self.opt = options or IntegratorOptions()
         self.own_solver = solver is None  # a caller's solver keeps Newton in numpy
-        self.solver = solver or DenseBatchedSolver()
         lay = system.layout
         self.nx, self.N = lay.nx, lay.n
+        self.sparse = self._use_sparse()
+        self.solver = solver or (SparseLUSolver() if self.sparse else DenseBatchedSolver())
+        self._iteration: IterationPattern | None = None
         self.stats = IntegrationStats()
         B = system.B
         # matrices of the working set (see _working_set): row slot[i] belongs to realisation i
@@ -262,19 +287,50 @@ class TrapezoidIntegrator:
         ref = [c for c in self.angle_cols if c < self.nx]
         self.ref_col = ref[0] if ref else (self.angle_cols[0] if self.angle_cols.size else None)
 
+    def _use_sparse(self) -> bool:
+        """Whether the iteration matrices are sparse (``IntegratorOptions.linear_solver``):
+        ``"auto"`` picks sparse above ``SPARSE_ABOVE`` variables, with the default solver."""
+        choice = self.opt.linear_solver
+        if choice == "sparse" and not self.own_solver:
+            raise ValueError("linear_solver: 'sparse' uses its own solver; do not pass one")
+        if choice == "auto":
+            return self.own_solver and self.N > SPARSE_ABOVE
+        return choice == "sparse"
+
     def _set_mass(self) -> None:
         """Mass-row rotation and kinematic reduction of the current system; (re)allocates the
-        working set's matrices when the reduced order changes."""
-        T = self.sys.mass_matrix()
-        self.reduction = KinematicReduction(*self.sys.kinematic_states(), T, self.N)
-        self.mass = MassRows(T, self.reduction.keep_x)
+        working set's matrices when the reduced order changes. The sparse path keeps ``T`` as
+        its diagonal (a non-diagonal ``M`` is refused) and does not reduce."""
+        if self.sparse:
+            d = self.sys.mass_diagonal()
+            if d is None:
+                raise ValueError(
+                    "linear_solver: 'sparse' needs a diagonal mass matrix (GSC M12 = M21 = 0 "
+                    "in every realisation); use linear_solver='dense' for coupled M")
+            self.reduction = None
+            self.mass = MassRows.from_diagonal(d)
+        else:
+            T = self.sys.mass_matrix()
+            self.reduction = KinematicReduction(*self.sys.kinematic_states(), T, self.N)
+            self.mass = MassRows(T, self.reduction.keep_x)
         self.compiled = self._use_compiled()
         self.kernel = compiled.kernel_arrays(self.sys) if self.compiled else None
-        if getattr(self, "factor", None) is None or self.factor.shape[1] != self._order():
+        factor = getattr(self, "factor", None)
+        if factor is None or (not self.sparse and factor.shape[1] != self._order()):
             self._allocate(self.members.size)
 
     def _use_compiled(self) -> bool:
-        """Whether Newton runs in the compiled kernel (see ``IntegratorOptions.backend``)."""
+        """Whether Newton runs in the compiled kernel (see ``IntegratorOptions.backend``);
+        never with sparse matrices (the kernel stores a dense ``N x N`` inverse per
+        realisation)."""
+        if self.sparse:
+            if self.opt.backend == "compiled":
+                raise ValueError(
+                    f"backend: 'compiled' stores a dense {self.N} x {self.N} inverse per "
+                    "realisation and cannot run with the sparse linear solver (linear_solver="
+                    f"{self.opt.linear_solver!r}, {self.N} variables; 'auto' is sparse above "
+                    f"{SPARSE_ABOVE}): use backend='numpy' or 'auto', or linear_solver='dense'")
+            return False
         possible = compiled.supports(self.sys) and self.mass.diagonal and self.own_solver
         if self.opt.backend == "compiled" and not possible:
             raise ValueError("backend: 'compiled' needs numba, a system of GSC converters "
@@ -285,9 +341,12 @@ class TrapezoidIntegrator:
         return self.N if self.compiled else self.reduction.size
 
     def _allocate(self, b: int) -> None:
-        """Matrices of a working set of ``b``: the compiled kernel's inverses, or the operators
-        ``G (n_r, N)`` that map a residual to the reduced Newton step (simcore.reduction)."""
-        if self.compiled:
+        """Matrices of a working set of ``b``: the compiled kernel's inverses, the operators
+        ``G (n_r, N)`` that map a residual to the reduced Newton step (simcore.reduction), or
+        the sparse LU factors (an object array)."""
+        if self.sparse:
+            self.factor = np.full(b, None, dtype=object)
+        elif self.compiled:
             self.factor = np.zeros((b, self.N, self.N))  # inverses
         else:
             self.factor = np.zeros((b, self.reduction.size, self.N))
@@ -310,6 +369,8 @@ class TrapezoidIntegrator:
         return np.concatenate([rx, g], axis=1), fr
 
     def _refresh(self, z, h, sel):
+        if self.sparse:
+            return self._refresh_sparse(z, h, sel)
         x, y = self._split(z)
         J = self.sys.jacobian_dense(x, y, sel)
         nx = self.nx
@@ -326,8 +387,24 @@ class TrapezoidIntegrator:
         self.factor_h[sel] = h
         self.stats.jacobian_updates += sel.size
 
+    def _refresh_sparse(self, z, h, sel):
+        """The sparse iteration matrices of ``sel``: Jacobian values assembled into the CSC
+        array (simcore.sparse), ``f`` rows scaled and ``T`` added in place, one LU each."""
+        x, y = self._split(z)
+        J = self.sys.jacobian_sparse(x, y, sel)
+        if self._iteration is None or self._iteration.pattern is not J.pattern:
+            self._iteration = IterationPattern(J.pattern, self.nx)
+        data = self._iteration.assemble(J.data, -self.mass.row_factor(h, sel),
+                                        self.mass.t_diagonal(sel))
+        self.factor[self.slot[sel]] = self.solver.factorize(J.pattern, data)
+        self.factor_h[sel] = h
+        self.stats.jacobian_updates += sel.size
+
     def _solve(self, G: np.ndarray, r: np.ndarray, h: float) -> np.ndarray:
-        """Newton step ``A^-1 r`` (full vector) through the reduced operator ``G``."""
+        """Newton step ``A^-1 r`` (full vector) through the reduced operator ``G`` (or the
+        sparse factors: no reduction there)."""
+        if self.sparse:
+            return self.solver.solve(G, r)
         return self.reduction.expand_step(self.solver.solve(G, r), r, h)
 
     def _fterm(self, fr_n: np.ndarray, h: float, sel: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Linear-solver layer of the integrator: one interface, dense batched backend.
+"""Linear-solver layer of the integrator: a dense batched backend and a sparse one.
 
 The integrator only calls :meth:`factorize` and :meth:`solve`; matrices arrive as Jacobian
 blocks (see simcore.dae), so a sparse backend (one symbolic pattern, a factorisation per
@@ -38,3 +38,95 @@ class DenseBatchedSolver:
         """``A^-1 rhs`` for ``rhs (b, N)``: a batched matrix-vector product (``factor`` may also
         be a wider operator, ``(b, N_r, N)``, see simcore.reduction)."""
         return np.einsum("bij,bj->bi", factor, rhs)
+
+
+# ----------------------------------------------------------------------------- sparse
+try:  # KLU through kvxopt (as ANDES uses it); SuperLU (scipy) when the binding is missing
+    from kvxopt import klu as _klu
+    from kvxopt import matrix as _kvx_matrix
+    from kvxopt import spmatrix as _kvx_spmatrix
+except ImportError:  # pragma: no cover - kvxopt is a dependency; exercised by a forced test
+    _klu = None
+
+SPARSE_BACKENDS = ("klu", "superlu")
+
+
+def klu_available() -> bool:
+    return _klu is not None
+
+
+class SparseLUSolver:
+    """LU factors of one sparse matrix per realisation, over a fixed CSC pattern
+    (simcore.sparse.JacobianPattern).
+
+    ``klu`` (default when kvxopt imports): one symbolic analysis (BTF + AMD ordering) per
+    pattern, shared by every realisation and every refresh, then a numeric factorisation per
+    realisation. ``superlu`` (scipy.sparse.linalg.splu, always there): a full factorisation per
+    realisation (no symbolic reuse), three to five times slower on the grids measured in
+    docs/model.md; the fallback when kvxopt does not import. Singular matrices give a ``None``
+    factor and NaN solutions, as the dense backend."""
+
+    def __init__(self, backend: str | None = None):
+        backend = backend or ("klu" if klu_available() else "superlu")
+        if backend not in SPARSE_BACKENDS:
+            raise ValueError(f"backend: {backend!r} is not one of {SPARSE_BACKENDS}")
+        if backend == "klu" and not klu_available():
+            raise ValueError("backend: 'klu' needs kvxopt, which does not import")
+        self.backend = backend
+        self._pattern = None  # the pattern the KLU objects below belong to
+        self._K = None  # kvxopt matrix with the pattern's structure (values set per factor)
+        self._symbolic = None
+        self._rhs = None  # (n, 1) kvxopt buffer and its numpy view
+        self._rhs_view: np.ndarray | None = None
+
+    def _prepare(self, pattern) -> None:
+        if pattern is self._pattern:
+            return
+        n = pattern.n
+        cols = np.repeat(np.arange(n), np.diff(pattern.indptr))
+        self._K = _kvx_spmatrix(1.0, pattern.indices.tolist(), cols.tolist(), (n, n))
+        self._symbolic = _klu.symbolic(self._K)
+        self._rhs = _kvx_matrix(0.0, (n, 1))
+        self._rhs_view = np.asarray(self._rhs).reshape(n)  # shares the buffer
+        self._pattern = pattern
+
+    def factorize(self, pattern, data: np.ndarray) -> np.ndarray:
+        """Factors ``(b,)`` (object array) of the matrices with CSC values ``data (b, nnz)``."""
+        out = np.empty(data.shape[0], dtype=object)
+        if self.backend == "superlu":
+            import scipy.sparse.linalg as spla
+
+            for k in range(data.shape[0]):
+                try:
+                    out[k] = spla.splu(pattern.csc(data[k]), permc_spec="COLAMD")
+                except RuntimeError:  # exactly singular
+                    out[k] = None
+            return out
+        self._prepare(pattern)
+        for k in range(data.shape[0]):
+            row = data[k]
+            if not np.all(np.isfinite(row)):
+                out[k] = None
+                continue
+            self._K.V = _kvx_matrix(row)
+            try:
+                out[k] = _klu.numeric(self._K, self._symbolic)
+            except ArithmeticError:  # singular
+                out[k] = None
+        return out
+
+    def solve(self, factors: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """``A_k^-1 rhs_k`` for every realisation ``k``: ``rhs (b, n)``."""
+        out = np.empty_like(rhs)
+        for k in range(rhs.shape[0]):
+            F = factors[k]
+            if F is None:
+                out[k] = np.nan
+            elif self.backend == "superlu":
+                out[k] = F.solve(rhs[k])
+            else:
+                view = self._rhs_view
+                view[:] = rhs[k]
+                _klu.solve(self._K, self._symbolic, F, self._rhs)
+                out[k] = view
+        return out

@@ -10,6 +10,7 @@ import numpy as np
 from simcore.case import Case
 from simcore.dae import Block, EvalContext, Layout, Model, NetworkModel
 from simcore.network import build_network
+from simcore.sparse import JacobianPattern, SparseJacobian
 from simcore.units import omega_base
 
 
@@ -62,6 +63,30 @@ class DynamicSystem:
     def jacobian_dense(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray) -> np.ndarray:
         """Full ``[[fx, fy], [gx, gy]]``, ``(b, N, N)``."""
         return assemble_dense(self.jacobian_blocks(x, y, sel), x.shape[0], self.layout.n)
+
+    def jacobian_sparse(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray) -> SparseJacobian:
+        """The same Jacobian as :meth:`jacobian_dense`, as CSC values ``(b, nnz)`` over one
+        pattern (simcore.sparse), computed once and shared until the blocks' positions change."""
+        blocks = self.jacobian_blocks(x, y, sel)
+        pattern = getattr(self, "_sparse_pattern", None)
+        if pattern is None or not pattern.matches(blocks):
+            pattern = JacobianPattern(blocks, self.layout.n)
+            self._sparse_pattern = pattern
+        return SparseJacobian(pattern, pattern.assemble(blocks, x.shape[0]))
+
+    def mass_diagonal(self) -> np.ndarray | None:
+        """The diagonal of ``T``, ``(B, nx)``, without the dense matrix; None when some
+        off-diagonal entry is non-zero in some realisation (``M`` with couplings)."""
+        nx = self.layout.nx
+        d = np.zeros((self.B, nx))
+        for m in self.models:
+            for blk in m.mass_blocks(self.B):
+                vals = np.broadcast_to(blk.values, (self.B, blk.rows.size))
+                on = blk.rows == blk.cols
+                if np.any(vals[:, ~on] != 0):
+                    return None
+                np.add.at(d, (slice(None), blk.rows[on]), vals[:, on])
+        return d
 
     def mass_matrix(self) -> np.ndarray:
         """``T``, ``(B, nx, nx)``."""

@@ -1,0 +1,109 @@
+"""Sparse Jacobians over a fixed pattern: positions computed once, values assembled in place.
+
+The models return their Jacobian as :class:`~simcore.dae.Block` s whose positions
+``(rows, cols)`` do not change between evaluations (only their values do). A
+:class:`JacobianPattern` computes, once per pattern, the compressed-sparse-column (CSC) structure
+of ``[[fx, fy], [gx, gy]]`` (the union of every block's positions plus the whole diagonal, so
+that the iteration matrix ``T - h/2 fx`` and the pivots of an LU factorisation always have a
+slot) and, for each block, the indices of its entries in the CSC value array. Assembling is
+then one scatter-add per block into ``data (b, nnz)``: no COO -> CSC conversion per refresh.
+
+Values equal :func:`simcore.system.assemble_dense` bit for bit: the same additions in the same
+order (blocks in order, starting from zero).
+
+The pattern is shared by every realisation of a batch and by every refresh; an event that
+changes the blocks' positions (rare: outages keep the network's pattern) gives a new pattern,
+detected by :meth:`JacobianPattern.matches`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from simcore.dae import Block
+
+
+class JacobianPattern:
+    """CSC structure of an ``n x n`` Jacobian and each block's positions in its value array."""
+
+    def __init__(self, blocks: list[Block], n: int):
+        keys = [blk.cols.astype(np.int64) * n + blk.rows.astype(np.int64) for blk in blocks]
+        diag = np.arange(n, dtype=np.int64) * (n + 1)
+        uniq = np.unique(np.concatenate([*keys, diag]))
+        self.n = n
+        self.nnz = int(uniq.size)
+        self.indices = (uniq % n).astype(np.int32)  # row of each stored entry
+        cols = uniq // n
+        self.indptr = np.searchsorted(cols, np.arange(n + 1)).astype(np.int32)
+        self.positions = [np.searchsorted(uniq, k) for k in keys]  # per block, into data
+        self.diagonal = np.searchsorted(uniq, diag)  # (n,) position of entry (i, i)
+        self._rows = [blk.rows for blk in blocks]
+        self._cols = [blk.cols for blk in blocks]
+
+    def matches(self, blocks: list[Block]) -> bool:
+        """Whether ``blocks`` have the positions this pattern was built from (same arrays:
+        a cheap identity test; else an element-wise comparison)."""
+        if len(blocks) != len(self._rows):
+            return False
+        for blk, r, c in zip(blocks, self._rows, self._cols, strict=True):
+            if blk.rows is r and blk.cols is c:
+                continue
+            if not (np.array_equal(blk.rows, r) and np.array_equal(blk.cols, c)):
+                return False
+        return True
+
+    def assemble(self, blocks: list[Block], b: int) -> np.ndarray:
+        """The CSC values ``(b, nnz)`` of the Jacobian given by ``blocks`` (same order)."""
+        data = np.zeros((b, self.nnz))
+        for blk, pos in zip(blocks, self.positions, strict=True):
+            data[:, pos] += blk.values  # positions never repeat within a block
+        return data
+
+    def csc(self, data: np.ndarray) -> sp.csc_matrix:
+        """One realisation's values ``(nnz,)`` as a scipy CSC matrix (sorted, no duplicates)."""
+        A = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+        A.has_sorted_indices = True
+        return A
+
+    def dense(self, data: np.ndarray) -> np.ndarray:
+        """``(b, n, n)`` from ``data (b, nnz)`` (for tests and small systems)."""
+        out = np.zeros((data.shape[0], self.n * self.n))
+        rows = self.indices.astype(np.int64)
+        cols = np.repeat(np.arange(self.n), np.diff(self.indptr))
+        out[:, rows * self.n + cols] = data
+        return out.reshape(data.shape[0], self.n, self.n)
+
+
+@dataclass
+class SparseJacobian:
+    """Jacobians of ``b`` realisations over one pattern: ``data[k]`` are the CSC values of
+    realisation ``k``."""
+
+    pattern: JacobianPattern
+    data: np.ndarray  # (b, nnz)
+
+    def matrix(self, k: int) -> sp.csc_matrix:
+        return self.pattern.csc(self.data[k])
+
+
+class IterationPattern:
+    """The trapezoidal iteration matrix ``[[T - c fx, -c fy], [gx, gy]]`` over a Jacobian
+    pattern, with a diagonal ``T`` given as ``(b, nx)`` and ``c (b, nx)`` the weight of ``f``
+    per row (``h/2`` or 1, see simcore.integrate.MassRows); the same arithmetic as the dense
+    integrator (each ``f`` entry times ``-c``, then ``T`` added on the diagonal)."""
+
+    def __init__(self, pattern: JacobianPattern, nx: int):
+        self.pattern = pattern
+        self.f_entries = np.nonzero(pattern.indices < nx)[0]  # entries in the f rows
+        self.f_rows = pattern.indices[self.f_entries].astype(np.intp)
+        self.t_pos = pattern.diagonal[:nx]
+
+    def assemble(self, data: np.ndarray, neg_cf: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """In place on the Jacobian values ``data (b, nnz)``: ``neg_cf = -c`` and ``T``
+        both ``(b, nx)``. Returns ``data``."""
+        data[:, self.f_entries] *= neg_cf[:, self.f_rows]
+        data[:, self.t_pos] += T
+        return data
