@@ -17,6 +17,7 @@ from service.campaign_cmd import add_campaign_parser
 from service.errors import CLIError
 from service.outputs import FORMATS
 from service.serve_cmd import add_serve_parser
+from simcore.integrate import SPARSE_ABOVE
 from simcore.models.loads import LOAD_MODELS
 
 EXIT_USAGE = 2
@@ -179,6 +180,9 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
         help="step size in s (the initial step with --adaptive); default %(default)s",
     )
     i.add_argument("--adaptive", action="store_true", help="adaptive step size")
+    i.add_argument("--linear-solver", choices=("auto", "dense", "sparse"), default="auto",
+                   help="Newton's linear algebra: dense batched, sparse LU per realisation, or "
+                   f"auto (sparse above {SPARSE_ABOVE} variables); default %(default)s")
     o = p.add_argument_group("output")
     o.add_argument(
         "--out",

@@ -93,6 +93,7 @@ class SimulateRequest:
             "t_end": self.integrator.t_end,
             "dt": self.integrator.dt,
             "adaptive": self.integrator.adaptive,
+            "linear_solver": self.integrator.linear_solver,
             "load_model": self.load_model,
             "generators": self.generators,
             "dyr": self.case.dynamics.file if self.case.dynamics is not None else None,
@@ -171,7 +172,8 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         raise CLIError("--param", str(exc)) from None
     if args.dt > args.t_end:
         raise CLIError("--dt", f"{args.dt} s is longer than --t-end {args.t_end} s")
-    integrator = IntegratorOptions(t_end=args.t_end, dt=args.dt, adaptive=args.adaptive)
+    integrator = IntegratorOptions(t_end=args.t_end, dt=args.dt, adaptive=args.adaptive,
+                                   linear_solver=getattr(args, "linear_solver", "auto"))
     machines = _machines(args, case)
     return SimulateRequest(
         case,

@@ -24,7 +24,17 @@ the settling test see Newton errors amplified by ``1 / h`` (a relative tolerance
 of the step's correction, changes ``mu`` more than halving ``h`` does). A realisation that
 does not converge with a fresh matrix, is not converged after ``max_refresh`` fresh matrices in one
 step, produces NaN, or leaves the voltage bounds is masked as failed with a reason, and the
-others go on.
+others go on. Above ``SPARSE_ABOVE`` variables round-off alone keeps the update of a converged
+iteration around 1e-12 to 1e-11 (case300, ACTIVSg2000), so there an update that stopped
+contracting (``theta >= STALL_RATIO``) below ``STALL_TOL`` also counts as converged (numpy
+path, dense or sparse; small grids and the compiled kernel keep the plain rule).
+
+Linear solver (``IntegratorOptions.linear_solver``). ``"dense"``: batched inverses of the
+(kinematically reduced, simcore.reduction) iteration matrices; ``"sparse"``: the iteration
+matrix assembled into a CSC array over a fixed pattern (simcore.sparse) and an LU per
+realisation (simcore.linsolve.SparseLUSolver, KLU), with ``T`` kept as its diagonal
+(``(B, nx)``; a non-diagonal ``M`` is refused) and no kinematic reduction; ``"auto"``: dense
+up to ``SPARSE_ABOVE`` variables, sparse above. The compiled kernel is dense: never with sparse.
 
 Angles. Where nothing fixes the angle reference, every angle (device and bus) is shifted by the
 same ``2 pi k`` after each step (an exact symmetry) to keep precision; recorded angles are
@@ -61,6 +71,8 @@ DIVERGED = 1e3  # an update larger than this (inf-norm) counts as divergence
 GATHER_BELOW = 0.5  # below this share of pending realisations, Newton gathers them
 COMPACT_ABOVE = 0.1  # above this share of failed members, the working set is compacted
 PREDICTOR_POINTS = 5  # quartic extrapolation of the Newton guess (9 % fewer iterations than 3)
+STALL_RATIO = 0.5  # above SPARSE_ABOVE variables, an update this much of the previous one on
+STALL_TOL = 1e-9  # the same matrix and below this (inf-norm) is round-off: converged
 SINGULAR_TOL = 1e-12  # singular values of T below this (relative to max(1, |T|)) are zero
 
 
@@ -492,6 +504,8 @@ class TrapezoidIntegrator:
             theta = np.where(age >= 2, norm / prev, np.inf)
             left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
             conv = act & ~bad & ((norm <= opt.newton_tol) | (left <= opt.newton_tol))
+            if self.N > SPARSE_ABOVE:  # large grids: round-off keeps |dz| above 1e-12
+                conv |= act & ~bad & (theta >= STALL_RATIO) & (norm <= STALL_TOL)
             ok |= conv
             give_up = act & ~conv & ((bad & exact) | (iters >= opt.max_newton)
                                      | (refreshes >= opt.max_refresh))
