@@ -71,7 +71,7 @@ DIVERGED = 1e3  # an update larger than this (inf-norm) counts as divergence
 GATHER_BELOW = 0.5  # below this share of pending realisations, Newton gathers them
 COMPACT_ABOVE = 0.1  # above this share of failed members, the working set is compacted
 PREDICTOR_POINTS = 5  # quartic extrapolation of the Newton guess (9 % fewer iterations than 3)
-STALL_RATIO = 0.5  # above SPARSE_ABOVE variables, an update this much of the previous one on
+STALL_RATIO = 0.25  # above SPARSE_ABOVE variables, an update this much of the previous one on
 STALL_TOL = 1e-9  # the same matrix and below this (inf-norm) is round-off: converged
 SINGULAR_TOL = 1e-12  # singular values of T below this (relative to max(1, |T|)) are zero
 
@@ -344,6 +344,8 @@ class TrapezoidIntegrator:
                     f"{SPARSE_ABOVE}): use backend='numpy' or 'auto', or linear_solver='dense'")
             return False
         possible = compiled.supports(self.sys) and self.mass.diagonal and self.own_solver
+        if self.opt.backend == "auto" and self.N > SPARSE_ABOVE:
+            return False  # "auto" never stores dense N x N inverses beyond the crossover
         if self.opt.backend == "compiled" and not possible:
             raise ValueError("backend: 'compiled' needs numba, a system of GSC converters "
                              "and ZIP loads only with a diagonal M, and the default solver")
@@ -505,7 +507,7 @@ class TrapezoidIntegrator:
             left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
             conv = act & ~bad & ((norm <= opt.newton_tol) | (left <= opt.newton_tol))
             if self.N > SPARSE_ABOVE:  # large grids: round-off keeps |dz| above 1e-12
-                conv |= act & ~bad & (theta >= STALL_RATIO) & (norm <= STALL_TOL)
+                conv |= act & ~bad & (age >= 2) & (theta >= STALL_RATIO) & (norm <= STALL_TOL)
             ok |= conv
             give_up = act & ~conv & ((bad & exact) | (iters >= opt.max_newton)
                                      | (refreshes >= opt.max_refresh))
