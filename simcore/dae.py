@@ -177,10 +177,10 @@ class NetworkModel:
         self.network = network
         self._Y: np.ndarray | None = None
         if self.sparse:
-            Ys = network.sparse()
-            self._Ys = Ys
-            self._Gs = Ys.real.tocsr()
-            self._Bs = Ys.imag.tocsr()
+            from simcore.sparse import CSRAdmittance  # simcore.sparse imports this module
+
+            self._Ys = network.sparse()
+            self._csr = CSRAdmittance(self._Ys)
         else:
             self._GT = np.ascontiguousarray(self.Y.real.T)
             self._BT = np.ascontiguousarray(self.Y.imag.T)
@@ -206,9 +206,7 @@ class NetworkModel:
         v, theta = ctx.v.copy(), ctx.theta.copy()  # contiguous: faster arithmetic below
         vr, vi = v * np.cos(theta), v * np.sin(theta)
         if self.sparse:
-            vrT, viT = vr.T, vi.T
-            ir = (self._Gs @ vrT - self._Bs @ viT).T
-            ii = (self._Bs @ vrT + self._Gs @ viT).T
+            ir, ii = self._csr.current(vr, vi)
         else:
             ir = vr @ self._GT - vi @ self._BT
             ii = vr @ self._BT + vi @ self._GT

@@ -25,6 +25,11 @@ import scipy.sparse as sp
 
 from simcore.dae import Block
 
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a dependency; scipy's products still work
+    numba = None
+
 
 class JacobianPattern:
     """CSC structure of an ``n x n`` Jacobian and each block's positions in its value array."""
@@ -107,3 +112,47 @@ class IterationPattern:
         data[:, self.f_entries] *= neg_cf[:, self.f_rows]
         data[:, self.t_pos] += T
         return data
+
+
+# ----------------------------------------------------------------------------- Y V products
+def _current_loop(indptr, indices, g, bm, vr, vi, ir, ii):  # pragma: no cover - compiled
+    for k in range(vr.shape[0]):
+        for i in range(indptr.size - 1):
+            sr = 0.0
+            si = 0.0
+            for p in range(indptr[i], indptr[i + 1]):
+                j = indices[p]
+                sr += g[p] * vr[k, j] - bm[p] * vi[k, j]
+                si += bm[p] * vr[k, j] + g[p] * vi[k, j]
+            ir[k, i] = sr
+            ii[k, i] = si
+
+
+if numba is not None:
+    _current_loop = numba.njit(cache=True, nogil=True)(_current_loop)
+
+
+class CSRAdmittance:
+    """``I = Y V`` in real arithmetic for a sparse ``Y`` (CSR): one compiled loop over the
+    stored entries (scipy's products when numba is missing), for ``V (b, n)`` given as real and
+    imaginary parts; at ``b = 1`` this is several times faster than four scipy products."""
+
+    def __init__(self, Y: sp.spmatrix):
+        Y = sp.csr_matrix(Y)
+        Y.sum_duplicates()
+        self.indptr = Y.indptr.astype(np.int64)
+        self.indices = Y.indices.astype(np.int64)
+        self.g = np.ascontiguousarray(Y.data.real)
+        self.b = np.ascontiguousarray(Y.data.imag)
+        self._G = sp.csr_matrix((self.g, Y.indices, Y.indptr), shape=Y.shape)
+        self._B = sp.csr_matrix((self.b, Y.indices, Y.indptr), shape=Y.shape)
+
+    def current(self, vr: np.ndarray, vi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(Re I, Im I)``, each ``(b, n)``, for ``V = vr + j vi`` ``(b, n)``."""
+        if numba is None:
+            vrT, viT = vr.T, vi.T
+            return ((self._G @ vrT - self._B @ viT).T, (self._B @ vrT + self._G @ viT).T)
+        ir = np.empty_like(vr)
+        ii = np.empty_like(vr)
+        _current_loop(self.indptr, self.indices, self.g, self.b, vr, vi, ir, ii)
+        return ir, ii
