@@ -14,9 +14,11 @@ noisy machine even where absolute times do not.
    (GSC VSM, load step at 0.5 s, 1.5 s run).
 3. Large grids, 20 s at h = 0.01 s, B = 1, load step at 1 s: case300 and ACTIVSg2000 with
    every generator a GSC VSM and with classical machines (GENCLS, H = 4 s, D = 2, x'd = 0.3
-   pu): time, time per step, Newton iterations per step, matrix refreshes, peak memory
-   (tracemalloc over a 0.5 s run); the issue's target (ACTIVSg2000 all-GSC VSM, 20 s,
-   h = 0.01 s, <= 3 s on one core) against the measured time.
+   pu where the case has no ZSORCE, on a rating of at least 1.25 x the unit's output):
+   wall and CPU time, time per step, Newton iterations per step, matrix refreshes, peak
+   memory (tracemalloc over a 0.5 s run); the issue's target (ACTIVSg2000 all-GSC VSM, 20 s,
+   h = 0.01 s, <= 3 s on one core) against the measured CPU time (on a shared machine the
+   wall time also counts the time other processes held the core).
 
     python bench/bench_sparse.py [--skip-crossover] [--t-end 20] [--dense-2000]
 """
@@ -66,7 +68,12 @@ def vsm(B: int) -> GSCSpec:
 def load(name: str, kind: str):
     case = load_case(CASES[name])
     if kind == "classical":
-        gens = tuple(dataclasses.replace(g, x_source=g.x_source or 0.3) for g in case.generators)
+        # MATPOWER gives mbase = 100 MVA even for a 2 GW unit: rate each machine at least
+        # 1.25 x its output, so that H = 4 s and x'd = 0.3 pu describe a plausible machine
+        gens = tuple(dataclasses.replace(
+            g, x_source=g.x_source or 0.3,
+            mbase=max(g.mbase, 1.25 * abs(complex(g.p, g.q)) * case.base_mva))
+            for g in case.generators)
         case = dataclasses.replace(case, generators=gens)
         fd, path = tempfile.mkstemp(suffix=".dyr")
         with os.fdopen(fd, "w") as fh:
@@ -92,9 +99,10 @@ def step_event(case, t: float) -> LoadStep:
 def timed_run(system, solver: str, t_end: float, event_t: float, backend: str = "numpy"):
     opt = IntegratorOptions(t_end=t_end, dt=H, linear_solver=solver, backend=backend)
     integ = TrapezoidIntegrator(system, opt)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = integ.run([step_event(system.case, event_t)])
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    res.cpu = cpu
     return wall, res
 
 
@@ -133,23 +141,32 @@ def solver_table(names: list[str]) -> None:
     print(f"{'case':<12}{'N':>7}{'nnz':>8} | {'KLU sym':>8}{'KLU num':>9}{'KLU slv':>9} | "
           f"{'SLU fact':>9}{'SLU slv':>9} | {'fact x':>7}{'solve x':>8}")
     for name in names:
-        system = build(load(name, "gsc"), "gsc", 1)
-        pattern, data = iteration_matrix(system)
-        rhs = np.random.default_rng(0).standard_normal((1, pattern.n))
-        klu = SparseLUSolver("klu")
-        klu.factorize(pattern, data)
-        t_sym = best(lambda p=pattern: (setattr(klu, "_pattern", None), klu._prepare(p)), 5)
-        t_num = best(lambda: klu.factorize(pattern, data), 10)
-        F = klu.factorize(pattern, data)
-        t_ks = best(lambda: klu.solve(F, rhs), 50)
-        A = pattern.csc(data[0])
-        t_sf = best(lambda: spla.splu(A, permc_spec="COLAMD"), 5)
-        lu = spla.splu(A, permc_spec="COLAMD")
-        t_ss = best(lambda: lu.solve(rhs[0]), 50)
-        err = np.abs(A @ klu.solve(F, rhs)[0] - rhs[0]).max()
-        print(f"{name:<12}{pattern.n:>7}{pattern.nnz:>8} | {t_sym * 1e3:>8.2f}{t_num * 1e3:>9.2f}"
-              f"{t_ks * 1e3:>9.3f} | {t_sf * 1e3:>9.2f}{t_ss * 1e3:>9.3f} | "
-              f"{t_sf / t_num:>7.1f}{t_ss / t_ks:>8.1f}   (KLU residual {err:.1e})")
+        solver_row(name)
+
+
+def solver_row(name: str) -> None:
+    system = build(load(name, "gsc"), "gsc", 1)
+    pattern, data = iteration_matrix(system)
+    rhs = np.random.default_rng(0).standard_normal((1, pattern.n))
+    klu = SparseLUSolver("klu")
+
+    def symbolic():
+        klu._pattern = None
+        klu._prepare(pattern)
+
+    t_sym = best(symbolic, 5)
+    t_num = best(lambda: klu.factorize(pattern, data), 10)
+    F = klu.factorize(pattern, data)
+    t_ks = best(lambda: klu.solve(F, rhs), 50)
+    A = pattern.csc(data[0])
+    t_sf = best(lambda: spla.splu(A, permc_spec="COLAMD"), 5)
+    lu = spla.splu(A, permc_spec="COLAMD")
+    t_ss = best(lambda: lu.solve(rhs[0]), 50)
+    err = np.abs(A @ klu.solve(F, rhs)[0] - rhs[0]).max()
+    print(f"{name:<12}{pattern.n:>7}{pattern.nnz:>8} | {t_sym * 1e3:>8.2f}{t_num * 1e3:>9.2f}"
+          f"{t_ks * 1e3:>9.3f} | {t_sf * 1e3:>9.2f}{t_ss * 1e3:>9.3f} | "
+          f"{t_sf / t_num:>7.1f}{t_ss / t_ks:>8.1f}   (KLU residual {err:.1e}, "
+          f"SuperLU fill {lu.L.nnz + lu.U.nnz})")
 
 
 # ----------------------------------------------------------------------------- 2. crossover
@@ -183,7 +200,7 @@ def crossover(names: list[str], sizes: tuple[int, ...]) -> None:
 def large(names: list[str], t_end: float, dense_2000: bool) -> None:
     print(f"\n3. {t_end:g} s at h = {H} s, B = 1, load step at 1 s (time domain only)")
     print(f"{'case':<12}{'machines':<10}{'solver':<7}{'N':>6} | {'wall s':>8}{'ms/step':>9}"
-          f"{'it/step':>8}{'refresh':>8}{'peak MiB':>9}  failed")
+          f"{'cpu s':>8}{'it/step':>8}{'refresh':>8}{'peak MiB':>9}  failed (reason, time)")
     target = None
     for name in names:
         for kind in ("gsc", "classical"):
@@ -199,15 +216,23 @@ def large(names: list[str], t_end: float, dense_2000: bool) -> None:
                 st = res.stats
                 mem = peak_memory(case, kind, solver)
                 print(f"{name:<12}{kind:<10}{solver:<7}{n:>6} | {wall:>8.2f}"
-                      f"{wall / st.steps * 1e3:>9.3f}{st.newton_iterations / st.steps:>8.2f}"
-                      f"{st.jacobian_updates:>8d}{mem:>9.1f}  {res.failed.tolist()}"
+                      f"{wall / st.steps * 1e3:>9.3f}{res.cpu:>8.2f}"
+                      f"{st.newton_iterations / st.steps:>8.2f}"
+                      f"{st.jacobian_updates:>8d}{mem:>9.1f}  {bool(res.failed[0])}"
+                      + (f" ({res.reason[0]}, {res.fail_time[0]:.2f} s)" if res.failed[0] else "")
                       + ("" if t_run == t_end else f"  ({t_run} s run)"))
                 if name == "activsg2000" and kind == "gsc" and solver == "sparse":
-                    target = wall * 20.0 / t_end
+                    target = res.cpu * 20.0 / t_end
     if target is not None:
         print(f"\ntarget: ACTIVSg2000 all-GSC VSM, 20 s at h = 0.01 s on one core: "
-              f"{target:.2f} s measured (scaled to 20 s) vs 3 s asked: "
+              f"{target:.2f} s CPU measured (scaled to 20 s) vs 3 s asked: "
               f"{'met' if target <= 3.0 else 'NOT met'} ({target / 3.0:.2f} x the target)")
+
+
+def warm_up() -> None:
+    """Load the compiled loops (numba cache) once, outside every timing."""
+    for name, solver in (("wscc9", "dense"), ("case300", "sparse")):
+        timed_run(build(load(name, "gsc"), "gsc", 1), solver, 0.1, 0.05, "auto")
 
 
 def main() -> None:
@@ -219,6 +244,7 @@ def main() -> None:
                     help="also the dense path on ACTIVSg2000 (N = 5728: minutes per refresh)")
     args = ap.parse_args()
     print(f"load average at start: {os.getloadavg()[0]:.2f} (figures scale with it)")
+    warm_up()
     if not args.skip_solvers:
         solver_table(["case300", "activsg2000"])
     if not args.skip_crossover:
