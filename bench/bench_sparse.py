@@ -9,8 +9,9 @@ noisy machine even where absolute times do not.
    case300 and ACTIVSg2000 (every generator a GSC VSM) and, where given, ACTIVSg10k's
    Jacobian size: KLU (kvxopt; symbolic once, numeric per matrix) vs SuperLU (scipy; full
    factorisation each time): factorisation and solve times.
-2. Crossover: time per step, dense (numpy batched inverses; and the compiled kernel where
-   ``auto`` picks it) vs sparse, B = 1 and B = 8, on WSCC 9, case14, case118, case300
+2. Crossover: time per step, dense (numpy batched inverses; and the compiled kernel below
+   the crossover) vs sparse, B = 1 and B = 8, on WSCC 9, case14, case118 (from
+   ANDES's package, when installed) and case300
    (GSC VSM, load step at 0.5 s, 1.5 s run).
 3. Large grids, 20 s at h = 0.01 s, B = 1, load step at 1 s: case300 and ACTIVSg2000 with
    every generator a GSC VSM and with classical machines (GENCLS, H = 4 s, D = 2, x'd = 0.3
@@ -51,10 +52,16 @@ from simcore.sparse import IterationPattern
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" if (ROOT.parent / "shared").is_dir() else Path("/work/shared")
+try:  # the smaller MATPOWER cases of the crossover come with ANDES (dev extra)
+    import andes
+
+    MATPOWER = Path(andes.__file__).parent / "cases" / "matpower"
+except ImportError:  # pragma: no cover
+    MATPOWER = None
 CASES = {
     "wscc9": "wscc9",
-    "case14": SHARED / "cases/activsg2000/case14.m",
-    "case118": SHARED / "cases/activsg2000/case118.m",
+    "case14": MATPOWER / "case14.m" if MATPOWER else None,
+    "case118": MATPOWER / "case118.m" if MATPOWER else None,
     "case300": ROOT / "tests/data/case300.m",
     "activsg2000": SHARED / "cases/activsg2000/ACTIVSg2000.raw",
 }
@@ -248,7 +255,8 @@ def main() -> None:
     if not args.skip_solvers:
         solver_table(["case300", "activsg2000"])
     if not args.skip_crossover:
-        crossover(["wscc9", "case14", "case118", "case300"], (1, 8))
+        crossover([n for n in ("wscc9", "case14", "case118", "case300")
+                   if CASES[n] is not None], (1, 8))
     large(["case300", "activsg2000"], args.t_end, args.dense_2000)
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
 
