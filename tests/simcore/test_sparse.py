@@ -100,6 +100,26 @@ def test_sparse_iteration_matrix_equals_the_dense_one(case, case300):
     np.testing.assert_array_equal(J.pattern.dense(data), A)
 
 
+def test_pattern_and_symbolic_analysis_survive_an_outage_and_a_trip(case300):
+    """Outages keep the network's pattern and trips the devices': the same JacobianPattern
+    (and so one KLU symbolic analysis) before and after, with the new values."""
+    system = build_system(case300, vsm(1, len(case300.generators)), B=1)
+    sel = np.arange(1)
+    before = system.jacobian_sparse(system.x0, system.y0, sel)
+    solver = SparseLUSolver("klu")
+    solver.factorize(before.pattern, before.data)
+    symbolic = solver._symbolic
+    BranchOutage(0.1, 10).apply(system)
+    DeviceTrip(0.1, 5).apply(system)
+    after = system.jacobian_sparse(system.x0, system.y0, sel)
+    assert after.pattern is before.pattern
+    assert not np.array_equal(after.data, before.data)
+    np.testing.assert_array_equal(after.pattern.dense(after.data),
+                                  system.jacobian_dense(system.x0, system.y0, sel))
+    solver.factorize(after.pattern, after.data)
+    assert solver._symbolic is symbolic
+
+
 def test_mass_diagonal_is_none_for_a_coupled_M(case):
     mats = get_preset("vsm").matrices()
     mats["M"][0, 0], mats["M"][0, 1], mats["M"][1, 0] = 0.05, 0.1, 0.1
