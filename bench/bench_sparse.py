@@ -9,9 +9,9 @@ noisy machine even where absolute times do not.
    case300 and ACTIVSg2000 (every generator a GSC VSM) and, where given, ACTIVSg10k's
    Jacobian size: KLU (kvxopt; symbolic once, numeric per matrix) vs SuperLU (scipy; full
    factorisation each time): factorisation and solve times.
-2. Crossover: time per step, dense (numpy batched inverses; and the compiled kernel below
-   the crossover) vs sparse, B = 1 and B = 8, on WSCC 9, case14, case118 (from
-   ANDES's package, when installed) and case300
+2. Crossover: time per step, dense (numpy batched inverses; and the compiled kernel) vs
+   sparse, B = 1, 8 and 64 (where it takes seconds, not minutes), on WSCC 9, case14,
+   IEEE 39, Nordic 44, case118 (from ANDES's package, when installed) and case300
    (GSC VSM, load step at 0.5 s, 1.5 s run).
 3. Large grids, 20 s at h = 0.01 s, B = 1, load step at 1 s: case300 and ACTIVSg2000 with
    every generator a GSC VSM and with classical machines (GENCLS, H = 4 s, D = 2, x'd = 0.3
@@ -61,6 +61,8 @@ except ImportError:  # pragma: no cover
 CASES = {
     "wscc9": "wscc9",
     "case14": MATPOWER / "case14.m" if MATPOWER else None,
+    "ieee39": MATPOWER.parent / "ieee39" / "ieee39.raw" if MATPOWER else None,
+    "nordic44": MATPOWER.parent / "nordic44" / "N44_BC.raw" if MATPOWER else None,
     "case118": MATPOWER / "case118.m" if MATPOWER else None,
     "case300": ROOT / "tests/data/case300.m",
     "activsg2000": SHARED / "cases/activsg2000/ACTIVSg2000.raw",
@@ -178,35 +180,37 @@ def solver_row(name: str) -> None:
 
 # ----------------------------------------------------------------------------- 2. crossover
 def crossover(names: list[str], sizes: tuple[int, ...]) -> None:
-    print(f"\n2. crossover, GSC VSM, 1.5 s with a load step at 0.5 s: ms per step "
-          f"(auto = sparse above N = {SPARSE_ABOVE})")
-    print(f"{'case':<10}{'N':>6}{'B':>4} | {'dense':>9}{'compiled':>9}{'sparse':>9} | "
-          f"{'dense/sparse':>12}  verdicts equal")
+    print(f"\n2. crossover, GSC VSM, 1.5 s with a load step at 0.5 s: CPU ms per step of the "
+          f"batch (auto: compiled up to N = {SPARSE_ABOVE}, sparse above)")
+    print(f"{'case':<10}{'N':>6}{'B':>4}{'it/step':>8} | {'dense':>9}{'compiled':>9}{'sparse':>9}"
+          f" | {'dense/sp':>9}{'comp/sp':>8}  verdicts equal")
     for name in names:
         case = load(name, "gsc")
         for B in sizes:
-            row = {}
-            fails = {}
+            row, fails = {}, {}
             for label, solver, backend in (("dense", "dense", "numpy"),
                                            ("compiled", "dense", "compiled"),
                                            ("sparse", "sparse", "numpy")):
                 system = build(case, "gsc", B)
-                if label == "compiled" and system.layout.n > SPARSE_ABOVE:
-                    row[label] = float("nan")
+                n = system.layout.n
+                if (B * n**3 > 64 * 150**3 and backend == "compiled") or B * n > 20_000:
+                    row[label] = float("nan")  # minutes: see the B = 1 row
                     continue
-                wall, res = timed_run(system, solver, 1.5, 0.5, backend)
-                row[label] = wall / res.stats.steps * 1e3
+                _, res = timed_run(system, solver, 1.5, 0.5, backend)
+                row[label] = res.cpu / res.stats.steps * 1e3
                 fails[label] = res.failed.tolist()
+                its = res.stats.newton_iterations / res.stats.steps / B
             same = len({tuple(v) for v in fails.values()}) == 1
-            print(f"{name:<10}{system.layout.n:>6}{B:>4} | {row['dense']:>9.3f}"
+            print(f"{name:<10}{system.layout.n:>6}{B:>4}{its:>8.2f} | {row['dense']:>9.3f}"
                   f"{row['compiled']:>9.3f}{row['sparse']:>9.3f} | "
-                  f"{row['dense'] / row['sparse']:>12.2f}  {same}")
+                  f"{row['dense'] / row['sparse']:>9.2f}{row['compiled'] / row['sparse']:>8.2f}"
+                  f"  {same}")
 
 
 # ----------------------------------------------------------------------------- 3. large runs
 def large(names: list[str], t_end: float, dense_2000: bool) -> None:
     print(f"\n3. {t_end:g} s at h = {H} s, B = 1, load step at 1 s (time domain only)")
-    print(f"{'case':<12}{'machines':<10}{'solver':<7}{'N':>6} | {'wall s':>8}{'ms/step':>9}"
+    print(f"{'case':<12}{'machines':<10}{'solver':<7}{'N':>6} | {'wall s':>8}{'cpu ms/st':>10}"
           f"{'cpu s':>8}{'it/step':>8}{'refresh':>8}{'peak MiB':>9}  failed (reason, time)")
     target = None
     for name in names:
@@ -223,7 +227,7 @@ def large(names: list[str], t_end: float, dense_2000: bool) -> None:
                 st = res.stats
                 mem = peak_memory(case, kind, solver)
                 print(f"{name:<12}{kind:<10}{solver:<7}{n:>6} | {wall:>8.2f}"
-                      f"{wall / st.steps * 1e3:>9.3f}{res.cpu:>8.2f}"
+                      f"{res.cpu / st.steps * 1e3:>10.3f}{res.cpu:>8.2f}"
                       f"{st.newton_iterations / st.steps:>8.2f}"
                       f"{st.jacobian_updates:>8d}{mem:>9.1f}  {bool(res.failed[0])}"
                       + (f" ({res.reason[0]}, {res.fail_time[0]:.2f} s)" if res.failed[0] else "")
@@ -255,8 +259,8 @@ def main() -> None:
     if not args.skip_solvers:
         solver_table(["case300", "activsg2000"])
     if not args.skip_crossover:
-        crossover([n for n in ("wscc9", "case14", "case118", "case300")
-                   if CASES[n] is not None], (1, 8))
+        crossover([n for n in ("wscc9", "case14", "ieee39", "nordic44", "case118", "case300")
+                   if CASES[n] is not None], (1, 8, 64))
     large(["case300", "activsg2000"], args.t_end, args.dense_2000)
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
 
