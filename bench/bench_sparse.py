@@ -200,7 +200,7 @@ def crossover(names: list[str], sizes: tuple[int, ...]) -> None:
                 row[label] = res.cpu / res.stats.steps * 1e3
                 fails[label] = res.failed.tolist()
                 its = res.stats.newton_iterations / res.stats.steps / B
-            same = len({tuple(v) for v in fails.values()}) == 1
+            same = len({tuple(v) for v in fails.values()}) <= 1
             print(f"{name:<10}{system.layout.n:>6}{B:>4}{its:>8.2f} | {row['dense']:>9.3f}"
                   f"{row['compiled']:>9.3f}{row['sparse']:>9.3f} | "
                   f"{row['dense'] / row['sparse']:>9.2f}{row['compiled'] / row['sparse']:>8.2f}"
