@@ -202,15 +202,15 @@ class NetworkModel:
         return V, S
 
     def residual(self, ctx: EvalContext) -> None:
+        n = self.layout.n_bus
+        if self.sparse:  # the same formula in one compiled loop (simcore.sparse)
+            self._csr.subtract_injections(ctx.v, ctx.theta, ctx.g[:, :n], ctx.g[:, n : 2 * n])
+            return
         # real arithmetic: V = Vr + j Vi, I = Y V, S = V conj(I) (faster than complex exp)
         v, theta = ctx.v.copy(), ctx.theta.copy()  # contiguous: faster arithmetic below
         vr, vi = v * np.cos(theta), v * np.sin(theta)
-        if self.sparse:
-            ir, ii = self._csr.current(vr, vi)
-        else:
-            ir = vr @ self._GT - vi @ self._BT
-            ii = vr @ self._BT + vi @ self._GT
-        n = self.layout.n_bus
+        ir = vr @ self._GT - vi @ self._BT
+        ii = vr @ self._BT + vi @ self._GT
         ctx.g[:, :n] -= vr * ir + vi * ii
         ctx.g[:, n : 2 * n] -= vi * ir - vr * ii
 

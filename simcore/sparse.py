@@ -115,27 +115,33 @@ class IterationPattern:
 
 
 # ----------------------------------------------------------------------------- Y V products
-def _current_loop(indptr, indices, g, bm, vr, vi, ir, ii):  # pragma: no cover - compiled
-    for k in range(vr.shape[0]):
-        for i in range(indptr.size - 1):
+def _injection_loop(indptr, indices, g, bm, v, theta, vr, vi, out_p, out_q):
+    """``out_p -= Re S``, ``out_q -= Im S`` with ``S = V conj(Y V)``, ``V = v exp(j theta)``
+    (the network's formula, simcore.dae.NetworkModel), row by row; ``vr, vi (n,)`` scratch."""
+    n = indptr.size - 1
+    for k in range(v.shape[0]):
+        for i in range(n):
+            vr[i] = v[k, i] * np.cos(theta[k, i])
+            vi[i] = v[k, i] * np.sin(theta[k, i])
+        for i in range(n):
             sr = 0.0
             si = 0.0
             for p in range(indptr[i], indptr[i + 1]):
                 j = indices[p]
-                sr += g[p] * vr[k, j] - bm[p] * vi[k, j]
-                si += bm[p] * vr[k, j] + g[p] * vi[k, j]
-            ir[k, i] = sr
-            ii[k, i] = si
+                sr += g[p] * vr[j] - bm[p] * vi[j]
+                si += bm[p] * vr[j] + g[p] * vi[j]
+            out_p[k, i] -= vr[i] * sr + vi[i] * si
+            out_q[k, i] -= vi[i] * sr - vr[i] * si
 
 
 if numba is not None:
-    _current_loop = numba.njit(cache=True, nogil=True)(_current_loop)
+    _injection_loop = numba.njit(cache=True, nogil=True)(_injection_loop)
 
 
 class CSRAdmittance:
-    """``I = Y V`` in real arithmetic for a sparse ``Y`` (CSR): one compiled loop over the
-    stored entries (scipy's products when numba is missing), for ``V (b, n)`` given as real and
-    imaginary parts; at ``b = 1`` this is several times faster than four scipy products."""
+    """The network's injections ``S = V conj(Y V)`` for a sparse ``Y`` (CSR), subtracted from
+    the bus balances: one compiled loop over the stored entries (scipy's products when numba
+    is missing); at ``b = 1`` this replaces some twenty numpy operations."""
 
     def __init__(self, Y: sp.spmatrix):
         Y = sp.csr_matrix(Y)
@@ -146,13 +152,17 @@ class CSRAdmittance:
         self.b = np.ascontiguousarray(Y.data.imag)
         self._G = sp.csr_matrix((self.g, Y.indices, Y.indptr), shape=Y.shape)
         self._B = sp.csr_matrix((self.b, Y.indices, Y.indptr), shape=Y.shape)
+        self._scratch = np.empty((2, Y.shape[0]))
 
-    def current(self, vr: np.ndarray, vi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(Re I, Im I)``, each ``(b, n)``, for ``V = vr + j vi`` ``(b, n)``."""
+    def subtract_injections(self, v: np.ndarray, theta: np.ndarray, g_p: np.ndarray,
+                            g_q: np.ndarray) -> None:
+        """``g_p -= P``, ``g_q -= Q`` (each ``(b, n)``, views allowed) at ``v, theta (b, n)``."""
         if numba is None:
-            vrT, viT = vr.T, vi.T
-            return ((self._G @ vrT - self._B @ viT).T, (self._B @ vrT + self._G @ viT).T)
-        ir = np.empty_like(vr)
-        ii = np.empty_like(vr)
-        _current_loop(self.indptr, self.indices, self.g, self.b, vr, vi, ir, ii)
-        return ir, ii
+            vr, vi = v * np.cos(theta), v * np.sin(theta)
+            ir = (self._G @ vr.T - self._B @ vi.T).T
+            ii = (self._B @ vr.T + self._G @ vi.T).T
+            g_p -= vr * ir + vi * ii
+            g_q -= vi * ir - vr * ii
+            return
+        _injection_loop(self.indptr, self.indices, self.g, self.b, v, theta,
+                        self._scratch[0], self._scratch[1], g_p, g_q)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from campaigns.presets import get_preset
-from simcore import linsolve
+from simcore import linsolve, sparse
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec
 from simcore.cases import load_case
@@ -127,19 +127,26 @@ def test_mass_diagonal_is_none_for_a_coupled_M(case):
     assert system.mass_diagonal() is None
 
 
-def test_sparse_network_arithmetic_matches_the_injections(case300):
-    """Above NETWORK_SPARSE_ABOVE buses the residual uses CSR products: equal to the complex
-    injections of simcore.network (a separate formula) to round-off."""
+@pytest.mark.parametrize("compiled_loop", [True, False])
+def test_sparse_network_arithmetic_matches_the_injections(case300, monkeypatch, compiled_loop):
+    """Above NETWORK_SPARSE_ABOVE buses the residual is a CSR loop (compiled, or scipy's
+    products without numba): equal to the complex injections of simcore.network (a separate
+    formula) to round-off; only the P and Q rows change."""
+    if not compiled_loop:
+        monkeypatch.setattr(sparse, "numba", None)
     assert case300.n_bus > NETWORK_SPARSE_ABOVE
     system = build_system(case300, vsm(2, len(case300.generators)), B=2)
     assert system.network.sparse
     x, y = perturbed(system)
-    ctx = EvalContext(x=x, y=y, sel=np.arange(2), layout=system.layout, g=np.zeros_like(y))
+    g0 = np.random.default_rng(5).standard_normal(y.shape)
+    ctx = EvalContext(x=x, y=y, sel=np.arange(2), layout=system.layout, g=g0.copy())
     system.network.residual(ctx)
     n = case300.n_bus
     S = injections(system.network.network, y[:, n : 2 * n], y[:, :n])
-    np.testing.assert_allclose(ctx.g[:, :n], -S.real, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(ctx.g[:, n : 2 * n], -S.imag, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(ctx.g[:, :n] - g0[:, :n], -S.real, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(ctx.g[:, n : 2 * n] - g0[:, n : 2 * n], -S.imag, rtol=0,
+                               atol=1e-11)
+    np.testing.assert_array_equal(ctx.g[:, 2 * n :], g0[:, 2 * n :])
 
 
 # ------------------------------------------------------------------ solver
