@@ -1,0 +1,168 @@
+"""Sparse Jacobians over a fixed pattern: positions computed once, values assembled in place.
+
+The models return their Jacobian as :class:`~simcore.dae.Block` s whose positions
+``(rows, cols)`` do not change between evaluations (only their values do). A
+:class:`JacobianPattern` computes, once per pattern, the compressed-sparse-column (CSC) structure
+of ``[[fx, fy], [gx, gy]]`` (the union of every block's positions plus the whole diagonal, so
+that the iteration matrix ``T - h/2 fx`` and the pivots of an LU factorisation always have a
+slot) and, for each block, the indices of its entries in the CSC value array. Assembling is
+then one scatter-add per block into ``data (b, nnz)``: no COO -> CSC conversion per refresh.
+
+Values equal :func:`simcore.system.assemble_dense` bit for bit: the same additions in the same
+order (blocks in order, starting from zero).
+
+The pattern is shared by every realisation of a batch and by every refresh; an event that
+changes the blocks' positions (rare: outages keep the network's pattern) gives a new pattern,
+detected by :meth:`JacobianPattern.matches`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from simcore.dae import Block
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a dependency; scipy's products still work
+    numba = None
+
+
+class JacobianPattern:
+    """CSC structure of an ``n x n`` Jacobian and each block's positions in its value array."""
+
+    def __init__(self, blocks: list[Block], n: int):
+        keys = [blk.cols.astype(np.int64) * n + blk.rows.astype(np.int64) for blk in blocks]
+        diag = np.arange(n, dtype=np.int64) * (n + 1)
+        uniq = np.unique(np.concatenate([*keys, diag]))
+        self.n = n
+        self.nnz = int(uniq.size)
+        self.indices = (uniq % n).astype(np.int32)  # row of each stored entry
+        cols = uniq // n
+        self.indptr = np.searchsorted(cols, np.arange(n + 1)).astype(np.int32)
+        self.positions = [np.searchsorted(uniq, k) for k in keys]  # per block, into data
+        self.diagonal = np.searchsorted(uniq, diag)  # (n,) position of entry (i, i)
+        self._rows = [blk.rows for blk in blocks]
+        self._cols = [blk.cols for blk in blocks]
+
+    def matches(self, blocks: list[Block]) -> bool:
+        """Whether ``blocks`` have the positions this pattern was built from (same arrays:
+        a cheap identity test; else an element-wise comparison)."""
+        if len(blocks) != len(self._rows):
+            return False
+        for blk, r, c in zip(blocks, self._rows, self._cols, strict=True):
+            if blk.rows is r and blk.cols is c:
+                continue
+            if not (np.array_equal(blk.rows, r) and np.array_equal(blk.cols, c)):
+                return False
+        return True
+
+    def assemble(self, blocks: list[Block], b: int) -> np.ndarray:
+        """The CSC values ``(b, nnz)`` of the Jacobian given by ``blocks`` (same order)."""
+        data = np.zeros((b, self.nnz))
+        for blk, pos in zip(blocks, self.positions, strict=True):
+            data[:, pos] += blk.values  # positions never repeat within a block
+        return data
+
+    def csc(self, data: np.ndarray) -> sp.csc_matrix:
+        """One realisation's values ``(nnz,)`` as a scipy CSC matrix (sorted, no duplicates)."""
+        A = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+        A.has_sorted_indices = True
+        return A
+
+    def dense(self, data: np.ndarray) -> np.ndarray:
+        """``(b, n, n)`` from ``data (b, nnz)`` (for tests and small systems)."""
+        out = np.zeros((data.shape[0], self.n * self.n))
+        rows = self.indices.astype(np.int64)
+        cols = np.repeat(np.arange(self.n), np.diff(self.indptr))
+        out[:, rows * self.n + cols] = data
+        return out.reshape(data.shape[0], self.n, self.n)
+
+
+@dataclass
+class SparseJacobian:
+    """Jacobians of ``b`` realisations over one pattern: ``data[k]`` are the CSC values of
+    realisation ``k``."""
+
+    pattern: JacobianPattern
+    data: np.ndarray  # (b, nnz)
+
+    def matrix(self, k: int) -> sp.csc_matrix:
+        return self.pattern.csc(self.data[k])
+
+
+class IterationPattern:
+    """The trapezoidal iteration matrix ``[[T - c fx, -c fy], [gx, gy]]`` over a Jacobian
+    pattern, with a diagonal ``T`` given as ``(b, nx)`` and ``c (b, nx)`` the weight of ``f``
+    per row (``h/2`` or 1, see simcore.integrate.MassRows); the same arithmetic as the dense
+    integrator (each ``f`` entry times ``-c``, then ``T`` added on the diagonal)."""
+
+    def __init__(self, pattern: JacobianPattern, nx: int):
+        self.pattern = pattern
+        self.f_entries = np.nonzero(pattern.indices < nx)[0]  # entries in the f rows
+        self.f_rows = pattern.indices[self.f_entries].astype(np.intp)
+        self.t_pos = pattern.diagonal[:nx]
+
+    def assemble(self, data: np.ndarray, neg_cf: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """In place on the Jacobian values ``data (b, nnz)``: ``neg_cf = -c`` and ``T``
+        both ``(b, nx)``. Returns ``data``."""
+        data[:, self.f_entries] *= neg_cf[:, self.f_rows]
+        data[:, self.t_pos] += T
+        return data
+
+
+# ----------------------------------------------------------------------------- Y V products
+def _injection_loop(indptr, indices, g, bm, v, theta, vr, vi, out_p, out_q):
+    """``out_p -= Re S``, ``out_q -= Im S`` with ``S = V conj(Y V)``, ``V = v exp(j theta)``
+    (the network's formula, simcore.dae.NetworkModel), row by row; ``vr, vi (n,)`` scratch."""
+    n = indptr.size - 1
+    for k in range(v.shape[0]):
+        for i in range(n):
+            vr[i] = v[k, i] * np.cos(theta[k, i])
+            vi[i] = v[k, i] * np.sin(theta[k, i])
+        for i in range(n):
+            sr = 0.0
+            si = 0.0
+            for p in range(indptr[i], indptr[i + 1]):
+                j = indices[p]
+                sr += g[p] * vr[j] - bm[p] * vi[j]
+                si += bm[p] * vr[j] + g[p] * vi[j]
+            out_p[k, i] -= vr[i] * sr + vi[i] * si
+            out_q[k, i] -= vi[i] * sr - vr[i] * si
+
+
+if numba is not None:
+    _injection_loop = numba.njit(cache=True, nogil=True)(_injection_loop)
+
+
+class CSRAdmittance:
+    """The network's injections ``S = V conj(Y V)`` for a sparse ``Y`` (CSR), subtracted from
+    the bus balances: one compiled loop over the stored entries (scipy's products when numba
+    is missing); at ``b = 1`` this replaces some twenty numpy operations."""
+
+    def __init__(self, Y: sp.spmatrix):
+        Y = sp.csr_matrix(Y)
+        Y.sum_duplicates()
+        self.indptr = Y.indptr.astype(np.int64)
+        self.indices = Y.indices.astype(np.int64)
+        self.g = np.ascontiguousarray(Y.data.real)
+        self.b = np.ascontiguousarray(Y.data.imag)
+        self._G = sp.csr_matrix((self.g, Y.indices, Y.indptr), shape=Y.shape)
+        self._B = sp.csr_matrix((self.b, Y.indices, Y.indptr), shape=Y.shape)
+        self._scratch = np.empty((2, Y.shape[0]))
+
+    def subtract_injections(self, v: np.ndarray, theta: np.ndarray, g_p: np.ndarray,
+                            g_q: np.ndarray) -> None:
+        """``g_p -= P``, ``g_q -= Q`` (each ``(b, n)``, views allowed) at ``v, theta (b, n)``."""
+        if numba is None:
+            vr, vi = v * np.cos(theta), v * np.sin(theta)
+            ir = (self._G @ vr.T - self._B @ vi.T).T
+            ii = (self._B @ vr.T + self._G @ vi.T).T
+            g_p -= vr * ir + vi * ii
+            g_q -= vi * ir - vr * ii
+            return
+        _injection_loop(self.indptr, self.indices, self.g, self.b, v, theta,
+                        self._scratch[0], self._scratch[1], g_p, g_q)
