@@ -16,6 +16,11 @@ bus) a uniform shift of every angle is an equilibrium; its vector ``n`` is known
 removed by deflation with that vector: a Householder reflector ``H`` maps ``n`` to ``e_1``,
 ``H A H`` has a zero first column, and the eigenvalues of its trailing block are the others.
 Where the reference is fixed, nothing is removed.
+
+Two methods (``analyse(method=...)``): ``"dense"`` (above: every mode, the state matrix, all
+participation factors) and ``"sparse"`` (``simcore.eigs_sparse``: the sparse pencil, only the
+modes criteria 2 and 3 need, the rightmost and the fastest, certified; no state matrix).
+``"auto"`` picks sparse from ``SPARSE_CROSSOVER`` variables on (measured, docs/model.md).
 """
 
 from __future__ import annotations
@@ -29,6 +34,8 @@ import pandas as pd
 from simcore.system import DynamicSystem
 
 SINGULAR_TOL = 1e-12
+SPARSE_CROSSOVER = 2000  # N = nx + ny from which "auto" uses the sparse method (measured)
+METHODS = ("auto", "dense", "sparse")
 ZERO_MODE_TOL = 1e-8  # |A n| / |A| above this: the uniform angle shift is not a null vector
 
 
@@ -37,14 +44,20 @@ class SmallSignalResult:
     """Eigen-analysis of ``B`` realisations; modes padded with NaN to a common length."""
 
     eigenvalues: np.ndarray  # (B, n_modes) complex, 1/s
-    participation: np.ndarray  # (B, n_states, n_modes) in [0, 1], columns sum to 1
-    state_matrix: np.ndarray  # (B, n_modes, n_modes) reduced A (after deflation), NaN-padded
+    # (B, n_states, n_modes) in [0, 1], columns sum to 1 (NaN: not computed)
+    participation: np.ndarray
+    # (B, n_modes, n_modes) reduced A (after deflation), NaN-padded; None (sparse method)
+    state_matrix: np.ndarray | None
     state_names: list[str]
     zero_mode_removed: np.ndarray  # (B,) bool
-    n_modes: np.ndarray  # (B,) valid modes per realisation
+    n_modes: np.ndarray  # (B,) valid (computed) modes per realisation
     # per realisation, the limits binding at the operating point (e.g. "exc_1.vr_max"); the
     # linearisation ignores every limit (it is taken with the limits inactive)
     active_limits: list[list[str]] = field(default_factory=list)
+    method: str = "dense"  # "dense": every mode; "sparse": the rightmost and fastest only
+    n_modes_total: np.ndarray | None = None  # (B,) modes of the system (= n_modes for dense)
+    # (B,) bool, sparse only: a certificate failed and all modes came from a dense eig of A
+    fallback: np.ndarray | None = None
 
     @property
     def damping_ratio(self) -> np.ndarray:
@@ -83,8 +96,18 @@ class SmallSignalResult:
         return pd.DataFrame(rows)
 
 
-def analyse(system: DynamicSystem, z: np.ndarray | None = None) -> SmallSignalResult:
-    """Linearise ``system`` at ``z`` (default: its initial point) and return all modes."""
+def analyse(system: DynamicSystem, z: np.ndarray | None = None, method: str = "auto",
+            vectors: bool = True) -> SmallSignalResult:
+    """Linearise ``system`` at ``z`` (default: its initial point) and return its modes: all of
+    them (``method="dense"``), or the rightmost and fastest (``"sparse"``); ``"auto"``: sparse
+    from ``SPARSE_CROSSOVER`` variables. ``vectors=False`` skips the sparse method's
+    participation factors (NaN)."""
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
+    if method == "sparse" or (method == "auto" and system.layout.n >= SPARSE_CROSSOVER):
+        from simcore.eigs_sparse import analyse_sparse
+
+        return analyse_sparse(system, z, vectors)
     lay = system.layout
     nx, B = lay.nx, system.B
     if z is None:
@@ -121,7 +144,7 @@ def analyse(system: DynamicSystem, z: np.ndarray | None = None) -> SmallSignalRe
     width = int(n_modes.max()) if B else 0
     return SmallSignalResult(eig[:, :width], part[:, :, :width], amat[:, :width, :width],
                              list(lay.state_names), removed, n_modes,
-                             active_limits(system, z))
+                             active_limits(system, z), "dense", n_modes.copy())
 
 
 @contextmanager
