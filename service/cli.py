@@ -179,6 +179,9 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
         help="step size in s (the initial step with --adaptive); default %(default)s",
     )
     i.add_argument("--adaptive", action="store_true", help="adaptive step size")
+    i.add_argument("--modes", default="criteria", choices=sc.MODES_CHOICES,
+                   help="small-signal modes: 'criteria' (the rightmost and fastest, sparse on "
+                   "large grids) or 'all' (dense, every mode); default %(default)s")
     o = p.add_argument_group("output")
     o.add_argument(
         "--out",

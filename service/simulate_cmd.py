@@ -40,6 +40,7 @@ FROM_DYR = "from-dyr"
 GENERATOR_CHOICES = ("gsc", *MACHINE_KINDS, FROM_DYR)
 EXCITER_CHOICES, GOVERNOR_CHOICES, PSS_CHOICES = EXCITERS, GOVERNORS, STABILISERS
 MACHINE_OPTIONS = {"exciter": "--exciter", "governor": "--governor", "pss": "--pss"}
+MODES_CHOICES = ("criteria", "all")  # --modes: what criteria 2 and 3 need (sized), or every mode
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,7 @@ class SimulateRequest:
     load_model: str
     machines: MachineSpec | None = None  # None: GSC converters
     generators: str = "gsc"  # the --generators choice
+    modes: str = "criteria"  # --modes
 
     def scenario(self) -> Scenario:
         gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual)
@@ -70,6 +72,7 @@ class SimulateRequest:
             integrator=self.integrator,
             load_model=self.load_model,
             machines=self.machines,
+            modes=self.modes,
         )
 
     def settings(self) -> dict:
@@ -100,6 +103,7 @@ class SimulateRequest:
             "governor": self.machines.governor if self.machines else None,
             "pss": self.machines.pss if self.machines else None,
             "damping": self.machines.damping if self.machines else None,
+            "modes": self.modes,
         }
 
 
@@ -187,6 +191,7 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         args.load_model,
         machines,
         args.generators,
+        getattr(args, "modes", "criteria"),
     )
 
 

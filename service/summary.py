@@ -53,6 +53,9 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
         "zero_mode_removed": bool(ss.zero_mode_removed[b]),
         "active_limits": list(ss.active_limits[b]) if ss.active_limits else [],
         "n_modes": int(ss.n_modes[b]),
+        "eigen_method": ss.method,
+        "n_modes_total": int(ss.n_modes_total[b]) if ss.n_modes_total is not None
+        else int(ss.n_modes[b]),
         "max_real_eig": float(ss.max_real[b]),
         "modes": modes.to_dict(orient="records"),
         "mu": {k: result.mu["total"][k][b] for k in MU_KEYS},
@@ -197,6 +200,8 @@ def render_text(s: dict) -> str:
     lines += [
         "",
         f"eigenvalues: {s['n_modes']} modes"
+        f"{'' if s['eigen_method'] == 'dense' else ' of ' + str(s['n_modes_total'])}"
+        f"{'' if s['eigen_method'] == 'dense' else ' (sparse: rightmost and fastest)'}"
         f"{' (structural zero mode removed)' if s['zero_mode_removed'] else ''}, "
         f"max Re = {_num(s['max_real_eig'], '.6g')} 1/s",
         "  least damped:        re [1/s]      im [rad/s]  damping   f [Hz]  dominant states",

@@ -60,6 +60,7 @@ MAX_RESTARTS = 40  # ARPACK restarts per call
 CERT_RESTARTS = 12  # per certificate call: a slow one falls back to dense at once
 CERT_TOL = 1e-10  # ARPACK tolerance of the certificates (Ritz vectors are then polished)
 SEED = 20261217
+DENSE_BELOW = 30  # reduced size up to which the dense eig of A is cheaper than ARPACK
 
 
 def to_csc(blocks: list[Block], b: int, n: int) -> sp.csc_matrix:
@@ -274,26 +275,27 @@ def _block_svd(T: sp.csc_matrix):
 
 
 # ---------------------------------------------------------------------- modes
-class ArpackFailure(RuntimeError):
+class ArpackError(RuntimeError):
     """ARPACK did not converge even after widening the subspace."""
 
 
 def _arpack(op: sla.LinearOperator, k: int, which: str, v0: np.ndarray, ncv_min: int = 0,
             tol: float = 0.0, restarts: int = 0):
     """Converged eigenpairs of ``op``; on non-convergence ``ncv`` is doubled (twice), then
-    :class:`ArpackFailure`. Restarts are capped (a slow ARPACK run means a poor transform:
+    :class:`ArpackError`. Restarts are capped (a slow ARPACK run means a poor transform:
     the caller falls back rather than wait)."""
     n = op.shape[0]
     k = min(k, n - 2)
     ncv = min(n - 1, max(2 * k + 1, ncv_min, 20))
     for _ in range(1 if restarts else 3):
         try:
-            return sla.eigs(op, k=k, which=which, v0=v0, ncv=ncv, tol=tol, maxiter=restarts or MAX_RESTARTS)
+            return sla.eigs(op, k=k, which=which, v0=v0, ncv=ncv, tol=tol,
+                            maxiter=restarts or MAX_RESTARTS)
         except sla.ArpackNoConvergence:
             if ncv >= n - 1:
                 break
             ncv = min(n - 1, 2 * ncv)
-    raise ArpackFailure(f"ARPACK '{which}' did not converge (k = {k}, ncv = {ncv}, n = {n})")
+    raise ArpackError(f"ARPACK '{which}' did not converge (k = {k}, ncv = {ncv}, n = {n})")
 
 
 class _Found:
@@ -377,7 +379,7 @@ def compute_modes(pen: Pencil, k_right: int = K_RIGHT, k_fast: int = K_FAST,
     """The rightmost and fastest modes of ``pen`` (module docstring), certified; the dense
     eigenvalues of ``A`` where ``A`` is small or a certificate fails."""
     nd = pen.nd
-    if nd <= 2 * (k_right + 2 * k_fast) + 8:
+    if nd <= DENSE_BELOW:
         return _dense_modes(pen, vectors, fallback=False)
     v0 = np.random.default_rng(SEED).standard_normal(nd)
     found = _Found(nd)
@@ -398,7 +400,7 @@ def compute_modes(pen: Pencil, k_right: int = K_RIGHT, k_fast: int = K_FAST,
         found.add(p0 + 1.0 / nu, vec)
         ok = all(_certify(pen, found, 1.0, v0, s) for s in _scales(found, rho))
         ok = ok and _certify(pen, found, -1.0, v0, rho) and _certify(pen, found, 1j, v0, rho)
-    except ArpackFailure:
+    except ArpackError:
         ok = False
     if not ok:
         return _dense_modes(pen, vectors, fallback=True)

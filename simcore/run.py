@@ -42,6 +42,7 @@ class Scenario:
     infinite_buses: tuple[int, ...] = ()
     screen_eigen: bool = False  # skip the time domain where criterion 2 or 3 already fails
     machines: MachineSpec | None = None
+    modes: str = "criteria"  # "criteria": smallsignal method "auto"; "all": "dense"
 
     @property
     def t_disturbance(self) -> float:
@@ -106,7 +107,7 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
                           machines=scenario.machines)
     walls["setup"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ss = analyse(system)
+    ss = analyse(system, method="dense" if scenario.modes == "all" else "auto")
     walls["eigen"] = time.perf_counter() - t0
     lay = system.layout
     gen = Generators.of(system)
