@@ -57,9 +57,11 @@ K_RIGHT = 12  # modes nearest the origin (rightmost candidates)
 K_FAST = 4  # modes per fastest direction (most negative real part, largest imaginary part)
 MAX_ROUNDS = 6  # certificate rounds before the dense fallback
 MAX_RESTARTS = 40  # ARPACK restarts per call
-CERT_RESTARTS = 12  # per certificate call: a slow one falls back to dense at once
-CERT_TOL = 1e-10  # ARPACK tolerance of the certificates (Ritz vectors are then polished)
+CERT_RESTARTS = 20  # per certificate call: a slow one falls back to dense at once
+CERT_TOL = 1e-6  # ARPACK tolerance of the certificates (candidates are then polished)
+CERT_MARGIN = 1e-4  # |mu| > 1 - margin counts as beyond the line (conservative)
 SEED = 20261217
+VECTOR_MODES = 12  # sparse: participation of this many rightmost modes (one LU each)
 DENSE_BELOW = 30  # reduced size up to which the dense eig of A is cheaper than ARPACK
 
 
@@ -347,10 +349,11 @@ def _certify(pen: Pencil, found: _Found, u: complex, v0: np.ndarray, scale: floa
                                 dtype=dtype)
         mu, vec = _arpack(op, k, "LM", v0.astype(dtype), ncv_min=2 * k + 20, tol=CERT_TOL,
                           restarts=CERT_RESTARTS)
-        beyond = np.abs(mu) > 1.0
-        new = found.add(_rayleigh(pen, vec[:, beyond]), vec[:, beyond])
+        beyond = np.abs(mu) > 1.0 - CERT_MARGIN
+        lam_c = p + gain / (mu[beyond] - 1.0)
+        new = found.add(*_polish(pen, lam_c, vec[:, beyond]))
         if new == 0:
-            if np.abs(mu).min() < 1.0:
+            if np.abs(mu).min() < 1.0 - CERT_MARGIN:
                 return True
             extra *= 2
     return False
@@ -362,6 +365,27 @@ def _scales(found: _Found, rho: float) -> list[float]:
     right = found.lam[np.argsort(-found.lam.real)[:6]]
     local = float(np.median(np.abs(right - right.real.max()))) + 0.05 * abs(right.real.max())
     return [max(local, 1e-6 * rho), rho / 2]
+
+
+def _polish(pen: Pencil, lam: np.ndarray, vec: np.ndarray):
+    """Inverse iteration (two steps, LU next to each value) and a Rayleigh quotient: eigenpairs
+    of ``A`` to machine precision from approximate ones; one of each conjugate pair."""
+    out_l, out_v = [], []
+    for j in range(lam.size):
+        if lam[j].imag < 0 and np.any(np.abs(lam - np.conj(lam[j])) <= 1e-6 * abs(lam[j])):
+            continue
+        p = lam[j] + 1e-9 * max(1.0, abs(lam[j]))
+        p = p.real if abs(p.imag) <= 1e-12 * max(1.0, abs(p)) else p
+        res = pen.resolvent(pen.shift_lu(p), p)
+        x = vec[:, j].astype(complex)
+        for _ in range(2):
+            x = res(x)
+            x /= np.linalg.norm(x)
+        out_v.append(x)
+        out_l.append(_rayleigh(pen, x[:, None])[0])
+    if not out_l:
+        return np.zeros(0, dtype=complex), np.zeros((pen.nd, 0), dtype=complex)
+    return np.array(out_l), np.column_stack(out_v)
 
 
 def _rayleigh(pen: Pencil, vec: np.ndarray) -> np.ndarray:
@@ -429,10 +453,10 @@ def _vectors(pen: Pencil, lam: np.ndarray, vec: np.ndarray):
     """State right and left vectors; left ones by inverse iteration on ``A^T`` next to each
     eigenvalue (one sparse LU per conjugate pair)."""
     m = lam.size
-    left = np.zeros((pen.nd, m), dtype=complex)
+    left = np.full((pen.nd, m), np.nan, dtype=complex)
     rng = np.random.default_rng(SEED + 1)
     done: dict[int, int] = {}
-    for j in range(m):
+    for j in range(min(m, VECTOR_MODES)):
         twin = next((i for i in done if abs(lam[i] - np.conj(lam[j])) <= 1e-7 *
                      max(1.0, abs(lam[j])) and lam[j].imag != 0), None)
         if twin is not None:
@@ -490,4 +514,5 @@ def participation(right: np.ndarray, left: np.ndarray) -> np.ndarray:
     """``p_ki = |r_ki l_ik|`` normalised per mode (``(nx, m)``; vectors of any scale)."""
     p = np.abs(right * left)
     tot = p.sum(axis=0, keepdims=True)
-    return np.where(tot > 0, p / np.where(tot > 0, tot, 1.0), 0.0)
+    out = np.where(tot > 0, p / np.where(tot > 0, tot, 1.0), 0.0)
+    return np.where(np.isnan(tot), np.nan, out)  # NaN: the left vector was not computed

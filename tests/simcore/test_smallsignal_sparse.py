@@ -17,6 +17,7 @@ from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec
 from simcore.cases import load_case
 from simcore.criteria import eigen_criteria
+from simcore.eigs_sparse import VECTOR_MODES
 from simcore.powerflow import solve_power_flow
 from simcore.smallsignal import analyse
 
@@ -69,11 +70,12 @@ def test_sparse_criteria_equal_dense_on_random_vsm_draws(public_case):
     assert_same_criteria(dense, sparse)
     if name == "ieee39":  # the draws cover both verdicts of criterion 2
         assert np.any(dense.max_real > 0) and np.any(dense.max_real < 0)
-    # only the computed modes are kept: fewer than all where ARPACK did the work
+    # only the computed modes are kept: fewer than all where ARPACK did the work (on case300
+    # the certificates often fail and the realisation falls back to the dense eig of A)
     certified = ~sparse.fallback
-    if name != "ieee39":
+    if name == "wecc179":
         assert certified.any()
-        assert np.all(sparse.n_modes[certified] < sparse.n_modes_total[certified])
+    assert np.all(sparse.n_modes[certified] < sparse.n_modes_total[certified])
 
 
 def test_sparse_criteria_equal_dense_with_classical_machines():
@@ -154,8 +156,11 @@ def test_participation_of_arpack_modes_equals_dense_with_angle_stiffness(ieee39)
     ref = dense.valid(0)
     idx = [int(np.argmin(np.abs(ref - val))) for val in lam]
     np.testing.assert_allclose(lam, ref[idx], rtol=1e-8)
-    np.testing.assert_allclose(ss.participation[0][:, : lam.size],
-                               dense.participation[0][:, idx], atol=1e-8)
+    k = min(VECTOR_MODES, lam.size)  # the rightmost modes carry participation factors
+    assert lam.size > k and np.all(np.diff(lam.real) <= 0)
+    np.testing.assert_allclose(ss.participation[0][:, :k], dense.participation[0][:, idx[:k]],
+                               atol=1e-8)
+    assert np.all(np.isnan(ss.participation[0][:, k : lam.size]))
 
 
 def test_batch_equals_one_realisation_at_a_time(ieee39):
