@@ -184,3 +184,69 @@ def test_auto_keeps_small_grids_dense_and_rejects_unknown_methods():
     np.testing.assert_array_equal(ss.n_modes_total, ss.n_modes)
     with pytest.raises(ValueError, match="method"):
         analyse(system, method="arnoldi")
+
+
+# ------------------------------------------------------------------ consumers: run, summary, CLI
+def _simulate_json(capsys, *args: str) -> dict:
+    import json
+
+    from service.cli import main
+
+    assert main(["simulate", "--t-end", "1", "--dt", "0.02", "--no-event", *args, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_cli_modes_all_is_dense_and_criteria_follows_the_crossover(capsys, monkeypatch):
+    import simcore.smallsignal as ss_mod
+
+    dense = _simulate_json(capsys, "--modes", "all")
+    assert dense["eigen_method"] == "dense" and dense["settings"]["modes"] == "all"
+    assert dense["n_modes"] == dense["n_modes_total"] == 8
+    auto = _simulate_json(capsys)  # wscc9 is far below the crossover: the same dense result
+    assert auto["settings"]["modes"] == "criteria"
+    assert auto["eigenvalues"] == dense["eigenvalues"]
+    monkeypatch.setattr(ss_mod, "SPARSE_CROSSOVER", 0)  # every grid counts as large
+    sparse = _simulate_json(capsys)
+    assert sparse["eigen_method"] == "sparse" and sparse["n_modes_total"] == 8
+    np.testing.assert_allclose(sparse["max_real_eig"], dense["max_real_eig"], rtol=1e-10)
+    assert sparse["criteria"]["eig_stable"] == dense["criteria"]["eig_stable"]
+    assert {m["dominant_states"] != "" for m in sparse["modes"]} == {True}
+    from service.cli import main
+
+    assert main(["simulate", "--t-end", "1", "--dt", "0.02", "--no-event"]) == 0
+    assert "eigenvalues: 8 modes of 8 (sparse: rightmost and fastest)" in capsys.readouterr().out
+    still_dense = _simulate_json(capsys, "--modes", "all")
+    assert still_dense["eigen_method"] == "dense"
+
+
+def test_cli_rejects_an_unknown_modes_choice(capsys):
+    from service.cli import main
+
+    assert main(["simulate", "--modes", "some"]) == 2
+    assert "--modes" in capsys.readouterr().err
+
+
+def test_run_table_with_the_sparse_method(ieee39):
+    """``RunResult.table`` (max Re, fastest decay and oscillation) from the computed modes."""
+    from simcore.integrate import IntegratorOptions
+    from simcore.run import Scenario, simulate
+
+    case, pf = ieee39
+    spec = vsm_draws(case, 3, seed=3)
+    common = dict(case=case, gsc=spec, B=3, screen_eigen=True,
+                  integrator=IntegratorOptions(t_end=0.1, dt=0.02))
+    import simcore.smallsignal as ss_mod
+
+    dense = simulate(Scenario(**common, modes="all"), record=False, pf=pf).table()
+    old = ss_mod.SPARSE_CROSSOVER
+    ss_mod.SPARSE_CROSSOVER = 0
+    try:
+        res = simulate(Scenario(**common), record=False, pf=pf)
+    finally:
+        ss_mod.SPARSE_CROSSOVER = old
+    assert res.small_signal.method == "sparse"
+    sparse = res.table()
+    for col in ("max_real_eig", "fastest_decay", "fastest_oscillation"):
+        np.testing.assert_allclose(sparse[col], dense[col], rtol=1e-8)
+    for col in ("eig_stable", "eig_fast_ok", "simulated"):
+        np.testing.assert_array_equal(sparse[col], dense[col])
