@@ -190,6 +190,9 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     i.add_argument("--linear-solver", choices=("auto", "dense", "sparse"), default="auto",
                    help="Newton's linear algebra: dense batched, sparse LU per realisation, or "
                    f"auto (sparse above {SPARSE_ABOVE} variables); default %(default)s")
+    i.add_argument("--modes", default="criteria", choices=sc.MODES_CHOICES,
+                   help="small-signal modes: 'criteria' (the rightmost and fastest, sparse on "
+                   "large grids) or 'all' (dense, every mode); default %(default)s")
     o = p.add_argument_group("output")
     o.add_argument(
         "--out",

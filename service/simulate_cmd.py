@@ -40,6 +40,7 @@ FROM_DYR = "from-dyr"
 GENERATOR_CHOICES = ("gsc", *MACHINE_KINDS, FROM_DYR)
 EXCITER_CHOICES, GOVERNOR_CHOICES, PSS_CHOICES = EXCITERS, GOVERNORS, STABILISERS
 MACHINE_OPTIONS = {"exciter": "--exciter", "governor": "--governor", "pss": "--pss"}
+MODES_CHOICES = ("criteria", "all")  # --modes: what criteria 2 and 3 need (sized), or every mode
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,7 @@ class SimulateRequest:
     machines: MachineSpec | None = None  # None: GSC converters
     generators: str = "gsc"  # the --generators choice
     q_limits: bool = True  # --no-q-limits: False
+    modes: str = "criteria"  # --modes
 
     def scenario(self) -> Scenario:
         gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual)
@@ -71,6 +73,7 @@ class SimulateRequest:
             integrator=self.integrator,
             load_model=self.load_model,
             machines=self.machines,
+            modes=self.modes,
         )
 
     def settings(self) -> dict:
@@ -103,6 +106,7 @@ class SimulateRequest:
             "pss": self.machines.pss if self.machines else None,
             "damping": self.machines.damping if self.machines else None,
             "q_limits": self.q_limits,
+            "modes": self.modes,
         }
 
 
@@ -192,6 +196,7 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         machines,
         args.generators,
         getattr(args, "q_limits", True),
+        getattr(args, "modes", "criteria"),
     )
 
 
