@@ -22,6 +22,7 @@ from campaigns.spec import (
     BranchOutageSpec,
     CampaignSpec,
     DeviceTripSpec,
+    GeneratorTripSpec,
     LoadStepSpec,
     grid_case,
     resolve_base,
@@ -29,7 +30,7 @@ from campaigns.spec import (
 from simcore.build import GSCSpec
 from simcore.case import Case
 from simcore.criteria import CriteriaOptions
-from simcore.events import BranchOutage, DeviceTrip, Event, LoadStep
+from simcore.events import BranchOutage, DeviceTrip, Event, GeneratorTrip, LoadStep
 from simcore.integrate import IntegratorOptions
 from simcore.metrics import MetricWeights
 from simcore.powerflow import PowerFlowResult, solve_power_flow
@@ -153,6 +154,8 @@ def build_events(spec: CampaignSpec, context: GridContext, draws: pd.DataFrame) 
             events.append(BranchOutage(ev.time, ev.branch))
         elif isinstance(ev, DeviceTripSpec):
             events.append(DeviceTrip(ev.time, context.gsc_buses.index(ev.device)))
+        elif isinstance(ev, GeneratorTripSpec):
+            events.append(GeneratorTrip(ev.time, ev.bus, ev.id))
     return tuple(events)
 
 

@@ -21,6 +21,7 @@ from scipy.stats import qmc
 
 from campaigns.presets import parse_parameter
 from campaigns.spec import CampaignSpec, ParameterSpec, resolve_base
+from simcore.buslist import bus_choices
 
 __all__ = ["check_indices", "draw", "parameter_arrays", "unit_design"]
 
@@ -137,7 +138,8 @@ def _targets(column: str, gsc_buses) -> tuple[str, np.ndarray]:
         return name, np.ones(buses.size, dtype=bool)
     mask = buses == int(bus)
     if not mask.any():
-        raise ValueError(f"{column}: no converter at bus {bus} (converter buses {buses.tolist()})")
+        raise ValueError(f"{column}: no converter at bus {bus} "
+                         f"({bus_choices(buses.tolist(), int(bus), 'converter buses')})")
     return name, mask
 
 

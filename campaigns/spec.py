@@ -17,7 +17,8 @@ Semantics worth knowing:
   every device the leader covers (per device for per-device leaders).
 - ``contingency``: ``load_step`` (bus number, ``p``/``q`` pu system base, ``sign`` random or
   fixed), ``branch_outage`` (0-based position in the case's branch list), ``device_trip``
-  (terminal bus number of the converter, like ``parameters.devices``).
+  (terminal bus number of the converter, like ``parameters.devices``), ``generator_trip``
+  (``bus`` and PSS/E machine ``id``, the ID optional where the bus has one generator).
 - ``simulation.adaptive``: the adaptive step is shared by the batch, so results then depend
   on the chunk composition; campaigns that need determinism keep the fixed step (default).
 """
@@ -44,8 +45,10 @@ from pydantic import (
 )
 
 from campaigns.presets import PARAMETER_NAMES, PresetError, get_preset
+from simcore.buslist import bus_choices
 from simcore.case import Case, CaseError
 from simcore.cases import builtin_cases, load_case
+from simcore.events import EventError, find_generator
 
 __all__ = [
     "BaseFrom",
@@ -55,6 +58,7 @@ __all__ = [
     "CriteriaSpec",
     "DeviceTripSpec",
     "GSCConfig",
+    "GeneratorTripSpec",
     "GridSpec",
     "LoadStepSpec",
     "ParameterSpec",
@@ -268,8 +272,23 @@ class DeviceTripSpec(_Model):
     time: float = 1.0
 
 
+class GeneratorTripSpec(_Model):
+    type: Literal["generator_trip"]
+    bus: int  # bus number of the generator
+    id: str | None = None  # PSS/E machine ID; None: the only generator at that bus
+    time: float = 1.0
+
+    @field_validator("id", mode="before")
+    @classmethod
+    def _id_text(cls, v):
+        if isinstance(v, bool):
+            raise ValueError("expected a machine ID (text or number)")
+        return str(v) if isinstance(v, int | float) else v
+
+
 ContingencySpec = Annotated[
-    LoadStepSpec | BranchOutageSpec | DeviceTripSpec, Field(discriminator="type")
+    LoadStepSpec | BranchOutageSpec | DeviceTripSpec | GeneratorTripSpec,
+    Field(discriminator="type"),
 ]
 
 
@@ -391,13 +410,13 @@ class CampaignSpec(_Model):
                 if b not in gen_buses:
                     raise ValueError(
                         f"parameters[{i}].devices: bus {b} has no converter in "
-                        f"case {case.name!r} (generator buses {gen_buses})"
+                        f"case {case.name!r} ({bus_choices(gen_buses, b, 'generator buses')})"
                     )
         for i, ev in enumerate(self.contingency):
             if isinstance(ev, LoadStepSpec) and ev.bus not in buses:
                 raise ValueError(
                     f"contingency[{i}].bus: {ev.bus} is not a bus of case "
-                    f"{case.name!r} (buses {sorted(buses)})"
+                    f"{case.name!r} ({bus_choices(buses, ev.bus)})"
                 )
             if isinstance(ev, BranchOutageSpec) and ev.branch >= len(case.branches):
                 raise ValueError(
@@ -410,8 +429,14 @@ class CampaignSpec(_Model):
                     why = "no converter" if n_at == 0 else f"{n_at} converters (ambiguous)"
                     raise ValueError(
                         f"contingency[{i}].device: bus {ev.device} has {why} in "
-                        f"case {case.name!r} (generator buses {gen_buses})"
+                        f"case {case.name!r} "
+                        f"({bus_choices(gen_buses, ev.device, 'generator buses')})"
                     )
+            if isinstance(ev, GeneratorTripSpec):
+                try:
+                    find_generator(case, ev.bus, ev.id)
+                except EventError as exc:
+                    raise ValueError(f"contingency[{i}].{exc}") from None
 
     # ------------------------------------------------------------------ derived views
     @property

@@ -129,7 +129,7 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     m.add_argument("--damping", type=sc.non_negative_number, default=None, metavar="D",
                    help="damping D of every machine, pu power per pu speed on the machine "
                    "base (default: the case's dynamic data, 0 for wscc9)")
-    e = p.add_argument_group("contingency (a sustained load step)")
+    e = p.add_argument_group("contingency (a sustained load step and/or generator trips)")
     e.add_argument(
         "--step-bus",
         type=int,
@@ -163,6 +163,7 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="no contingency: the run stays at the operating point",
     )
+    sc.add_trip_arguments(e)
     i = p.add_argument_group("integration")
     i.add_argument(
         "--t-end",

@@ -2,8 +2,11 @@
 
 Every generator of the case becomes a GSC converter with the same ``M, D, K`` (pu on its own
 rating), or with ``--generators`` a synchronous machine (classical, two-axis, sixth order) with
-the exciter, governor and PSS chosen; the default contingency is the paper's sustained load
-step of +0.5 pu P + 0.5 pu Q (system base) at bus 5, t = 1 s.
+the exciter, governor and PSS chosen. The contingency is a sustained load step
+(``--step-*``), the trip of one or more generators (``--trip-generator BUS[:ID]``, at
+``--trip-time``), both, or none (``--no-event``). With the built-in ``wscc9`` and no event option
+it is the paper's load step of +0.5 pu P + 0.5 pu Q (system base) at bus 5, t = 1 s; any other
+case must name its event (that step is the 9-bus study's, not a default for other grids).
 """
 
 from __future__ import annotations
@@ -23,9 +26,10 @@ from service.errors import CLIError
 from service.summary import render_text, summarise, to_json
 from simcore.build import GSCSpec
 from simcore.build_machines import EXCITERS, GOVERNORS, STABILISERS, MachineSpec
+from simcore.buslist import bus_choices
 from simcore.case import Case, CaseError
 from simcore.cases import load_case
-from simcore.events import LoadStep
+from simcore.events import EventError, GeneratorTrip, LoadStep, parse_generator
 from simcore.integrate import IntegratorOptions
 from simcore.machines_data import MACHINE_KINDS, DynamicDataError
 from simcore.models.gsc import GSCParams, ModelError
@@ -36,6 +40,9 @@ DEFAULT_CASE = "wscc9"
 DEFAULT_PRESET = "vsm"
 DEFAULT_STEP = {"bus": 5, "p": 0.5, "q": 0.5, "time": 1.0}  # bus number, pu system base, s
 STEP_OPTIONS = {"bus": "--step-bus", "p": "--step-p", "q": "--step-q", "time": "--step-time"}
+DEFAULT_TRIP_TIME = 1.0  # s
+EVENT_CHOICE = "--step-bus BUS [--step-p P --step-q Q --step-time S], --trip-generator BUS[:ID] "
+EVENT_CHOICE += "[--trip-time S] or --no-event"
 FROM_DYR = "from-dyr"
 GENERATOR_CHOICES = ("gsc", *MACHINE_KINDS, FROM_DYR)
 EXCITER_CHOICES, GOVERNOR_CHOICES, PSS_CHOICES = EXCITERS, GOVERNORS, STABILISERS
@@ -59,10 +66,11 @@ class SimulateRequest:
     load_model: str
     machines: MachineSpec | None = None  # None: GSC converters
     generators: str = "gsc"  # the --generators choice
+    trips: tuple[GeneratorTrip, ...] = ()  # --trip-generator, at --trip-time
 
     def scenario(self) -> Scenario:
         gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual)
-        events = (self.event,) if self.event else ()
+        events = ((self.event,) if self.event else ()) + self.trips
         return Scenario(
             case=self.case,
             gsc=None if self.machines is not None else gsc,
@@ -90,6 +98,7 @@ class SimulateRequest:
             "K": self.K.tolist(),
             "dual": self.dual,
             "event": event,
+            "trips": [{"bus": t.bus, "id": t.id, "time": t.time} for t in self.trips],
             "t_end": self.integrator.t_end,
             "dt": self.integrator.dt,
             "adaptive": self.integrator.adaptive,
@@ -187,6 +196,7 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         args.load_model,
         machines,
         args.generators,
+        _trips(args, case),
     )
 
 
@@ -256,6 +266,55 @@ def _dynamics_notes(request: SimulateRequest) -> list[str]:
     return notes
 
 
+def generator_ref(text: str) -> tuple[int, str | None]:
+    """argparse type of ``--trip-generator``: ``"3"`` -> ``(3, None)``, ``"3:1"`` ->
+    ``(3, "1")``."""
+    try:
+        return parse_generator(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_trip_arguments(group) -> None:
+    """``--trip-generator`` and ``--trip-time`` (in the parser's contingency group)."""
+    group.add_argument(
+        "--trip-generator", action="append", type=generator_ref, default=None,
+        metavar="BUS[:ID]",
+        help="trip the generator at bus BUS (PSS/E machine ID after a colon; the ID may be "
+        "omitted where the bus has one generator), whatever its model; repeatable; may be "
+        "combined with a load step")
+    group.add_argument(
+        "--trip-time", type=finite_number, default=None, metavar="S",
+        help=f"time of the trips in s, in (0, t_end) (default {DEFAULT_TRIP_TIME})")
+
+
+def _trips(args: argparse.Namespace, case: Case) -> tuple[GeneratorTrip, ...]:
+    refs = getattr(args, "trip_generator", None) or []
+    t = getattr(args, "trip_time", None)
+    if not refs:
+        if t is not None:
+            raise CLIError("--trip-time", "needs --trip-generator BUS[:ID]")
+        return ()
+    if args.no_event:
+        raise CLIError("--no-event", "not allowed with --trip-generator")
+    t = DEFAULT_TRIP_TIME if t is None else t
+    if not 0.0 < t < args.t_end:
+        raise CLIError("--trip-time", f"{t} s must lie in (0, t_end = {args.t_end} s)")
+    trips, seen = [], {}
+    for bus, gen_id in refs:
+        trip = GeneratorTrip(time=float(t), bus=bus, id=gen_id)
+        try:
+            k = trip.position(case)
+        except EventError as exc:
+            raise CLIError("--trip-generator", f"{trip.label()}: {exc}") from None
+        if k in seen:
+            raise CLIError("--trip-generator", f"{trip.label()} names the same generator as "
+                           f"{seen[k]}")
+        seen[k] = trip.label()
+        trips.append(trip)
+    return tuple(trips)
+
+
 def _event(args: argparse.Namespace, case: Case) -> LoadStep | None:
     given = {key: getattr(args, f"step_{key}") for key in STEP_OPTIONS}
     if args.no_event:
@@ -263,12 +322,22 @@ def _event(args: argparse.Namespace, case: Case) -> LoadStep | None:
         if clash:
             raise CLIError("--no-event", f"not allowed with {', '.join(clash)}")
         return None
+    if all(v is None for v in given.values()):
+        if getattr(args, "trip_generator", None):
+            return None  # the trip is the event
+        if args.case != DEFAULT_CASE:
+            raise CLIError("--case", f"case {case.name!r} needs an event: the default load "
+                           f"step (bus {DEFAULT_STEP['bus']}, +{DEFAULT_STEP['p']} pu) belongs "
+                           f"to the built-in {DEFAULT_CASE} study; give {EVENT_CHOICE}")
+    elif given["bus"] is None and args.case != DEFAULT_CASE:
+        raise CLIError("--step-bus", f"required with case {case.name!r} (the default bus "
+                       f"{DEFAULT_STEP['bus']} belongs to the built-in {DEFAULT_CASE} study)")
     step = {k: DEFAULT_STEP[k] if v is None else v for k, v in given.items()}
     if step["bus"] not in case.bus_numbers:
         raise CLIError(
             "--step-bus",
             f"bus {step['bus']} is not in case {case.name!r} "
-            f"(buses: {', '.join(map(str, case.bus_numbers))})",
+            f"({bus_choices(case.bus_numbers, step['bus'])})",
         )
     if not 0.0 < step["time"] < args.t_end:
         raise CLIError("--step-time", f"{step['time']} s must lie in (0, t_end = {args.t_end} s)")

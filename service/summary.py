@@ -11,11 +11,13 @@ import numpy as np
 
 from simcore.build_machines import machine_models
 from simcore.criteria import CRITERIA
+from simcore.events import GeneratorTrip, LoadStep
 from simcore.metrics import MU_KEYS
 from simcore.qep import device_qep, qep_coefficients
 from simcore.run import Generators, RunResult
 
 LEAST_DAMPED_SHOWN = 5  # oscillatory pairs and real modes in the text summary
+FULL_TABLE_ROWS = 30  # per-bus / per-unit tables longer than this show extremes and a count
 
 CRITERION_TEXT = {
     "cf_settled": "1. internal complex frequency settled over the last window",
@@ -37,8 +39,11 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
     row = result.verdict.row(b)
     buses = result.gen_buses
     modes = ss.to_frame(b)
+    events = contingencies(result)
     return {
         "case": system.case.name,
+        "event": events[0] if events else None,
+        "events": events,
         "stable": row["stable"],
         "paper_stable": row["paper_stable"],
         "failure_reason": row["failure_reason"],
@@ -80,6 +85,33 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
         "settings": settings,
         "wall_s": {**result.wall_s, "total": total_s},
     }
+
+
+def contingencies(result: RunResult) -> list[dict[str, Any]]:
+    """The run's events in time order, each ``{"kind", "time_s", ...}``: a load step
+    ``{bus, p, q}`` (pu system base, realisation 0's sign applied); a generator trip
+    ``{bus, id, mw_lost, share_of_load}``: the unit's electrical P at the operating point (MW)
+    and its share of the total load P there (%)."""
+    case, pf = result.system.case, result.power_flow
+    load_mw = sum(ld.demand(pf.v[case.bus_index(ld.bus)]).real for ld in case.loads)
+    load_mw *= case.base_mva
+    out = []
+    for ev in sorted(result.scenario.events, key=lambda e: e.time):
+        if isinstance(ev, GeneratorTrip):
+            k = ev.position(case)
+            mw = float(pf.gen_p[k]) * case.base_mva
+            out.append({"kind": "generator_trip", "bus": ev.bus,
+                        "id": case.generators[k].machine_id.strip() or None,
+                        "time_s": ev.time, "mw_lost": mw,
+                        "share_of_load": 100.0 * mw / load_mw if load_mw else None})
+        elif isinstance(ev, LoadStep):
+            sign = float(np.ravel(ev.sign)[0])
+            out.append({"kind": "load_step", "bus": ev.bus, "time_s": ev.time,
+                        "p": sign * float(np.ravel(ev.p)[0]),
+                        "q": sign * float(np.ravel(ev.q)[0])})
+        else:
+            out.append({"kind": type(ev).__name__, "time_s": ev.time})
+    return out
 
 
 def _machines(system, b: int) -> list[dict[str, Any]]:
@@ -144,10 +176,44 @@ def _event_text(ev: dict | None) -> str:
     )
 
 
+def _trip_text(ev: dict) -> str:
+    unit = f"bus {ev['bus']}" + (f" (ID {ev['id']!r})" if ev["id"] is not None else "")
+    share = "" if ev["share_of_load"] is None else f", {ev['share_of_load']:.2f} % of the load"
+    return (f"event: generator trip at {unit}, t = {ev['time_s']} s: {ev['mw_lost']:.2f} MW "
+            f"lost{share}")
+
+
+def _event_lines(s: dict) -> list[str]:
+    """The load step (as in the settings) and every generator trip, one line each."""
+    trips = [ev for ev in s.get("events", []) if ev["kind"] == "generator_trip"]
+    ev = s["settings"]["event"]
+    lines = [_event_text(ev)] if ev is not None or not trips else []
+    return lines + [_trip_text(t) for t in trips]
+
+
+def _extremes(rows: list[dict], key: str, label: str, fmt: str, unit: str) -> str:
+    """``label: min X (bus a), max Y (bus b)`` over ``rows`` (non-finite values skipped)."""
+    good = [r for r in rows if r[key] is not None and math.isfinite(r[key])]
+    if not good:
+        return f"  {label}: n/a"
+    lo = min(good, key=lambda r: r[key])
+    hi = max(good, key=lambda r: r[key])
+    return (f"  {label}: min {format(lo[key], fmt)}{unit} (bus {lo['bus']}), "
+            f"max {format(hi[key], fmt)}{unit} (bus {hi['bus']})")
+
+
+def _table(rows: list[dict], full: list[str], summary: list[str], what: str) -> list[str]:
+    """``full`` (one line per row) for up to FULL_TABLE_ROWS rows, else a count line and the
+    ``summary`` lines (extremes)."""
+    if len(rows) <= FULL_TABLE_ROWS:
+        return full
+    return [f"  {len(rows)} {what} (more than {FULL_TABLE_ROWS}: extremes only; every row is "
+            "in --json)", *summary]
+
+
 def render_text(s: dict) -> str:
     """The default (human) output of ``gsc simulate``."""
     st = s["settings"]
-    ev = st["event"]
     n_gen = len(s["final"]["buses"])
     if st.get("generators", "gsc") == "gsc":
         units = (f"{n_gen} GSC converters, preset {st['preset']}"
@@ -160,7 +226,7 @@ def render_text(s: dict) -> str:
         f"case {s['case']}: {units}, t_end = {st['t_end']} s, "
         f"dt = {st['dt']} s{' (adaptive)' if st['adaptive'] else ''}, "
         f"load model {st['load_model']}",
-        _event_text(ev),
+        *_event_lines(s),
     ]
     if st["params"]:
         lines.append("parameters: " + ", ".join(f"{k}={v:g}" for k, v in st["params"].items()))
@@ -180,20 +246,30 @@ def render_text(s: dict) -> str:
         "",
         f"power flow ({s['power_flow']['iterations']} iterations, max mismatch "
         f"{s['power_flow']['max_mismatch']:.1e} pu); pu system base",
-        "  bus   v [pu]   theta [deg]",
     ]
-    lines += [
-        f"  {r['bus']:>3}  {r['v']:8.5f}  {r['theta_deg']:11.5f}" for r in s["power_flow"]["buses"]
-    ]
-    lines.append("  generator bus   p [pu]    q [pu]")
-    lines += [
-        f"  {r['bus']:>13}  {r['p']:8.5f}  {r['q']:8.5f}" for r in s["power_flow"]["generators"]
-    ]
+    buses, gens = s["power_flow"]["buses"], s["power_flow"]["generators"]
+    lines += _table(
+        buses,
+        ["  bus   v [pu]   theta [deg]"]
+        + [f"  {r['bus']:>3}  {r['v']:8.5f}  {r['theta_deg']:11.5f}" for r in buses],
+        [_extremes(buses, "v", "v", ".5f", " pu"),
+         _extremes(buses, "theta_deg", "theta", ".5f", " deg")], "buses")
+    lines += _table(
+        gens,
+        ["  generator bus   p [pu]    q [pu]"]
+        + [f"  {r['bus']:>13}  {r['p']:8.5f}  {r['q']:8.5f}" for r in gens],
+        [_extremes(gens, "p", "generator p", ".5f", " pu"),
+         _extremes(gens, "q", "generator q", ".5f", " pu"),
+         f"  total generation p = {sum(r['p'] for r in gens):.5f} pu"], "generators")
     if s["machines"]:
-        lines += ["", "machine initial conditions:",
-                  "  bus  model      delta [deg]   E'd [pu]   E'q [pu]   Efd [pu]"]
-        lines += [f"  {r['bus']:>3}  {r['model']:<9} {r['delta_deg']:12.4f} {r['ed1']:10.4f} "
-                  f"{r['eq1']:10.4f} {r['efd']:10.4f}" for r in s["machines"]]
+        lines += ["", "machine initial conditions:"]
+        lines += _table(
+            s["machines"],
+            ["  bus  model      delta [deg]   E'd [pu]   E'q [pu]   Efd [pu]"]
+            + [f"  {r['bus']:>3}  {r['model']:<9} {r['delta_deg']:12.4f} {r['ed1']:10.4f} "
+               f"{r['eq1']:10.4f} {r['efd']:10.4f}" for r in s["machines"]],
+            [_extremes(s["machines"], "delta_deg", "delta", ".4f", " deg"),
+             _extremes(s["machines"], "efd", "Efd", ".4f", " pu")], "machines")
     lines += [
         "",
         f"eigenvalues: {s['n_modes']} modes"
@@ -215,18 +291,24 @@ def render_text(s: dict) -> str:
         "",
         "mu (post-disturbance):  " + "  ".join(f"{k} = {_num(mu[k], '.4e')}" for k in MU_KEYS),
     ]
-    lines += [
-        f"  bus {r['bus']:>3}:  " + "  ".join(f"{k} = {_num(r[k], '.4e')}" for k in MU_KEYS)
-        for r in s["mu_per_bus"]
-    ]
+    per_bus = s["mu_per_bus"]
+    lines += _table(
+        per_bus,
+        [f"  bus {r['bus']:>3}:  " + "  ".join(f"{k} = {_num(r[k], '.4e')}" for k in MU_KEYS)
+         for r in per_bus],
+        [_extremes(per_bus, "ts", "mu ts per bus", ".4e", "")], "generator buses")
     lines += ["", "metrics:"]
     lines += [f"  {k:<17} {_num(v)}" for k, v in s["metrics"].items()]
     what = "internal omega" if not s["machines"] else "rotor speed omega"
     lines += ["", f"final state ({what}, terminal v):"]
-    lines += [
-        f"  bus {bus:>3}:  omega = {_num(w, '.10f')} pu  v = {_num(v, '.6f')} pu"
-        for bus, w, v in zip(s["final"]["buses"], s["final"]["omega"], s["final"]["v"], strict=True)
-    ]
+    final = [{"bus": bus, "omega": w, "v": v} for bus, w, v in
+             zip(s["final"]["buses"], s["final"]["omega"], s["final"]["v"], strict=True)]
+    lines += _table(
+        final,
+        [f"  bus {r['bus']:>3}:  omega = {_num(r['omega'], '.10f')} pu  "
+         f"v = {_num(r['v'], '.6f')} pu" for r in final],
+        [_extremes(final, "omega", "omega", ".10f", " pu"),
+         _extremes(final, "v", "v", ".6f", " pu")], "units")
     walls = s["wall_s"]
     lines += ["", "wall time: " + ", ".join(f"{k} {v:.3f} s" for k, v in walls.items())]
     return "\n".join(lines) + "\n"

@@ -16,6 +16,7 @@ from simcore.dae import Layout, NetworkModel
 from simcore.models.gsc import GSCFilter, GSCModel, GSCParams
 from simcore.models.infinite_bus import InfiniteBusModel
 from simcore.models.loads import ZIPCoefficients, ZIPLoadModel
+from simcore.models.static_generator import StaticGeneratorModel
 from simcore.network import build_network
 from simcore.powerflow import PowerFlowResult, solve_power_flow
 from simcore.system import DynamicSystem
@@ -55,22 +56,35 @@ def build_system(
     load_model: str | ZIPCoefficients = "p",
     infinite_buses: tuple[int, ...] = (),
     machines: MachineSpec | None = None,
+    static_generators: tuple[int, ...] = (),
 ) -> DynamicSystem:
     """Every generator becomes a GSC converter (``machines`` None, the default) or a
-    synchronous machine with its controls (``machines``), except those at ``infinite_buses``."""
+    synchronous machine with its controls (``machines``), except those at ``infinite_buses``
+    and those listed in ``static_generators`` (0-based positions in ``case.generators``):
+    constant ``P + jQ`` injections without dynamics (:mod:`simcore.models.static_generator`).
+
+    Every generator model carries ``gen_positions``, the positions in ``case.generators`` of its
+    devices (what :class:`simcore.events.GeneratorTrip` looks up)."""
     pf = pf or solve_power_flow(case)
     if B < 1:
         raise ValueError(f"B: must be >= 1, got {B}")
     for bus in infinite_buses:
         case.bus_index(bus)
+    static = set(static_generators)
+    n_gen = len(case.generators)
+    bad = sorted(k for k in static if not 0 <= k < n_gen)
+    if bad:
+        raise ValueError(f"static_generators: {bad} are not generator positions "
+                         f"(0..{n_gen - 1})")
     layout = Layout(n_bus=case.n_bus, bus_numbers=case.bus_numbers)
     network = NetworkModel(build_network(case), layout)
     s_gen = pf.gen_p + 1j * pf.gen_q
     gens = list(enumerate(case.generators))
-    conv = [(k, g) for k, g in gens if g.bus not in infinite_buses]
     inf = [(k, g) for k, g in gens if g.bus in infinite_buses]
+    fixed = [(k, g) for k, g in gens if k in static and g.bus not in infinite_buses]
+    conv = [(k, g) for k, g in gens if g.bus not in infinite_buses and k not in static]
     if not conv and not inf:
-        raise CaseError(f"case {case.name!r}: no generators to model")
+        raise CaseError(f"case {case.name!r}: no generators with dynamics to model")
     models = []
     x_parts, y_extra = [], []
     if conv and machines is not None:
@@ -96,11 +110,19 @@ def build_system(
         model = GSCModel(layout, bus_pos, s_n, case.base_mva, omega_base(case.f_hz), filt,
                          params, _labels("gsc", [g.bus for _, g in conv]))
         x_parts.append(model.init(pf.v, pf.theta, s_gen[[k for k, _ in conv]]).reshape(-1))
+        model.gen_positions = np.array([k for k, _ in conv], dtype=int)
         models.append(model)
     if inf:
         model = InfiniteBusModel(layout, [case.bus_index(g.bus) for _, g in inf],
                                  _labels("inf", [g.bus for _, g in inf]), B)
         y_extra.append(model.init(pf.v, pf.theta, s_gen[[k for k, _ in inf]]).reshape(-1))
+        model.gen_positions = np.array([k for k, _ in inf], dtype=int)
+        models.append(model)
+    if fixed:
+        model = StaticGeneratorModel(layout, [case.bus_index(g.bus) for _, g in fixed],
+                                     _labels("sg", [g.bus for _, g in fixed]), B,
+                                     [k for k, _ in fixed])
+        model.init(s_gen[[k for k, _ in fixed]])
         models.append(model)
     coeffs = load_model if isinstance(load_model, ZIPCoefficients) else ZIPCoefficients.named(
         load_model)

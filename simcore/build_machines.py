@@ -119,6 +119,7 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
         model = MACHINE_MODELS[kind](
             layout, [case.bus_index(r[1].bus) for r in group], [r[5] for r in group],
             [r[3] for r in group], case.base_mva, omega_b, B, saturation=spec.saturation)
+        model.gen_positions = np.array([r[0] for r in group], dtype=int)  # in case.generators
         machines.append((model, group))
         models.append(model)
     # controls: one device per machine that has one, in machine order

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from simcore.buslist import bus_choices
+from simcore.case import Case
 from simcore.system import DynamicSystem
 
 
@@ -79,7 +81,81 @@ class DeviceTrip:
         model.status[:, self.device] = 0.0
 
 
-Event = LoadStep | BranchOutage | DeviceTrip
+@dataclass(frozen=True)
+class GeneratorTrip:
+    """The generator at bus ``bus`` with PSS/E machine ID ``id`` (``None``: the only one at
+    that bus) disconnects, whatever its model: a GSC converter, a synchronous machine or a
+    static injection. It injects nothing afterwards and leaves the criteria, the metrics and
+    the centre-of-inertia weights (its model's ``status`` drops to 0; a machine's stator
+    current and electrical power go to zero, its rotor and controls stay decoupled)."""
+
+    time: float
+    bus: int
+    id: str | None = None
+
+    def position(self, case: Case) -> int:
+        """0-based position of the generator in ``case.generators``."""
+        return find_generator(case, self.bus, self.id)
+
+    def apply(self, system: DynamicSystem) -> None:
+        k = self.position(system.case)
+        for model in system.models:
+            index = getattr(model, "gen_positions", None)
+            if index is None or k not in index:
+                continue
+            if not hasattr(model, "status"):
+                raise EventError(f"bus: the generator at bus {self.bus} is modelled as "
+                                 f"{model.name!r}, which cannot trip")
+            model.status[:, int(np.nonzero(index == k)[0][0])] = 0.0
+            return
+        raise EventError(f"bus: the generator at bus {self.bus} is not part of the system")
+
+    def label(self) -> str:
+        return f"{self.bus}" if self.id is None else f"{self.bus}:{self.id}"
+
+
+def find_generator(case: Case, bus: int, machine_id: str | None = None) -> int:
+    """Position in ``case.generators`` of the generator at ``bus`` with PSS/E ID
+    ``machine_id`` (``Generator.machine_id``, compared without surrounding blanks); ``None``
+    when the bus has one generator. Raises :class:`EventError` naming ``bus`` or ``id``."""
+    numbers = case.bus_numbers
+    if bus not in set(numbers):
+        raise EventError(f"bus: {bus} is not a bus of case {case.name!r} "
+                         f"({bus_choices(numbers, bus)})")
+    at = [k for k, g in enumerate(case.generators) if g.bus == bus]
+    if not at:
+        gen_buses = [g.bus for g in case.generators]
+        raise EventError(f"bus: bus {bus} has no generator in case {case.name!r} "
+                         f"({bus_choices(gen_buses, bus, 'generator buses')})")
+    ids = [case.generators[k].machine_id.strip() for k in at]
+    shown = ", ".join(repr(i) for i in ids)
+    if machine_id is None:
+        if len(at) > 1:
+            raise EventError(f"id: bus {bus} has {len(at)} generators (IDs {shown}); name one "
+                             "as BUS:ID")
+        return at[0]
+    match = [k for k, i in zip(at, ids, strict=True) if i == str(machine_id).strip()]
+    if len(match) != 1:
+        why = "no generator" if not match else f"{len(match)} generators"
+        raise EventError(f"id: {why} with ID {str(machine_id).strip()!r} at bus {bus} "
+                         f"(IDs there: {shown})")
+    return match[0]
+
+
+def parse_generator(text: str) -> tuple[int, str | None]:
+    """``"BUS[:ID]"`` -> ``(bus, id or None)``; raises :class:`ValueError` with the reason."""
+    bus_text, sep, gen_id = str(text).strip().partition(":")
+    try:
+        bus = int(bus_text)
+    except ValueError:
+        raise ValueError(f"expected BUS[:ID] with an integer bus number, got {text!r}") from None
+    gen_id = gen_id.strip()
+    if sep and not gen_id:
+        raise ValueError(f"expected BUS[:ID], got {text!r} (empty ID)")
+    return bus, (gen_id if sep else None)
+
+
+Event = LoadStep | BranchOutage | DeviceTrip | GeneratorTrip
 
 
 def validate_events(events: list[Event], t_end: float) -> list[Event]:

@@ -42,6 +42,7 @@ class Scenario:
     infinite_buses: tuple[int, ...] = ()
     screen_eigen: bool = False  # skip the time domain where criterion 2 or 3 already fails
     machines: MachineSpec | None = None
+    static_generators: tuple[int, ...] = ()  # positions in case.generators: constant P + jQ
 
     @property
     def t_disturbance(self) -> float:
@@ -103,7 +104,8 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
     system = build_system(scenario.case, scenario.gsc, B=scenario.B, pf=pf,
                           load_model=scenario.load_model,
                           infinite_buses=scenario.infinite_buses,
-                          machines=scenario.machines)
+                          machines=scenario.machines,
+                          static_generators=scenario.static_generators)
     walls["setup"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     ss = analyse(system)
@@ -168,20 +170,30 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
 @dataclass(frozen=True)
 class Generators:
     """The generating units of a system as the criteria and metrics see them: GSC converters
-    (internal ``rho, omega``) or synchronous machines (rotor speed ``omega``, no ``rho``)."""
+    (internal ``rho, omega``) or synchronous machines (rotor speed ``omega``, no ``rho``).
+    Static generators (constant ``P + jQ``) have no frequency and are not among them; a
+    tripped unit (``status`` 0, :class:`simcore.events.GeneratorTrip`) stays listed but
+    leaves the criteria, ``mu`` and the centre-of-inertia weights."""
 
     bus_pos: np.ndarray  # (n,)
     omega_cols: np.ndarray  # (n,) global columns of the frequency (pu)
     rho_cols: np.ndarray | None  # (n,) or None (machines)
-    status: np.ndarray  # (B, n), 0 once tripped
+    units: tuple = ()  # the models, in order; their ``status`` is read live (events change it)
     gsc: object | None = None
     inertia: np.ndarray | None = None  # (B, n) H S_n / S_b of machines
+
+    @property
+    def status(self) -> np.ndarray:
+        """``(B, n)``: 1 in service, 0 once tripped, as the models hold it now."""
+        if len(self.units) == 1:
+            return self.units[0].status
+        return np.concatenate([m.status for m in self.units], axis=1)
 
     @staticmethod
     def of(system: DynamicSystem) -> Generators:
         if system.has_model("gsc"):
             g = system.model("gsc")
-            return Generators(g.bus_pos, g.x_idx[:, 3], g.x_idx[:, 2], g.status, gsc=g)
+            return Generators(g.bus_pos, g.x_idx[:, 3], g.x_idx[:, 2], (g,), gsc=g)
         ms = machine_models(system)
         if not ms:
             raise ValueError("system: neither GSC converters nor synchronous machines")
@@ -189,7 +201,7 @@ class Generators:
             np.concatenate([m.bus_pos for m in ms]),
             np.concatenate([m.col("omega") for m in ms]),
             None,
-            np.concatenate([m.status for m in ms], axis=1),
+            tuple(ms),
             inertia=np.concatenate([m.p["H"] * m.scale for m in ms], axis=1),
         )
 

@@ -16,6 +16,11 @@ angles in rad, in the machine's ``d, q`` frame with ``vd = v sin(delta - theta)`
 ``0, e'q, x'd, x'd``; two-axis: ``e'd, e'q, x'd, x'q``; sixth: ``e''d, e''q, x''d, x''q``); the
 subclass adds its rotor equations. A governor or exciter couples in by adding to the ``pm`` or
 ``vf`` row (PSAT's convention), so the machine works alone with constant ``pm`` and ``vf``.
+
+A tripped machine (``status`` 0, its breaker open) keeps its rows but is decoupled: the stator
+rows become ``0 = id``, ``0 = iq`` (no current, so ``pe = 0`` and no injection) and the turbine
+power leaves the swing equation (the valves close: ``2H omega' = -D (omega - 1)``); the rotor
+and field equations and the controls keep running on bounded inputs, so the DAE stays regular.
 """
 
 from __future__ import annotations
@@ -159,18 +164,31 @@ class SynchronousMachine:
         pe = (vq + ra * iq) * iq + (vd + ra * id_) * id_
         s0, ns = self.x_idx[0, 0], len(self.STATES)
         fv = ctx.f[:, s0 : s0 + ns * self.n].reshape(-1, self.n, ns)
+        off = self._tripped(ctx)
+        stator_d = vd + ra * id_ - ed - Xq * iq
+        stator_q = vq + ra * iq - eq + Xd * id_
+        pm_in = pm
+        if off is not None:  # open breaker: no stator current, no turbine power
+            stator_d, stator_q = np.where(off, id_, stator_d), np.where(off, iq, stator_q)
+            pm_in = np.where(off, 0.0, pm)
         fv[..., 0] = self.omega_b * (omega - 1.0)
-        fv[..., 1] = pm - pe - p["D"] * (omega - 1.0)
+        fv[..., 1] = pm_in - pe - p["D"] * (omega - 1.0)
         self.rotor_residual(fv, xv, p, id_, iq, vf)
         y0 = self.y_idx[0, 0]
         gv = ctx.g[:, y0 : y0 + 4 * self.n].reshape(-1, self.n, 4)
-        gv[..., 0] += vd + ra * id_ - ed - Xq * iq
-        gv[..., 1] += vq + ra * iq - eq + Xd * id_
+        gv[..., 0] += stator_d
+        gv[..., 1] += stator_q
         gv[..., 2] += self.setpoints["pm_0"] - pm
         gv[..., 3] += self.setpoints["vf_0"] - vf
         w = self.scale * self.status[ctx.sel]
         P, Q = vd * id_ + vq * iq, vq * id_ - vd * iq
         ctx.add_bus_power_real(self.bus_pos, P * w, Q * w, self._unique)
+
+    def _tripped(self, ctx: EvalContext) -> np.ndarray | None:
+        """``(b, n)`` True where the machine is tripped; None where none is (the common case:
+        the equations are then evaluated exactly as without trips)."""
+        off = self.status[ctx.sel] == 0
+        return off if off.any() else None
 
     def rotor_residual(self, fv, xv, p, id_, iq, vf) -> None:
         """Write the rotor rows of ``fv`` (subclasses)."""
@@ -197,26 +215,31 @@ class SynchronousMachine:
         # pe derivatives
         pe_d = vq * id_ - vd * iq
         pe_v = (vq * iq + vd * id_) / v
+        off = self._tripped(ctx)
+        keep = (lambda val: val) if off is None else (lambda val: np.where(off, 0.0, val))
+        diag = (lambda val: val) if off is None else (lambda val: np.where(off, 1.0, val))
         ent: list[Entry] = [
             (cd, cw, self.omega_b),
             (cw, cw, -p["D"]),
-            (cw, cpm, 1.0),
+            (cw, cpm, keep(1.0)),
             (cw, cid, -(vd + 2 * ra * id_)),
             (cw, ciq, -(vq + 2 * ra * iq)),
             (cw, cd, -pe_d),
             (cw, cth, pe_d),
             (cw, cv, -pe_v),
-            # d-axis stator
-            (cid, cd, vq), (cid, cth, -vq), (cid, cv, vd / v), (cid, cid, ra), (cid, ciq, -Xq),
-            # q-axis stator
-            (ciq, cd, -vd), (ciq, cth, vd), (ciq, cv, vq / v), (ciq, ciq, ra), (ciq, cid, Xd),
+            # d-axis stator (tripped: 0 = id)
+            (cid, cd, keep(vq)), (cid, cth, keep(-vq)), (cid, cv, keep(vd / v)),
+            (cid, cid, diag(ra)), (cid, ciq, keep(-Xq)),
+            # q-axis stator (tripped: 0 = iq)
+            (ciq, cd, keep(-vd)), (ciq, cth, keep(vd)), (ciq, cv, keep(vq / v)),
+            (ciq, ciq, diag(ra)), (ciq, cid, keep(Xd)),
             (cpm, cpm, -1.0),
             (cvf, cvf, -1.0),
         ]
         if self.E_D is not None:
-            ent.append((cid, self.col(self.E_D), -1.0))
+            ent.append((cid, self.col(self.E_D), keep(-1.0)))
         if self.E_Q is not None:
-            ent.append((ciq, self.col(self.E_Q), -1.0))
+            ent.append((ciq, self.col(self.E_Q), keep(-1.0)))
         ent += self.rotor_entries(xv, p, id_, iq)
         w = self.scale * self.status[ctx.sel]
         P, Q = vd * id_ + vq * iq, vq * id_ - vd * iq

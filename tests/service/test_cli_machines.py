@@ -89,9 +89,10 @@ def test_bad_machine_options(capsys, args, option, text):
 def test_from_dyr(capsys):
     from tests.simcore.test_dyr_dynamics import DATA
 
+    # a case other than the built-in wscc9 names its event (no silent default load step)
     rc, out, err = run_cli(capsys, "simulate", *SHORT, "--case", str(DATA / "wscc9_v33.raw"),
                            "--dyr", str(DATA / "wscc9.dyr"), "--generators", "from-dyr",
-                           "--json")
+                           "--step-bus", "5", "--json")
     assert rc == 0, err
     s = _strict_json(out)
     assert [m["model"] for m in s["machines"]] == ["classical", "sixth", "sixth"]
