@@ -10,6 +10,7 @@ from simcore.models.infinite_bus import InfiniteBusModel
 from simcore.models.loads import ZIPLoadModel
 from simcore.models.pss2 import PSS2Model
 from simcore.models.sixth_order import SixthOrderMachine
+from simcore.models.static_generator import StaticGeneratorModel
 from simcore.models.two_axis import TwoAxisMachine
 
 MODELS = (
@@ -21,9 +22,10 @@ MODELS = (
     ("governor_tg1", GovernorTG1Model),
     ("pss2", PSS2Model),
     ("infinite_bus", InfiniteBusModel),
+    ("static_gen", StaticGeneratorModel),
     ("zip_load", ZIPLoadModel),
 )
 
 __all__ = ["MODELS", "ClassicalMachine", "ExciterDC1Model", "GSCModel", "GovernorTG1Model",
-           "InfiniteBusModel", "PSS2Model", "SixthOrderMachine", "TwoAxisMachine",
-           "ZIPLoadModel"]
+           "InfiniteBusModel", "PSS2Model", "SixthOrderMachine", "StaticGeneratorModel",
+           "TwoAxisMachine", "ZIPLoadModel"]
