@@ -42,7 +42,7 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
     events = contingencies(result)
     return {
         "case": system.case.name,
-        "event": events[0] if events else None,
+        "event": _main_event(events),
         "events": events,
         "stable": row["stable"],
         "paper_stable": row["paper_stable"],
@@ -112,6 +112,12 @@ def contingencies(result: RunResult) -> list[dict[str, Any]]:
         else:
             out.append({"kind": type(ev).__name__, "time_s": ev.time})
     return out
+
+
+def _main_event(events: list[dict]) -> dict | None:
+    """The first generator trip, else the first event, else None (``event`` in the JSON)."""
+    trips = [ev for ev in events if ev["kind"] == "generator_trip"]
+    return (trips or events or [None])[0]
 
 
 def _machines(system, b: int) -> list[dict[str, Any]]:

@@ -137,8 +137,11 @@ def find_generator(case: Case, bus: int, machine_id: str | None = None) -> int:
     match = [k for k, i in zip(at, ids, strict=True) if i == str(machine_id).strip()]
     if len(match) != 1:
         why = "no generator" if not match else f"{len(match)} generators"
+        there = (f"IDs there: {shown}" if any(ids) else
+                 "the case gives its generators no IDs" + ("; omit the ID" if len(at) == 1
+                                                           else ""))
         raise EventError(f"id: {why} with ID {str(machine_id).strip()!r} at bus {bus} "
-                         f"(IDs there: {shown})")
+                         f"({there})")
     return match[0]
 
 
