@@ -96,11 +96,11 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
     with power-flow generation ``s_gen (n_gen,)``; returns the models and initial parts."""
     data = resolve_data(case, spec)
     omega_b = omega_base(case.f_hz)
-    seen: dict[int, int] = {}
     records = []
     for (k, g), lab in zip(gens, labels, strict=True):
-        seen[g.bus] = seen.get(g.bus, 0) + 1
-        idx = seen[g.bus]
+        # 1-based rank among the case's generators at that bus (the data's gen_index), counting
+        # those that are not machines here too (static generators)
+        idx = 1 + sum(other.bus == g.bus for other in case.generators[:k])
         rec = data.find("machines", g.bus, idx)
         if rec is None:
             raise DynamicDataError(f"{data.source}: no machine record for the generator at bus "
@@ -165,9 +165,8 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
             [vref[exc_labels.index(r[4])] for r, _ in pss])
         models.append(pss_model)
     # initialisation, in the order the variables were laid out
-    pos = {k: i for i, (k, _) in enumerate(gens)}
-    for model, group in machines:
-        xs, ys = model.init(pf.v, pf.theta, s_gen[[pos[r[0]] for r in group]])
+    for model, group in machines:  # s_gen is indexed by case position (r[0])
+        xs, ys = model.init(pf.v, pf.theta, s_gen[[r[0] for r in group]])
         x_parts.append(xs.reshape(-1))
         y_parts.append(ys.reshape(-1))
     if exc_model is not None:

@@ -241,6 +241,22 @@ def test_static_generator_is_a_constant_injection(case, pf):
         build_system(case, GSCSpec(**fast_vsm()), pf=pf, static_generators=(3,))
 
 
+@pytest.mark.parametrize("static", [(0,), (1,), (2,), (0, 2)])
+def test_static_generators_beside_machines(case, pf, static):
+    """Machines and static generators together start at an equilibrium: each machine is
+    initialised from its own generator's power-flow output (and its own data record)."""
+    spec = MachineSpec("two-axis", exciter="dc1", governor="tg1")
+    system = build_system(case, None, B=1, pf=pf, machines=spec, static_generators=static)
+    ms = machine_models(system)
+    assert sorted(p for m in ms for p in m.gen_positions.tolist()) == sorted(
+        set(range(3)) - set(static))
+    f, g = system.residual(system.x0, system.y0, np.arange(1))
+    assert np.abs(f).max() < 1e-12 and np.abs(g).max() < 1e-12
+    for m in ms:
+        for j, k in enumerate(m.gen_positions):
+            assert m.data[j].bus == case.generators[k].bus
+
+
 @pytest.mark.parametrize("event", ["step", "trip"])
 def test_static_generator_takes_no_share(lossless, event):
     """The GSC converters alone take up a load step, or the trip of the static generator:
