@@ -190,11 +190,18 @@ def _trip_text(ev: dict) -> str:
 
 
 def _event_lines(s: dict) -> list[str]:
-    """The load step (as in the settings) and every generator trip, one line each."""
-    trips = [ev for ev in s.get("events", []) if ev["kind"] == "generator_trip"]
-    ev = s["settings"]["event"]
-    lines = [_event_text(ev)] if ev is not None or not trips else []
-    return lines + [_trip_text(t) for t in trips]
+    """One line per event, in time order (``event: none`` without any)."""
+    if "events" not in s:  # a summary written before the events list existed
+        return [_event_text(s["settings"]["event"])]
+    lines = []
+    for ev in s["events"]:
+        if ev["kind"] == "generator_trip":
+            lines.append(_trip_text(ev))
+        elif ev["kind"] == "load_step":
+            lines.append(_event_text({**ev, "time": ev["time_s"]}))
+        else:
+            lines.append(f"event: {ev['kind']} at t = {ev['time_s']} s")
+    return lines or [_event_text(None)]
 
 
 def _extremes(rows: list[dict], key: str, label: str, fmt: str, unit: str) -> str:

@@ -59,6 +59,12 @@ def test_trip_and_load_step_together(capsys):
     assert [e["kind"] for e in s["events"]] == ["load_step", "generator_trip"]
     assert s["events"][0] == {"kind": "load_step", "bus": 6, "time_s": 1.0, "p": 0.2, "q": 0.5}
     assert s["event"]["kind"] == "generator_trip" and s["event"]["time_s"] == 1.5
+    # the text lists the events in time order
+    rc, out, _ = run_cli(capsys, "simulate", *SHORT, "--trip-generator", "2", "--trip-time",
+                         "1", "--step-bus", "6", "--step-time", "2")
+    assert rc == 0
+    assert out.splitlines()[1].startswith("event: generator trip at bus 2, t = 1.0 s")
+    assert out.splitlines()[2].startswith("event: load step +0.5 pu P +0.5 pu Q")
 
 
 def test_two_trips(capsys):
