@@ -35,6 +35,7 @@ from simcore.case import Case  # noqa: E402
 from simcore.cases.psse_dyr import attach_dyr  # noqa: E402
 from simcore.events import GeneratorTrip  # noqa: E402
 from simcore.integrate import IntegratorOptions  # noqa: E402
+from simcore.powerflow import PowerFlowOptions, solve_power_flow  # noqa: E402
 from simcore.run import Scenario, simulate  # noqa: E402
 from validation.andes_classical import DATA, KEEP_EVERY, dyr_path  # noqa: E402
 from validation.andes_raw_check import with_andes_regularisation  # noqa: E402
@@ -52,10 +53,11 @@ def simcore_run(case: Case, name: str) -> dict:
     machines left in service."""
     case = attach_dyr(with_andes_regularisation(case), dyr_path(name))
     bus = TRIPS[name]
+    pf = solve_power_flow(case, PowerFlowOptions(q_limits=False))  # as ANDES's power flow
     result = simulate(Scenario(
         case=case, gsc=None, machines=MachineSpec("classical"), load_model="p",
         events=(GeneratorTrip(T_TRIP, bus),),
-        integrator=IntegratorOptions(t_end=T_END, dt=DT)))
+        integrator=IntegratorOptions(t_end=T_END, dt=DT)), pf=pf)
     if result.integration.failed[0]:
         raise RuntimeError(f"{name}: simcore run failed ({result.integration.reason[0]})")
     tr = result.trajectory
