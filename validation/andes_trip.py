@@ -47,15 +47,15 @@ def reference_path(name: str) -> Path:
     return DATA / f"andes_trip_{name}.json"
 
 
-def simcore_run(case: Case, name: str) -> dict:
-    """Our trajectories: ``t``, ``v`` ``{bus: (T,)}``, ``omega`` ``{bus: (T,)}`` of the
-    machines left in service."""
+def simcore_run(case: Case, name: str, t_end: float = T_END) -> dict:
+    """Our trajectories up to ``t_end`` (s): ``t``, ``v`` ``{bus: (T,)}``, ``omega``
+    ``{bus: (T,)}`` of the machines left in service."""
     case = attach_dyr(with_andes_regularisation(case), dyr_path(name))
     bus = TRIPS[name]
     result = simulate(Scenario(
         case=case, gsc=None, machines=MachineSpec("classical"), load_model="p",
         events=(GeneratorTrip(T_TRIP, bus),),
-        integrator=IntegratorOptions(t_end=T_END, dt=DT)))
+        integrator=IntegratorOptions(t_end=t_end, dt=DT)))
     if result.integration.failed[0]:
         raise RuntimeError(f"{name}: simcore run failed ({result.integration.reason[0]})")
     tr = result.trajectory
@@ -67,7 +67,8 @@ def simcore_run(case: Case, name: str) -> dict:
     }
 
 
-def andes_run(raw: Path, name: str) -> dict:
+def andes_run(raw: Path, name: str, t_end: float = T_END) -> dict:
+    """ANDES's trajectories up to ``t_end`` (s), as :func:`simcore_run`."""
     import andes
 
     andes.config_logger(stream_level=40)
@@ -84,7 +85,7 @@ def andes_run(raw: Path, name: str) -> dict:
     ss.PFlow.config.tol = 1e-12
     ss.PFlow.run()
     cfg = ss.TDS.config
-    cfg.tf, cfg.tstep, cfg.fixt, cfg.shrinkt, cfg.tol = T_END, DT, 1, 0, 1e-10
+    cfg.tf, cfg.tstep, cfg.fixt, cfg.shrinkt, cfg.tol = t_end, DT, 1, 0, 1e-10
     cfg.criteria = 0  # else ANDES stops once the tripped rotor's angle drifts 180 deg away
     ss.TDS.run()
     ts = ss.dae.ts

@@ -38,11 +38,16 @@ def test_classical_trip_matches_stored_andes_run(name):
 
 @pytest.mark.parametrize("name", sorted(TRIPS))
 def test_classical_trip_matches_andes_live(name):
+    """ANDES itself on the same case and event, over 4 s (the first 3 s after the trip: the
+    stored test covers the whole 10 s and the script the rest): within 1e-3 pu."""
     pytest.importorskip("andes")
     from simcore.cases.psse_raw import read_raw
     from validation.andes_raw_check import andes_case_path
     from validation.andes_trip import andes_run
 
     raw = andes_case_path(name)
-    dev = max_deviation(simcore_run(read_raw(raw), name), andes_run(raw, name))
+    ref = andes_run(raw, name, t_end=4.0)
+    assert ref["t"][-1] == pytest.approx(4.0)
+    dev = max_deviation(simcore_run(read_raw(raw), name, t_end=4.0), ref)
     assert dev["v"] < 1e-3 and dev["omega"] < 1e-3, dev
+    assert max(np.ptp(s) for s in ref["omega"].values()) > 1e-3  # it moves
