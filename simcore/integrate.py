@@ -33,7 +33,8 @@ Linear solver (``IntegratorOptions.linear_solver``). ``"dense"``: batched invers
 (kinematically reduced, simcore.reduction) iteration matrices; ``"sparse"``: the iteration
 matrix assembled into a CSC array over a fixed pattern (simcore.sparse) and an LU per
 realisation (simcore.linsolve.SparseLUSolver, KLU), with ``T`` kept as its diagonal
-(``(B, nx)``; a non-diagonal ``M`` is refused) and no kinematic reduction; ``"auto"``: dense
+(``(B, nx)``) and 2x2 blocks where ``M`` couples two states (rotated pair by pair,
+:class:`PairMassRows`), and no kinematic reduction; ``"auto"``: dense
 up to ``SPARSE_ABOVE`` variables, sparse above. The compiled kernel is dense: never with sparse.
 
 Angles. Where nothing fixes the angle reference, every angle (device and bus) is shifted by the
@@ -230,6 +231,56 @@ class MassRows:
         return self.Tt[sel]
 
 
+class PairMassRows(MassRows):
+    """:class:`MassRows` of a ``T`` that is diagonal except for 2x2 blocks on pairs of states
+    (a GSC's ``M`` with couplings), without dense ``(B, nx, nx)`` arrays: each pair's rows are
+    rotated by the ``U^T`` of its own SVD (the sparse path)."""
+
+    def __init__(self, d: np.ndarray, pairs: np.ndarray, blocks: np.ndarray):
+        """``d (B, nx)`` the diagonal of ``T``, ``pairs (p, 2)`` the coupled states and
+        ``blocks (B, p, 2, 2)`` ``T`` on them (see DynamicSystem.mass_pairs)."""
+        self._cf_h = None
+        self._t_dense = None
+        self.diagonal = False
+        self.pairs = pairs
+        self.a, self.b = pairs[:, 0], pairs[:, 1]
+        U, s_pair, _ = np.linalg.svd(blocks)  # (B, p, 2, 2), (B, p, 2)
+        self.Ut_pairs = np.swapaxes(U, -1, -2)
+        self.T_pairs = self.Ut_pairs @ blocks  # U^T T on the pairs
+        self.Ut = self.Ut_pairs  # not None: the rows are rotated
+        scale = np.maximum(1.0, np.maximum(np.abs(d).max(axis=1, initial=0.0),
+                                           np.abs(blocks).max(axis=(1, 2, 3), initial=0.0)))
+        s = np.abs(d)
+        s[:, self.a], s[:, self.b] = s_pair[..., 0], s_pair[..., 1]
+        self.alg = s <= SINGULAR_TOL * scale[:, None]
+        self.Tt = d.copy()  # the diagonal of U^T T
+        self.Tt[:, self.a] = self.T_pairs[..., 0, 0]
+        self.Tt[:, self.b] = self.T_pairs[..., 1, 1]
+
+    def _take(self, arr: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        return arr if sel.size == arr.shape[0] else arr[sel]
+
+    def rotate(self, v: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        U = self._take(self.Ut_pairs, sel)
+        va, vb = v[:, self.a], v[:, self.b]
+        out = v.copy()
+        out[:, self.a] = U[..., 0, 0] * va + U[..., 0, 1] * vb
+        out[:, self.b] = U[..., 1, 0] * va + U[..., 1, 1] * vb
+        return out
+
+    def t_times(self, dx: np.ndarray, sel: np.ndarray, out: np.ndarray | None = None
+                ) -> np.ndarray:
+        Tp = self._take(self.T_pairs, sel)
+        da, db = dx[:, self.a], dx[:, self.b]  # copies (fancy indexing): out may be dx
+        res = np.multiply(self._take(self.Tt, sel), dx, out=out)
+        res[:, self.a] = Tp[..., 0, 0] * da + Tp[..., 0, 1] * db
+        res[:, self.b] = Tp[..., 1, 0] * da + Tp[..., 1, 1] * db
+        return res
+
+    def t_matrix(self, sel: np.ndarray) -> np.ndarray:
+        raise NotImplementedError("the sparse path keeps T as its diagonal and 2x2 blocks")
+
+
 class History:
     """The last ``PREDICTOR_POINTS`` accepted points of the current segment (ring buffer)."""
 
@@ -312,15 +363,12 @@ class TrapezoidIntegrator:
     def _set_mass(self) -> None:
         """Mass-row rotation and kinematic reduction of the current system; (re)allocates the
         working set's matrices when the reduced order changes. The sparse path keeps ``T`` as
-        its diagonal (a non-diagonal ``M`` is refused) and does not reduce."""
+        its diagonal and 2x2 blocks (:class:`PairMassRows`) and does not reduce."""
         if self.sparse:
-            d = self.sys.mass_diagonal()
-            if d is None:
-                raise ValueError(
-                    "linear_solver: 'sparse' needs a diagonal mass matrix (GSC M12 = M21 = 0 "
-                    "in every realisation); use linear_solver='dense' for coupled M")
+            d, pairs, blocks = self.sys.mass_pairs()
             self.reduction = None
-            self.mass = MassRows.from_diagonal(d)
+            self.mass = (MassRows.from_diagonal(d) if pairs.size == 0
+                         else PairMassRows(d, pairs, blocks))
         else:
             T = self.sys.mass_matrix()
             self.reduction = KinematicReduction(*self.sys.kinematic_states(), T, self.N)
@@ -405,11 +453,15 @@ class TrapezoidIntegrator:
         """The sparse iteration matrices of ``sel``: Jacobian values assembled into the CSC
         array (simcore.sparse), ``f`` rows scaled and ``T`` added in place, one LU each."""
         x, y = self._split(z)
-        J = self.sys.jacobian_sparse(x, y, sel)
+        pairs = getattr(self.mass, "pairs", None)
+        J = self.sys.jacobian_sparse(x, y, sel, pairs)
         if self._iteration is None or self._iteration.pattern is not J.pattern:
             self._iteration = IterationPattern(J.pattern, self.nx)
-        data = self._iteration.assemble(J.data, -self.mass.row_factor(h, sel),
-                                        self.mass.t_diagonal(sel))
+        mass = self.mass
+        extra = () if pairs is None else (mass._take(mass.Ut_pairs, sel),
+                                          mass._take(mass.T_pairs, sel))
+        data = self._iteration.assemble(J.data, -mass.row_factor(h, sel),
+                                        mass.t_diagonal(sel), *extra)
         self.factor[self.slot[sel]] = self.solver.factorize(J.pattern, data)
         self.factor_h[sel] = h
         self.stats.jacobian_updates += sel.size

@@ -64,15 +64,50 @@ class DynamicSystem:
         """Full ``[[fx, fy], [gx, gy]]``, ``(b, N, N)``."""
         return assemble_dense(self.jacobian_blocks(x, y, sel), x.shape[0], self.layout.n)
 
-    def jacobian_sparse(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray) -> SparseJacobian:
+    def jacobian_sparse(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray,
+                        row_pairs: np.ndarray | None = None) -> SparseJacobian:
         """The same Jacobian as :meth:`jacobian_dense`, as CSC values ``(b, nnz)`` over one
-        pattern (simcore.sparse), computed once and shared until the blocks' positions change."""
+        pattern (simcore.sparse), computed once and shared until the blocks' positions change.
+        ``row_pairs (p, 2)``: rows whose pattern must be the union of both (row rotations)."""
         blocks = self.jacobian_blocks(x, y, sel)
         pattern = getattr(self, "_sparse_pattern", None)
-        if pattern is None or not pattern.matches(blocks):
-            pattern = JacobianPattern(blocks, self.layout.n)
+        if pattern is None or not pattern.matches(blocks, row_pairs):
+            pattern = JacobianPattern(blocks, self.layout.n, row_pairs)
             self._sparse_pattern = pattern
         return SparseJacobian(pattern, pattern.assemble(blocks, x.shape[0]))
+
+    def mass_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``T`` without the dense matrix: its diagonal ``(B, nx)``, the pairs of states that an
+        off-diagonal entry couples in some realisation ``(p, 2)`` (sorted, each state in one
+        pair at most) and ``T`` on each pair ``(B, p, 2, 2)``. A state coupled to two others
+        (a 3x3 block or larger) raises ValueError naming the states."""
+        nx = self.layout.nx
+        d = np.zeros((self.B, nx))
+        off: dict[tuple[int, int], np.ndarray] = {}
+        for m in self.models:
+            for blk in m.mass_blocks(self.B):
+                vals = np.broadcast_to(blk.values, (self.B, blk.rows.size))
+                on = blk.rows == blk.cols
+                np.add.at(d, (slice(None), blk.rows[on]), vals[:, on])
+                for k in np.nonzero(~on & np.any(vals != 0, axis=0))[0]:
+                    key = (int(blk.rows[k]), int(blk.cols[k]))
+                    off[key] = off.get(key, 0.0) + vals[:, k]
+        partner: dict[int, int] = {}
+        for i, j in off:
+            for u, w in ((i, j), (j, i)):
+                if partner.setdefault(u, w) != w:
+                    names = self.layout.state_names
+                    raise ValueError(f"linear_solver: 'sparse' handles 2x2 blocks of the mass "
+                                     f"matrix only; state {names[u]} is coupled to more than "
+                                     "one other state (use linear_solver='dense')")
+        pairs = np.array(sorted({(min(i, j), max(i, j)) for i, j in off}), dtype=int)
+        pairs = pairs.reshape(-1, 2)
+        blocks = np.zeros((self.B, pairs.shape[0], 2, 2))
+        for q, (a, b) in enumerate(pairs):
+            blocks[:, q, 0, 0], blocks[:, q, 1, 1] = d[:, a], d[:, b]
+            blocks[:, q, 0, 1] = off.get((a, b), 0.0)
+            blocks[:, q, 1, 0] = off.get((b, a), 0.0)
+        return d, pairs, blocks
 
     def mass_diagonal(self) -> np.ndarray | None:
         """The diagonal of ``T``, ``(B, nx)``, without the dense matrix; None when some

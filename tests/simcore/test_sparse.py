@@ -268,10 +268,49 @@ def test_linear_solver_validation(case, case300):
     with pytest.raises(ValueError, match="backend: 'compiled'"):
         TrapezoidIntegrator(build_system(case, vsm(1, 3)),
                             IntegratorOptions(backend="compiled", linear_solver="sparse"))
-    mats = get_preset("vsm").matrices()
-    mats["M"][0, 0], mats["M"][0, 1], mats["M"][1, 0] = 0.05, 0.1, 0.1
-    with pytest.raises(ValueError, match="linear_solver: 'sparse' needs a diagonal mass"):
-        TrapezoidIntegrator(build_system(case, GSCSpec(**mats)),
-                            IntegratorOptions(linear_solver="sparse"))
-    # the coupled M still runs dense (auto on a small grid)
-    TrapezoidIntegrator(build_system(case, GSCSpec(**mats)), IntegratorOptions())
+
+
+def coupled_m(B: int = 3) -> GSCSpec:
+    """VSM with ``M`` coupled on ``ln e`` and ``omega``: positive definite, singular (rank 1:
+    one combination is algebraic) and diagonal, one realisation each, per converter."""
+    mats = {k: np.broadcast_to(v, (B, 3, 2, 2)).copy()
+            for k, v in get_preset("vsm").matrices().items()}
+    mats["M"][0] = [[0.05, 0.1], [0.1, 10.0]]
+    mats["M"][1] = [[0.01, 0.1], [0.1, 1.0]]  # det 0
+    return GSCSpec(**mats)
+
+
+def test_coupled_M_is_rotated_per_pair_and_matches_the_dense_path(case):
+    """The sparse path rotates each converter's (rho, omega) rows by its own 2x2 SVD (no dense
+    T): the same trajectories and verdicts as the dense path's SVD rotation."""
+    system = build_system(case, coupled_m(), B=3)
+    d, pairs, blocks = system.mass_pairs()
+    T = system.mass_matrix()
+    np.testing.assert_array_equal(d, np.diagonal(T, axis1=1, axis2=2))
+    np.testing.assert_array_equal(blocks, T[:, pairs[:, :, None], pairs[:, None, :]])
+    assert pairs.shape == (3, 2)  # one pair per converter
+    events = (LoadStep(0.5, 5, 0.5, 0.5), BranchOutage(1.0, 8))
+    sparse = _run(case, coupled_m(), "sparse", events)
+    dense = _run(case, coupled_m(), "dense", events)
+    assert not sparse.integration.failed.any()
+    _same(sparse, dense)
+
+
+def test_sparse_pair_iteration_matrix_equals_the_rotated_dense_one(case):
+    system = build_system(case, coupled_m(), B=3)
+    integ = TrapezoidIntegrator(system, IntegratorOptions(linear_solver="sparse"))
+    mass = integ.mass
+    x, y = perturbed(system)
+    sel, nx, h = np.arange(system.B), system.layout.nx, 0.01
+    J = system.jacobian_sparse(x, y, sel, mass.pairs)
+    data = IterationPattern(J.pattern, nx).assemble(
+        J.data.copy(), -mass.row_factor(h, sel), mass.t_diagonal(sel), mass.Ut_pairs,
+        mass.T_pairs)
+    Ut = np.broadcast_to(np.eye(nx), (system.B, nx, nx)).copy()
+    a, b = mass.pairs[:, 0], mass.pairs[:, 1]
+    for r, c in ((0, 0), (0, 1), (1, 0), (1, 1)):
+        Ut[:, (a, b)[r], (a, b)[c]] = mass.Ut_pairs[..., r, c]
+    A = system.jacobian_dense(x, y, sel)
+    A[:, :nx] = -mass.row_factor(h, sel)[:, :, None] * (Ut @ A[:, :nx])
+    A[:, :nx, :nx] += Ut @ system.mass_matrix()
+    np.testing.assert_allclose(J.pattern.dense(data), A, rtol=0, atol=1e-12)
