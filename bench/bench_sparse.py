@@ -21,7 +21,11 @@ noisy machine even where absolute times do not.
    h = 0.01 s, <= 3 s on one core) against the measured CPU time (on a shared machine the
    wall time also counts the time other processes held the core).
 
-    python bench/bench_sparse.py [--skip-crossover] [--t-end 20] [--dense-2000]
+4. (``--activsg10k`` / ``--only-10k``) ACTIVSg10k with every generator a GSC VSM: CPU time,
+   iterations, refreshes and the process's peak RSS of a 20 s run.
+
+    python bench/bench_sparse.py [--skip-solvers] [--skip-crossover] [--t-end 20]
+                                 [--dense-2000] [--activsg10k | --only-10k]
 """
 
 from __future__ import annotations
@@ -248,6 +252,28 @@ def large(names: list[str], t_end: float, dense_2000: bool) -> None:
           "(everything this benchmark built, KLU's factors included)")
 
 
+def activsg10k(t_end: float) -> None:
+    """ACTIVSg10k, every generator a GSC VSM, sparse (the issue's 10,000-bus target). Its power
+    flow needs ``tol=1e-9``: the default absolute 1e-12 is beyond round-off there (issue 11,
+    part 1, another engineer's)."""
+    from simcore.powerflow import solve_power_flow
+
+    path = SHARED / "cases/activsg10k/case_ACTIVSg10k.m"
+    c0 = time.process_time()
+    case = load_case(path)
+    pf = solve_power_flow(case, tol=1e-9)
+    system = build_system(case, vsm(1), B=1, pf=pf)
+    setup = time.process_time() - c0
+    wall, res = timed_run(system, "auto", t_end, 1.0)
+    st = res.stats
+    print(f"\n4. ACTIVSg10k ({case.n_bus} buses, {len(case.generators)} GSC VSM, N = "
+          f"{system.layout.n}), {t_end:g} s at h = {H} s: CPU {res.cpu:.2f} s (wall {wall:.2f} s),"
+          f" {res.cpu / st.steps * 1e3:.2f} ms per step, {st.newton_iterations / st.steps:.2f}"
+          f" it/step, {st.jacobian_updates} refreshes, failed {bool(res.failed[0])}; case + "
+          f"power flow + build {setup:.2f} s CPU; process peak RSS "
+          f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+
+
 def warm_up() -> None:
     """Load the compiled loops (numba cache) once, outside every timing."""
     for name, solver in (("wscc9", "dense"), ("case300", "sparse")):
@@ -259,17 +285,25 @@ def main() -> None:
     ap.add_argument("--skip-crossover", action="store_true")
     ap.add_argument("--skip-solvers", action="store_true")
     ap.add_argument("--t-end", type=float, default=20.0)
+    ap.add_argument("--activsg10k", action="store_true",
+                    help="also ACTIVSg10k all-GSC (minutes; run it alone for its peak RSS)")
+    ap.add_argument("--only-10k", action="store_true", help="ACTIVSg10k only")
     ap.add_argument("--dense-2000", action="store_true",
                     help="also the dense path on ACTIVSg2000 (N = 5728: minutes per refresh)")
     args = ap.parse_args()
     print(f"load average at start: {os.getloadavg()[0]:.2f} (figures scale with it)")
     warm_up()
+    if args.only_10k:
+        activsg10k(args.t_end)
+        return
     if not args.skip_solvers:
         solver_table(["case300", "activsg2000"])
     if not args.skip_crossover:
         crossover([n for n in ("wscc9", "case14", "ieee39", "nordic44", "case118", "case300")
                    if CASES[n] is not None], (1, 8, 64))
     large(["case300", "activsg2000"], args.t_end, args.dense_2000)
+    if args.activsg10k:
+        activsg10k(args.t_end)
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
 
 
