@@ -9,6 +9,7 @@ by the client. A RAW file may come with its DYR companion, stored beside it unde
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 from dataclasses import dataclass
@@ -56,14 +57,20 @@ def _counts(case: Case) -> dict[str, int]:
             "branches": len(case.branches), "loads": len(case.loads)}
 
 
-def builtin_case_infos() -> list[CaseInfo]:
-    """The cases shipped with the package."""
+@functools.cache
+def _builtin_case_infos() -> tuple[CaseInfo, ...]:
+    """Read once per process: the shipped files do not change (ACTIVSg2000 takes ~2 s)."""
     out = []
     for name in builtin_cases():
         case = load_case(name)
         out.append(CaseInfo(id=name, name=case.name, source="builtin",
                             format=KNOWN_FORMATS[_builtin_suffix(name)], **_counts(case)))
-    return out
+    return tuple(out)
+
+
+def builtin_case_infos() -> list[CaseInfo]:
+    """The cases shipped with the package."""
+    return list(_builtin_case_infos())
 
 
 def _builtin_suffix(name: str) -> str:
