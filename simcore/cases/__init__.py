@@ -50,6 +50,14 @@ def builtin_case_path(name: str) -> Path:
     return Path(str(resources.files("simcore.cases").joinpath(BUILTIN_FILES[name][0])))
 
 
+def builtin_case_files(name: str) -> tuple[Path, Path | None]:
+    """The installed case file and DYR file (or None) of built-in case ``name``."""
+    path = builtin_case_path(name)
+    dyr = BUILTIN_FILES[name][1]
+    return path, None if dyr is None else Path(
+        str(resources.files("simcore.cases").joinpath(dyr)))
+
+
 def load_case(name_or_path: str | Path, dyr: str | Path | None = None) -> Case:
     """Load a built-in case by name, or a case file by path (format chosen by suffix).
 
@@ -59,8 +67,8 @@ def load_case(name_or_path: str | Path, dyr: str | Path | None = None) -> Case:
     """
     case = _load_steady(name_or_path)
     text = str(name_or_path)
-    if dyr is None and text in BUILTIN_FILES and BUILTIN_FILES[text][1] is not None:
-        dyr = Path(str(resources.files("simcore.cases").joinpath(BUILTIN_FILES[text][1])))
+    if dyr is None and text in BUILTIN_FILES:
+        dyr = builtin_case_files(text)[1]
     if dyr is None:
         return case
     from simcore.cases.psse_dyr import attach_dyr
