@@ -1,4 +1,4 @@
-"""The classical-machine ACTIVSg2000 of the ANDES side by side (validation/activsg2000_classical.py)."""
+"""The classical ACTIVSg2000 of the ANDES side by side (validation/activsg2000_classical.py)."""
 
 from __future__ import annotations
 
