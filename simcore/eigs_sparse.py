@@ -22,22 +22,26 @@ Pencil: ``E z' = J z`` with ``z = (x, y)``, ``J = [[fx, fy], [gx, gy]]`` and
 
 Modes (ARPACK through ``scipy.sparse.linalg.eigs``):
 
-- rightmost: shift-invert at ``sigma = 0`` (the ``k`` modes nearest the origin), then a
-  **Cayley certificate**: with ``c`` just left of the rightmost found real part, the map
-  ``mu = (lambda - c + s) / (lambda - c - s)`` sends ``Re lambda > c`` to ``|mu| > 1`` and the
-  rest inside the unit disc; ARPACK ``'LM'`` on ``C = (A - (c+s))^{-1} (A - (c-s))`` returns the
-  ``k`` largest ``|mu|``. If the ``k``-th has ``|mu| < 1``, every mode right of ``c`` is in the
-  set; new ones are added and the check repeats (``k`` widened where needed);
-- fastest: ARPACK ``'SR'`` (most negative real part) and ``'LI'`` (largest imaginary part) on
-  ``A``, each certified the same way with a half-plane ``Re lambda < c`` or ``Im lambda > c``.
+- candidates: ``'LM'`` (largest ``|lambda|``: the spectral radius ``rho``) and ``'LI'`` (largest
+  imaginary part) on ``A``, shift-invert at ``0`` (the ``K_RIGHT`` modes nearest the origin);
+- **Cayley certificates**: for a line just inside the extreme level found (largest real part,
+  largest ``-Re``, largest ``Im``), ``mu = (lambda - p') / (lambda - p)`` with ``p``, ``p'``
+  mirror images across the line at distance ``s`` sends the far side to ``|mu| > 1`` and the
+  rest inside the unit disc; ARPACK ``'LM'`` on ``C = (A - p)^{-1} (A - p')`` returns the ``k``
+  largest ``|mu|``. Candidates with ``|mu| > 1 - CERT_MARGIN`` are polished (inverse iteration,
+  Rayleigh quotient) and added; when none is new and the ``k``-th ``|mu|`` is below
+  ``1 - CERT_MARGIN`` every mode beyond the line is in the set, else ``k`` is widened and the
+  check repeats. The rightmost check runs at two scales (local, and half the spectral radius).
 
-Every ARPACK call is checked: on non-convergence ``ncv`` and ``maxiter`` are widened; if a
-certificate still fails, this realisation falls back to the dense eigenvalues of ``A`` formed
-with the sparse LU (recorded in ``SparseModes.fallback``). What is guaranteed: every returned
-eigenvalue is a converged Ritz value of an exact transform of ``A`` (residual below ARPACK's
-tolerance, machine precision); the extremes are certified up to ARPACK's convergence to the
-largest-magnitude eigenvalues of the Cayley operator, its most robust mode (random start vector
-with a fixed seed: results are reproducible).
+Every ARPACK call is checked: a run that does not converge within its restart budget (after
+widening ``ncv``), or checks that do not settle in ``MAX_ROUNDS``, make this realisation fall
+back to the dense eigenvalues of ``A`` formed with the sparse LU (``SparseModes.fallback``):
+the verdict never rests on an unconverged run. What is guaranteed: every returned eigenvalue is
+an eigenvalue of ``A`` (polished Ritz value of an exact transform); that the extremes are the
+extremes rests on ARPACK's convergence to the largest ``|mu|`` of the Cayley operators (fixed
+random start vector: reproducible). Wide spectra (``|lambda|`` over many decades, the rightmost
+modes among clusters near the imaginary axis) make the checks converge slowly: such
+realisations fall back (docs/model.md gives the measured rates).
 """
 
 from __future__ import annotations
@@ -54,14 +58,15 @@ from simcore.dae import Block
 SINGULAR_TOL = 1e-12  # as the dense path: s > tol * max(1, |T|) is differential
 ZERO_MODE_TOL = 1e-8  # |J n| / max(1, |J|) above this: the angle shift is not a null vector
 K_RIGHT = 12  # modes nearest the origin (rightmost candidates)
-K_FAST = 4  # modes per fastest direction (most negative real part, largest imaginary part)
+K_FAST = 4  # modes per ARPACK run on A ('LM', 'LI')
 MAX_ROUNDS = 6  # certificate rounds before the dense fallback
 MAX_RESTARTS = 40  # ARPACK restarts per call
 CERT_RESTARTS = 20  # per certificate call: a slow one falls back to dense at once
 CERT_TOL = 1e-6  # ARPACK tolerance of the certificates (candidates are then polished)
-CERT_MARGIN = 1e-4  # |mu| > 1 - margin counts as beyond the line (conservative)
+CERT_MARGIN = 1e-5  # |mu| > 1 - margin counts as beyond the line (conservative)
 SEED = 20261217
 VECTOR_MODES = 12  # sparse: participation of this many rightmost modes (one LU each)
+DENSE_VECTORS = 400  # dense eig with all vectors up to this size of A
 DENSE_BELOW = 30  # reduced size up to which the dense eig of A is cheaper than ARPACK
 
 
@@ -277,14 +282,14 @@ def _block_svd(T: sp.csc_matrix):
 
 
 # ---------------------------------------------------------------------- modes
-class ArpackError(RuntimeError):
+class EigenSolveError(RuntimeError):
     """ARPACK did not converge even after widening the subspace."""
 
 
 def _arpack(op: sla.LinearOperator, k: int, which: str, v0: np.ndarray, ncv_min: int = 0,
             tol: float = 0.0, restarts: int = 0):
     """Converged eigenpairs of ``op``; on non-convergence ``ncv`` is doubled (twice), then
-    :class:`ArpackError`. Restarts are capped (a slow ARPACK run means a poor transform:
+    :class:`EigenSolveError`. Restarts are capped (a slow ARPACK run means a poor transform:
     the caller falls back rather than wait)."""
     n = op.shape[0]
     k = min(k, n - 2)
@@ -293,11 +298,11 @@ def _arpack(op: sla.LinearOperator, k: int, which: str, v0: np.ndarray, ncv_min:
         try:
             return sla.eigs(op, k=k, which=which, v0=v0, ncv=ncv, tol=tol,
                             maxiter=restarts or MAX_RESTARTS)
-        except sla.ArpackNoConvergence:
+        except sla.ArpackError:  # no convergence, or no shifts could be applied (info = 3)
             if ncv >= n - 1:
                 break
             ncv = min(n - 1, 2 * ncv)
-    raise ArpackError(f"ARPACK '{which}' did not converge (k = {k}, ncv = {ncv}, n = {n})")
+    raise EigenSolveError(f"ARPACK '{which}' did not converge (k = {k}, ncv = {ncv}, n = {n})")
 
 
 class _Found:
@@ -351,8 +356,11 @@ def _certify(pen: Pencil, found: _Found, u: complex, v0: np.ndarray, scale: floa
                           restarts=CERT_RESTARTS)
         beyond = np.abs(mu) > 1.0 - CERT_MARGIN
         lam_c = p + gain / (mu[beyond] - 1.0)
-        new = found.add(*_polish(pen, lam_c, vec[:, beyond]))
-        if new == 0:
+        known = found.lam.copy()
+        found.add(*_polish(pen, lam_c, vec[:, beyond]))
+        added = found.lam[known.size :]
+        # new modes beyond the line move it (next round); modes found inside do not matter
+        if not np.any(_level(added, u) > top - delta):
             if np.abs(mu).min() < 1.0 - CERT_MARGIN:
                 return True
             extra *= 2
@@ -424,19 +432,24 @@ def compute_modes(pen: Pencil, k_right: int = K_RIGHT, k_fast: int = K_FAST,
         found.add(p0 + 1.0 / nu, vec)
         ok = all(_certify(pen, found, 1.0, v0, s) for s in _scales(found, rho))
         ok = ok and _certify(pen, found, -1.0, v0, rho) and _certify(pen, found, 1j, v0, rho)
-    except ArpackError:
+    except (EigenSolveError, RuntimeError):  # ARPACK, or a shift that is an eigenvalue (LU)
         ok = False
     if not ok:
         return _dense_modes(pen, vectors, fallback=True)
     order = np.argsort(-found.lam.real, kind="stable")
     lam, vec = found.lam[order], found.vec[:, order]
-    right, left = _vectors(pen, lam, vec) if vectors else (None, None)
+    try:
+        right, left = _vectors(pen, lam, vec) if vectors else (None, None)
+    except RuntimeError:  # an LU next to an eigenvalue is exactly singular: no participation
+        right = left = None
     return SparseModes(lam, right, left, pen.removed, nd, False)
 
 
 def _dense_modes(pen: Pencil, vectors: bool, fallback: bool) -> SparseModes:
+    """Every mode from the dense eig of ``A``; vectors of all of them where ``A`` is small
+    (``DENSE_VECTORS``), else of the ``VECTOR_MODES`` rightmost by inverse iteration."""
     A = pen.dense_a()
-    if vectors:
+    if vectors and pen.nd <= DENSE_VECTORS:
         lam, R = np.linalg.eig(A)
         L = np.linalg.inv(R).T
     else:
@@ -444,16 +457,20 @@ def _dense_modes(pen: Pencil, vectors: bool, fallback: bool) -> SparseModes:
     order = np.argsort(-lam.real, kind="stable")
     lam = lam[order]
     right = left = None
-    if vectors:
+    if vectors and R is not None:
         right, left = pen.state_vectors(R[:, order], L[:, order], lam)
+    elif vectors:
+        right, left = _vectors(pen, lam, None)
     return SparseModes(lam, right, left, pen.removed, pen.nd, fallback)
 
 
-def _vectors(pen: Pencil, lam: np.ndarray, vec: np.ndarray):
-    """State right and left vectors; left ones by inverse iteration on ``A^T`` next to each
-    eigenvalue (one sparse LU per conjugate pair)."""
+def _vectors(pen: Pencil, lam: np.ndarray, vec: np.ndarray | None):
+    """State right and left vectors of the ``VECTOR_MODES`` rightmost modes (NaN for the
+    others): left ones (and right ones where ``vec`` is None) by inverse iteration on ``A^T``
+    (``A``) next to each eigenvalue, one sparse LU per conjugate pair."""
     m = lam.size
     left = np.full((pen.nd, m), np.nan, dtype=complex)
+    right = vec if vec is not None else np.full((pen.nd, m), np.nan, dtype=complex)
     rng = np.random.default_rng(SEED + 1)
     done: dict[int, int] = {}
     for j in range(min(m, VECTOR_MODES)):
@@ -461,16 +478,21 @@ def _vectors(pen: Pencil, lam: np.ndarray, vec: np.ndarray):
                      max(1.0, abs(lam[j])) and lam[j].imag != 0), None)
         if twin is not None:
             left[:, j] = np.conj(left[:, twin])
+            right[:, j] = np.conj(right[:, twin])
             continue
         p = lam[j] + 1e-9 * max(1.0, abs(lam[j]))
-        res = pen.resolvent(pen.shift_lu(p), p, trans="T")
-        x = rng.standard_normal(pen.nd) + 0j
-        for _ in range(2):
-            x = res(x)
-            x /= np.linalg.norm(x)
-        left[:, j] = x
+        lu = pen.shift_lu(p)
+        for trans, out in (("T", left), ("N", right)):
+            if trans == "N" and vec is not None:
+                continue
+            res = pen.resolvent(lu, p, trans=trans)
+            x = rng.standard_normal(pen.nd) + 0j
+            for _ in range(2):
+                x = res(x)
+                x /= np.linalg.norm(x)
+            out[:, j] = x
         done[j] = j
-    return pen.state_vectors(vec, left, lam)
+    return pen.state_vectors(right, left, lam)
 
 
 # ---------------------------------------------------------------------- the system's entry point

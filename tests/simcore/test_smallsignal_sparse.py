@@ -250,3 +250,20 @@ def test_run_table_with_the_sparse_method(ieee39):
         np.testing.assert_allclose(sparse[col], dense[col], rtol=1e-8)
     for col in ("eig_stable", "eig_fast_ok", "simulated"):
         np.testing.assert_array_equal(sparse[col], dense[col])
+
+
+def test_vectors_by_inverse_iteration_equal_those_of_the_full_eig(monkeypatch):
+    """Above ``DENSE_VECTORS`` the dense eig of ``A`` (small systems, fallback) keeps only the
+    eigenvalues and the vectors come from inverse iteration: same participation factors."""
+    import simcore.eigs_sparse as es
+
+    mats = get_preset("vsm").matrices()
+    system = build_system(load_case("wscc9"), GSCSpec(**mats))
+    full = analyse(system, method="sparse")
+    monkeypatch.setattr(es, "DENSE_VECTORS", 0)
+    monkeypatch.setattr(es, "VECTOR_MODES", 5)
+    inv = analyse(system, method="sparse")
+    np.testing.assert_array_equal(inv.eigenvalues, full.eigenvalues)
+    np.testing.assert_allclose(inv.participation[0][:, :5], full.participation[0][:, :5],
+                               atol=1e-9)
+    assert np.all(np.isnan(inv.participation[0][:, 5:8]))
