@@ -495,43 +495,6 @@ def _vectors(pen: Pencil, lam: np.ndarray, vec: np.ndarray | None):
     return pen.state_vectors(right, left, lam)
 
 
-# ---------------------------------------------------------------------- the system's entry point
-def analyse_sparse(system, z: np.ndarray | None = None, vectors: bool = True):
-    """``smallsignal.analyse`` with the sparse method: one pencil per realisation (the batch is
-    looped: ``B`` is small for large grids), limits inactive as the dense path."""
-    from simcore.smallsignal import SmallSignalResult, active_limits, limits_inactive
-
-    lay = system.layout
-    nx, N, B = lay.nx, lay.n, system.B
-    if z is None:
-        z = np.concatenate([system.x0, system.y0], axis=1)
-    with limits_inactive(system):
-        blocks = system.jacobian_blocks(z[:, :nx], z[:, nx:], np.arange(B))
-    mass = [blk for m in system.models for blk in m.mass_blocks(B)]
-    deflate = ~system.angle_stiff()
-    n_vec = system.angle_vector()
-    modes = []
-    for b in range(B):
-        pen = Pencil(to_csc(blocks, b, N), to_csc(mass, b, nx), n_vec, bool(deflate[b]))
-        modes.append(compute_modes(pen, vectors=vectors))
-    width = max((m.eigenvalues.size for m in modes), default=0)
-    eig = np.full((B, width), np.nan + 0j)
-    part = np.full((B, nx, width), np.nan)
-    for b, m in enumerate(modes):
-        k = m.eigenvalues.size
-        eig[b, :k] = m.eigenvalues
-        if m.right is not None:
-            part[b, :, :k] = participation(m.right, m.left)
-    return SmallSignalResult(
-        eig, part, None, list(lay.state_names),
-        np.array([m.zero_mode_removed for m in modes], dtype=bool),
-        np.array([m.eigenvalues.size for m in modes], dtype=int),
-        active_limits(system, z), "sparse",
-        np.array([m.n_total for m in modes], dtype=int),
-        np.array([m.fallback for m in modes], dtype=bool),
-    )
-
-
 def participation(right: np.ndarray, left: np.ndarray) -> np.ndarray:
     """``p_ki = |r_ki l_ik|`` normalised per mode (``(nx, m)``; vectors of any scale)."""
     p = np.abs(right * left)

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from simcore import eigs_sparse as es
 from simcore.system import DynamicSystem
 
 SINGULAR_TOL = 1e-12
@@ -105,9 +106,7 @@ def analyse(system: DynamicSystem, z: np.ndarray | None = None, method: str = "a
     if method not in METHODS:
         raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
     if method == "sparse" or (method == "auto" and system.layout.n >= SPARSE_CROSSOVER):
-        from simcore.eigs_sparse import analyse_sparse
-
-        return analyse_sparse(system, z, vectors)
+        return _analyse_sparse(system, z, vectors)
     lay = system.layout
     nx, B = lay.nx, system.B
     if z is None:
@@ -145,6 +144,41 @@ def analyse(system: DynamicSystem, z: np.ndarray | None = None, method: str = "a
     return SmallSignalResult(eig[:, :width], part[:, :, :width], amat[:, :width, :width],
                              list(lay.state_names), removed, n_modes,
                              active_limits(system, z), "dense", n_modes.copy())
+
+
+def _analyse_sparse(system: DynamicSystem, z: np.ndarray | None, vectors: bool
+                    ) -> SmallSignalResult:
+    """``smallsignal.analyse`` with the sparse method: one pencil per realisation (the batch is
+    looped: ``B`` is small for large grids), limits inactive as the dense path."""
+    lay = system.layout
+    nx, N, B = lay.nx, lay.n, system.B
+    if z is None:
+        z = np.concatenate([system.x0, system.y0], axis=1)
+    with limits_inactive(system):
+        blocks = system.jacobian_blocks(z[:, :nx], z[:, nx:], np.arange(B))
+    mass = [blk for m in system.models for blk in m.mass_blocks(B)]
+    deflate = ~system.angle_stiff()
+    n_vec = system.angle_vector()
+    modes = []
+    for b in range(B):
+        pen = es.Pencil(es.to_csc(blocks, b, N), es.to_csc(mass, b, nx), n_vec, bool(deflate[b]))
+        modes.append(es.compute_modes(pen, vectors=vectors))
+    width = max((m.eigenvalues.size for m in modes), default=0)
+    eig = np.full((B, width), np.nan + 0j)
+    part = np.full((B, nx, width), np.nan)
+    for b, m in enumerate(modes):
+        k = m.eigenvalues.size
+        eig[b, :k] = m.eigenvalues
+        if m.right is not None:
+            part[b, :, :k] = es.participation(m.right, m.left)
+    return SmallSignalResult(
+        eig, part, None, list(lay.state_names),
+        np.array([m.zero_mode_removed for m in modes], dtype=bool),
+        np.array([m.eigenvalues.size for m in modes], dtype=int),
+        active_limits(system, z), "sparse",
+        np.array([m.n_total for m in modes], dtype=int),
+        np.array([m.fallback for m in modes], dtype=bool),
+    )
 
 
 @contextmanager
