@@ -66,6 +66,8 @@ CERT_TOL = 1e-6  # ARPACK tolerance of the certificates (candidates are then pol
 CERT_MARGIN = 1e-5  # |mu| > 1 - margin counts as beyond the line (conservative)
 SEED = 20261217
 VECTOR_MODES = 12  # sparse: participation of this many rightmost modes (one LU each)
+BUDGET_FACTOR = 0.1  # search budget in units of nd^3 / nnz(LU) sparse solves
+BUDGET_MIN = 2000  # sparse solves the search may always spend
 DENSE_VECTORS = 400  # dense eig with all vectors up to this size of A
 DENSE_BELOW = 30  # reduced size up to which the dense eig of A is cheaper than ARPACK
 
@@ -139,10 +141,18 @@ class Pencil:
         self.J_ad = self.K[self.nd :, : self.nd].tocsc()
         self.J_aa = self.K[self.nd :, self.nd :].tocsc()
         self._lu_aa = sla.splu(self.J_aa) if self.J_aa.shape[0] else None
+        self.solves = 0  # sparse solves so far
+        self.budget = np.inf  # solves allowed (compute_modes sets it)
+
+    def _count(self) -> None:
+        self.solves += 1
+        if self.solves > self.budget:
+            raise BudgetError(f"budget of {self.budget:.0f} sparse solves spent")
 
     # ------------------------------------------------------------------ operators
     def a_matvec(self, u: np.ndarray) -> np.ndarray:
         """``A u`` (one solve with ``J_aa``)."""
+        self._count()
         w = _solve(self._lu_aa, np.asarray(self.J_ad @ u)) if self._lu_aa else 0.0
         out = self.J_dd @ u - (self.J_da @ w if self._lu_aa else 0.0)
         return out / self.s_d
@@ -160,6 +170,7 @@ class Pencil:
         nd, n = self.nd, self.K.shape[0]
 
         def apply(u):
+            self._count()
             rhs = np.zeros(n, dtype=np.result_type(u.dtype, np.asarray(p).dtype))
             if trans == "N":
                 rhs[:nd] = self.s_d * u
@@ -286,6 +297,10 @@ class EigenSolveError(RuntimeError):
     """ARPACK did not converge even after widening the subspace."""
 
 
+class BudgetError(EigenSolveError):
+    """The search spent more sparse solves than the dense eig of ``A`` would cost."""
+
+
 def _arpack(op: sla.LinearOperator, k: int, which: str, v0: np.ndarray, ncv_min: int = 0,
             tol: float = 0.0, restarts: int = 0):
     """Converged eigenpairs of ``op``; on non-convergence ``ncv`` is doubled (twice), then
@@ -352,8 +367,14 @@ def _certify(pen: Pencil, found: _Found, u: complex, v0: np.ndarray, scale: floa
         p = p.real if dtype is float else p
         op = sla.LinearOperator((pen.nd, pen.nd), matvec=lambda x, r=res, g=gain: x + g * r(x),
                                 dtype=dtype)
-        mu, vec = _arpack(op, k, "LM", v0.astype(dtype), ncv_min=2 * k + 20, tol=CERT_TOL,
-                          restarts=CERT_RESTARTS)
+        try:
+            mu, vec = _arpack(op, k, "LM", v0.astype(dtype), ncv_min=2 * k + 20, tol=CERT_TOL,
+                              restarts=CERT_RESTARTS)
+        except BudgetError:
+            raise
+        except EigenSolveError:  # a cluster around the k-th |mu|: ask for more
+            extra *= 2
+            continue
         beyond = np.abs(mu) > 1.0 - CERT_MARGIN
         lam_c = p + gain / (mu[beyond] - 1.0)
         known = found.lam.copy()
@@ -367,12 +388,13 @@ def _certify(pen: Pencil, found: _Found, u: complex, v0: np.ndarray, scale: floa
     return False
 
 
-def _scales(found: _Found, rho: float) -> list[float]:
-    """Cayley scales of the rightmost check: the distance of the rightmost found modes (local)
-    and the spectral radius (global: modes far up the imaginary axis)."""
+def _scales(found: _Found, rho: float, disk: float) -> list[float]:
+    """Cayley scales of the rightmost check: local (the distance of the rightmost found modes,
+    at least the radius of the disk around 0 already known: a smaller scale would see nothing
+    new) and global (half the spectral radius: modes far up the imaginary axis)."""
     right = found.lam[np.argsort(-found.lam.real)[:6]]
     local = float(np.median(np.abs(right - right.real.max()))) + 0.05 * abs(right.real.max())
-    return [max(local, 1e-6 * rho), rho / 2]
+    return [max(local, disk, 1e-6 * rho), rho / 2]
 
 
 def _polish(pen: Pencil, lam: np.ndarray, vec: np.ndarray):
@@ -416,24 +438,28 @@ def compute_modes(pen: Pencil, k_right: int = K_RIGHT, k_fast: int = K_FAST,
     v0 = np.random.default_rng(SEED).standard_normal(nd)
     found = _Found(nd)
     try:
+        p0 = 0.0
+        try:
+            lu0 = pen.shift_lu(p0)
+        except RuntimeError:  # an exact zero eigenvalue: shift a little to the right
+            p0 = 1e-6 * max(1.0, float(np.abs(pen.K).max()))
+            lu0 = pen.shift_lu(p0)
+        pen.budget = _budget(pen, lu0)
         aop = pen.a_operator()
         for which in ("LM", "LI"):
             lam, vec = _arpack(aop, k_fast, which, v0)
             found.add(lam, vec)
         rho = float(np.max(np.abs(found.lam)))  # spectral radius: |lambda| <= rho for all
-        p0 = 0.0
-        try:
-            lu0 = pen.shift_lu(p0)
-        except RuntimeError:  # an exact zero eigenvalue: shift a little to the right
-            p0 = 1e-6 * rho
-            lu0 = pen.shift_lu(p0)
         si = sla.LinearOperator((nd, nd), matvec=pen.resolvent(lu0, p0), dtype=float)
         nu, vec = _arpack(si, k_right, "LM", v0)
-        found.add(p0 + 1.0 / nu, vec)
-        ok = all(_certify(pen, found, 1.0, v0, s) for s in _scales(found, rho))
+        near = p0 + 1.0 / nu
+        found.add(near, vec)
+        disk = float(np.max(np.abs(near)))  # every mode within this distance of 0 is known
+        ok = all(_certify(pen, found, 1.0, v0, s) for s in _scales(found, rho, disk))
         ok = ok and _certify(pen, found, -1.0, v0, rho) and _certify(pen, found, 1j, v0, rho)
     except (EigenSolveError, RuntimeError):  # ARPACK, or a shift that is an eigenvalue (LU)
         ok = False
+    pen.budget = np.inf
     if not ok:
         return _dense_modes(pen, vectors, fallback=True)
     order = np.argsort(-found.lam.real, kind="stable")
@@ -443,6 +469,14 @@ def compute_modes(pen: Pencil, k_right: int = K_RIGHT, k_fast: int = K_FAST,
     except RuntimeError:  # an LU next to an eigenvalue is exactly singular: no participation
         right = left = None
     return SparseModes(lam, right, left, pen.removed, nd, False)
+
+
+def _budget(pen: Pencil, lu) -> float:
+    """Sparse solves the search may spend before the dense eig of ``A`` is cheaper: measured,
+    that eig costs about ``0.12 .. 0.4 nd^3 / nnz(LU)`` solves (case300 to ACTIVSg2000); the
+    search gets ``BUDGET_FACTOR`` times that, at least ``BUDGET_MIN``."""
+    nnz = lu.L.nnz + lu.U.nnz
+    return max(BUDGET_MIN, BUDGET_FACTOR * pen.nd**3 / nnz)
 
 
 def _dense_modes(pen: Pencil, vectors: bool, fallback: bool) -> SparseModes:

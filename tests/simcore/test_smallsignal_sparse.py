@@ -73,8 +73,8 @@ def test_sparse_criteria_equal_dense_on_random_vsm_draws(public_case):
     # only the computed modes are kept: fewer than all where ARPACK did the work (on case300
     # the certificates often fail and the realisation falls back to the dense eig of A)
     certified = ~sparse.fallback
-    if name == "wecc179":
-        assert certified.any()
+    if name != "case300":
+        assert certified.sum() >= B // 2
     assert np.all(sparse.n_modes[certified] < sparse.n_modes_total[certified])
 
 
@@ -267,3 +267,19 @@ def test_vectors_by_inverse_iteration_equal_those_of_the_full_eig(monkeypatch):
     np.testing.assert_allclose(inv.participation[0][:, :5], full.participation[0][:, :5],
                                atol=1e-9)
     assert np.all(np.isnan(inv.participation[0][:, 5:8]))
+
+
+def test_spent_budget_falls_back_to_the_dense_eig_of_a(ieee39, monkeypatch):
+    """With no search budget every realisation falls back: still the dense criteria, all
+    modes, and the flag says so."""
+    import simcore.eigs_sparse as es
+
+    case, pf = ieee39
+    system = build_system(case, vsm_draws(case, 4, seed=2), B=4, pf=pf)
+    dense = analyse(system, method="dense")
+    monkeypatch.setattr(es, "BUDGET_MIN", 0)
+    monkeypatch.setattr(es, "BUDGET_FACTOR", 0.0)
+    sparse = analyse(system, method="sparse")
+    assert np.all(sparse.fallback)
+    np.testing.assert_array_equal(sparse.n_modes, dense.n_modes)
+    assert_same_criteria(dense, sparse)
