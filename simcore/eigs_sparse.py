@@ -22,22 +22,26 @@ Pencil: ``E z' = J z`` with ``z = (x, y)``, ``J = [[fx, fy], [gx, gy]]`` and
 
 Modes (ARPACK through ``scipy.sparse.linalg.eigs``):
 
-- rightmost: shift-invert at ``sigma = 0`` (the ``k`` modes nearest the origin), then a
-  **Cayley certificate**: with ``c`` just left of the rightmost found real part, the map
-  ``mu = (lambda - c + s) / (lambda - c - s)`` sends ``Re lambda > c`` to ``|mu| > 1`` and the
-  rest inside the unit disc; ARPACK ``'LM'`` on ``C = (A - (c+s))^{-1} (A - (c-s))`` returns the
-  ``k`` largest ``|mu|``. If the ``k``-th has ``|mu| < 1``, every mode right of ``c`` is in the
-  set; new ones are added and the check repeats (``k`` widened where needed);
-- fastest: ARPACK ``'SR'`` (most negative real part) and ``'LI'`` (largest imaginary part) on
-  ``A``, each certified the same way with a half-plane ``Re lambda < c`` or ``Im lambda > c``.
+- candidates: ``'LM'`` (largest ``|lambda|``: the spectral radius ``rho``) and ``'LI'`` (largest
+  imaginary part) on ``A``, shift-invert at ``0`` (the ``K_RIGHT`` modes nearest the origin);
+- **Cayley certificates**: for a line just inside the extreme level found (largest real part,
+  largest ``-Re``, largest ``Im``), ``mu = (lambda - p') / (lambda - p)`` with ``p``, ``p'``
+  mirror images across the line at distance ``s`` sends the far side to ``|mu| > 1`` and the
+  rest inside the unit disc; ARPACK ``'LM'`` on ``C = (A - p)^{-1} (A - p')`` returns the ``k``
+  largest ``|mu|``. Candidates with ``|mu| > 1 - CERT_MARGIN`` are polished (inverse iteration,
+  Rayleigh quotient) and added; when none is new and the ``k``-th ``|mu|`` is below
+  ``1 - CERT_MARGIN`` every mode beyond the line is in the set, else ``k`` is widened and the
+  check repeats. The rightmost check runs at two scales (local, and half the spectral radius).
 
-Every ARPACK call is checked: on non-convergence ``ncv`` and ``maxiter`` are widened; if a
-certificate still fails, this realisation falls back to the dense eigenvalues of ``A`` formed
-with the sparse LU (recorded in ``SparseModes.fallback``). What is guaranteed: every returned
-eigenvalue is a converged Ritz value of an exact transform of ``A`` (residual below ARPACK's
-tolerance, machine precision); the extremes are certified up to ARPACK's convergence to the
-largest-magnitude eigenvalues of the Cayley operator, its most robust mode (random start vector
-with a fixed seed: results are reproducible).
+Every ARPACK call is checked: a run that does not converge within its restart budget (after
+widening ``ncv``), or checks that do not settle in ``MAX_ROUNDS``, make this realisation fall
+back to the dense eigenvalues of ``A`` formed with the sparse LU (``SparseModes.fallback``):
+the verdict never rests on an unconverged run. What is guaranteed: every returned eigenvalue is
+an eigenvalue of ``A`` (polished Ritz value of an exact transform); that the extremes are the
+extremes rests on ARPACK's convergence to the largest ``|mu|`` of the Cayley operators (fixed
+random start vector: reproducible). Wide spectra (``|lambda|`` over many decades, the rightmost
+modes among clusters near the imaginary axis) make the checks converge slowly: such
+realisations fall back (docs/model.md gives the measured rates).
 """
 
 from __future__ import annotations
@@ -54,14 +58,17 @@ from simcore.dae import Block
 SINGULAR_TOL = 1e-12  # as the dense path: s > tol * max(1, |T|) is differential
 ZERO_MODE_TOL = 1e-8  # |J n| / max(1, |J|) above this: the angle shift is not a null vector
 K_RIGHT = 12  # modes nearest the origin (rightmost candidates)
-K_FAST = 4  # modes per fastest direction (most negative real part, largest imaginary part)
+K_FAST = 4  # modes per ARPACK run on A ('LM', 'LI')
 MAX_ROUNDS = 6  # certificate rounds before the dense fallback
 MAX_RESTARTS = 40  # ARPACK restarts per call
-CERT_RESTARTS = 20  # per certificate call: a slow one falls back to dense at once
+CERT_RESTARTS = 20  # per certificate call (then k is widened, within the budget)
 CERT_TOL = 1e-6  # ARPACK tolerance of the certificates (candidates are then polished)
-CERT_MARGIN = 1e-4  # |mu| > 1 - margin counts as beyond the line (conservative)
+CERT_MARGIN = 1e-5  # |mu| > 1 - margin counts as beyond the line (conservative)
 SEED = 20261217
 VECTOR_MODES = 12  # sparse: participation of this many rightmost modes (one LU each)
+BUDGET_FACTOR = 0.1  # search budget in units of nd^3 / nnz(LU) sparse solves
+BUDGET_MIN = 2000  # sparse solves the search may always spend
+DENSE_VECTORS = 400  # dense eig with all vectors up to this size of A
 DENSE_BELOW = 30  # reduced size up to which the dense eig of A is cheaper than ARPACK
 
 
@@ -134,10 +141,18 @@ class Pencil:
         self.J_ad = self.K[self.nd :, : self.nd].tocsc()
         self.J_aa = self.K[self.nd :, self.nd :].tocsc()
         self._lu_aa = sla.splu(self.J_aa) if self.J_aa.shape[0] else None
+        self.solves = 0  # sparse solves so far
+        self.budget = np.inf  # solves allowed (compute_modes sets it)
+
+    def _count(self) -> None:
+        self.solves += 1
+        if self.solves > self.budget:
+            raise BudgetError(f"budget of {self.budget:.0f} sparse solves spent")
 
     # ------------------------------------------------------------------ operators
     def a_matvec(self, u: np.ndarray) -> np.ndarray:
         """``A u`` (one solve with ``J_aa``)."""
+        self._count()
         w = _solve(self._lu_aa, np.asarray(self.J_ad @ u)) if self._lu_aa else 0.0
         out = self.J_dd @ u - (self.J_da @ w if self._lu_aa else 0.0)
         return out / self.s_d
@@ -155,6 +170,7 @@ class Pencil:
         nd, n = self.nd, self.K.shape[0]
 
         def apply(u):
+            self._count()
             rhs = np.zeros(n, dtype=np.result_type(u.dtype, np.asarray(p).dtype))
             if trans == "N":
                 rhs[:nd] = self.s_d * u
@@ -277,14 +293,18 @@ def _block_svd(T: sp.csc_matrix):
 
 
 # ---------------------------------------------------------------------- modes
-class ArpackError(RuntimeError):
+class EigenSolveError(RuntimeError):
     """ARPACK did not converge even after widening the subspace."""
+
+
+class BudgetError(EigenSolveError):
+    """The search spent more sparse solves than the dense eig of ``A`` would cost."""
 
 
 def _arpack(op: sla.LinearOperator, k: int, which: str, v0: np.ndarray, ncv_min: int = 0,
             tol: float = 0.0, restarts: int = 0):
     """Converged eigenpairs of ``op``; on non-convergence ``ncv`` is doubled (twice), then
-    :class:`ArpackError`. Restarts are capped (a slow ARPACK run means a poor transform:
+    :class:`EigenSolveError`. Restarts are capped (a slow ARPACK run means a poor transform:
     the caller falls back rather than wait)."""
     n = op.shape[0]
     k = min(k, n - 2)
@@ -293,11 +313,11 @@ def _arpack(op: sla.LinearOperator, k: int, which: str, v0: np.ndarray, ncv_min:
         try:
             return sla.eigs(op, k=k, which=which, v0=v0, ncv=ncv, tol=tol,
                             maxiter=restarts or MAX_RESTARTS)
-        except sla.ArpackNoConvergence:
+        except sla.ArpackError:  # no convergence, or no shifts could be applied (info = 3)
             if ncv >= n - 1:
                 break
             ncv = min(n - 1, 2 * ncv)
-    raise ArpackError(f"ARPACK '{which}' did not converge (k = {k}, ncv = {ncv}, n = {n})")
+    raise EigenSolveError(f"ARPACK '{which}' did not converge (k = {k}, ncv = {ncv}, n = {n})")
 
 
 class _Found:
@@ -347,24 +367,34 @@ def _certify(pen: Pencil, found: _Found, u: complex, v0: np.ndarray, scale: floa
         p = p.real if dtype is float else p
         op = sla.LinearOperator((pen.nd, pen.nd), matvec=lambda x, r=res, g=gain: x + g * r(x),
                                 dtype=dtype)
-        mu, vec = _arpack(op, k, "LM", v0.astype(dtype), ncv_min=2 * k + 20, tol=CERT_TOL,
-                          restarts=CERT_RESTARTS)
+        try:
+            mu, vec = _arpack(op, k, "LM", v0.astype(dtype), ncv_min=2 * k + 20, tol=CERT_TOL,
+                              restarts=CERT_RESTARTS)
+        except BudgetError:
+            raise
+        except EigenSolveError:  # a cluster around the k-th |mu|: ask for more
+            extra *= 2
+            continue
         beyond = np.abs(mu) > 1.0 - CERT_MARGIN
         lam_c = p + gain / (mu[beyond] - 1.0)
-        new = found.add(*_polish(pen, lam_c, vec[:, beyond]))
-        if new == 0:
+        known = found.lam.copy()
+        found.add(*_polish(pen, lam_c, vec[:, beyond]))
+        added = found.lam[known.size :]
+        # new modes beyond the line move it (next round); modes found inside do not matter
+        if not np.any(_level(added, u) > top - delta):
             if np.abs(mu).min() < 1.0 - CERT_MARGIN:
                 return True
             extra *= 2
     return False
 
 
-def _scales(found: _Found, rho: float) -> list[float]:
-    """Cayley scales of the rightmost check: the distance of the rightmost found modes (local)
-    and the spectral radius (global: modes far up the imaginary axis)."""
+def _scales(found: _Found, rho: float, disk: float) -> list[float]:
+    """Cayley scales of the rightmost check: local (the distance of the rightmost found modes,
+    at least the radius of the disk around 0 already known: a smaller scale would see nothing
+    new) and global (half the spectral radius: modes far up the imaginary axis)."""
     right = found.lam[np.argsort(-found.lam.real)[:6]]
     local = float(np.median(np.abs(right - right.real.max()))) + 0.05 * abs(right.real.max())
-    return [max(local, 1e-6 * rho), rho / 2]
+    return [max(local, disk, 1e-6 * rho), rho / 2]
 
 
 def _polish(pen: Pencil, lam: np.ndarray, vec: np.ndarray):
@@ -408,35 +438,52 @@ def compute_modes(pen: Pencil, k_right: int = K_RIGHT, k_fast: int = K_FAST,
     v0 = np.random.default_rng(SEED).standard_normal(nd)
     found = _Found(nd)
     try:
+        p0 = 0.0
+        try:
+            lu0 = pen.shift_lu(p0)
+        except RuntimeError:  # an exact zero eigenvalue: shift a little to the right
+            p0 = 1e-6 * max(1.0, float(np.abs(pen.K).max()))
+            lu0 = pen.shift_lu(p0)
+        pen.budget = _budget(pen, lu0)
         aop = pen.a_operator()
         for which in ("LM", "LI"):
             lam, vec = _arpack(aop, k_fast, which, v0)
             found.add(lam, vec)
         rho = float(np.max(np.abs(found.lam)))  # spectral radius: |lambda| <= rho for all
-        p0 = 0.0
-        try:
-            lu0 = pen.shift_lu(p0)
-        except RuntimeError:  # an exact zero eigenvalue: shift a little to the right
-            p0 = 1e-6 * rho
-            lu0 = pen.shift_lu(p0)
         si = sla.LinearOperator((nd, nd), matvec=pen.resolvent(lu0, p0), dtype=float)
         nu, vec = _arpack(si, k_right, "LM", v0)
-        found.add(p0 + 1.0 / nu, vec)
-        ok = all(_certify(pen, found, 1.0, v0, s) for s in _scales(found, rho))
+        near = p0 + 1.0 / nu
+        found.add(near, vec)
+        disk = float(np.max(np.abs(near)))  # every mode within this distance of 0 is known
+        ok = all(_certify(pen, found, 1.0, v0, s) for s in _scales(found, rho, disk))
         ok = ok and _certify(pen, found, -1.0, v0, rho) and _certify(pen, found, 1j, v0, rho)
-    except ArpackError:
+    except (EigenSolveError, RuntimeError):  # ARPACK, or a shift that is an eigenvalue (LU)
         ok = False
+    pen.budget = np.inf
     if not ok:
         return _dense_modes(pen, vectors, fallback=True)
     order = np.argsort(-found.lam.real, kind="stable")
     lam, vec = found.lam[order], found.vec[:, order]
-    right, left = _vectors(pen, lam, vec) if vectors else (None, None)
+    try:
+        right, left = _vectors(pen, lam, vec) if vectors else (None, None)
+    except RuntimeError:  # an LU next to an eigenvalue is exactly singular: no participation
+        right = left = None
     return SparseModes(lam, right, left, pen.removed, nd, False)
 
 
+def _budget(pen: Pencil, lu) -> float:
+    """Sparse solves the search may spend before the dense eig of ``A`` is cheaper: measured,
+    that eig costs about ``0.12 .. 0.4 nd^3 / nnz(LU)`` solves (case300 to ACTIVSg2000); the
+    search gets ``BUDGET_FACTOR`` times that, at least ``BUDGET_MIN``."""
+    nnz = lu.L.nnz + lu.U.nnz
+    return max(BUDGET_MIN, BUDGET_FACTOR * pen.nd**3 / nnz)
+
+
 def _dense_modes(pen: Pencil, vectors: bool, fallback: bool) -> SparseModes:
+    """Every mode from the dense eig of ``A``; vectors of all of them where ``A`` is small
+    (``DENSE_VECTORS``), else of the ``VECTOR_MODES`` rightmost by inverse iteration."""
     A = pen.dense_a()
-    if vectors:
+    if vectors and pen.nd <= DENSE_VECTORS:
         lam, R = np.linalg.eig(A)
         L = np.linalg.inv(R).T
     else:
@@ -444,16 +491,20 @@ def _dense_modes(pen: Pencil, vectors: bool, fallback: bool) -> SparseModes:
     order = np.argsort(-lam.real, kind="stable")
     lam = lam[order]
     right = left = None
-    if vectors:
+    if vectors and R is not None:
         right, left = pen.state_vectors(R[:, order], L[:, order], lam)
+    elif vectors:
+        right, left = _vectors(pen, lam, None)
     return SparseModes(lam, right, left, pen.removed, pen.nd, fallback)
 
 
-def _vectors(pen: Pencil, lam: np.ndarray, vec: np.ndarray):
-    """State right and left vectors; left ones by inverse iteration on ``A^T`` next to each
-    eigenvalue (one sparse LU per conjugate pair)."""
+def _vectors(pen: Pencil, lam: np.ndarray, vec: np.ndarray | None):
+    """State right and left vectors of the ``VECTOR_MODES`` rightmost modes (NaN for the
+    others): left ones (and right ones where ``vec`` is None) by inverse iteration on ``A^T``
+    (``A``) next to each eigenvalue, one sparse LU per conjugate pair."""
     m = lam.size
     left = np.full((pen.nd, m), np.nan, dtype=complex)
+    right = vec if vec is not None else np.full((pen.nd, m), np.nan, dtype=complex)
     rng = np.random.default_rng(SEED + 1)
     done: dict[int, int] = {}
     for j in range(min(m, VECTOR_MODES)):
@@ -461,53 +512,21 @@ def _vectors(pen: Pencil, lam: np.ndarray, vec: np.ndarray):
                      max(1.0, abs(lam[j])) and lam[j].imag != 0), None)
         if twin is not None:
             left[:, j] = np.conj(left[:, twin])
+            right[:, j] = np.conj(right[:, twin])
             continue
         p = lam[j] + 1e-9 * max(1.0, abs(lam[j]))
-        res = pen.resolvent(pen.shift_lu(p), p, trans="T")
-        x = rng.standard_normal(pen.nd) + 0j
-        for _ in range(2):
-            x = res(x)
-            x /= np.linalg.norm(x)
-        left[:, j] = x
+        lu = pen.shift_lu(p)
+        for trans, out in (("T", left), ("N", right)):
+            if trans == "N" and vec is not None:
+                continue
+            res = pen.resolvent(lu, p, trans=trans)
+            x = rng.standard_normal(pen.nd) + 0j
+            for _ in range(2):
+                x = res(x)
+                x /= np.linalg.norm(x)
+            out[:, j] = x
         done[j] = j
-    return pen.state_vectors(vec, left, lam)
-
-
-# ---------------------------------------------------------------------- the system's entry point
-def analyse_sparse(system, z: np.ndarray | None = None, vectors: bool = True):
-    """``smallsignal.analyse`` with the sparse method: one pencil per realisation (the batch is
-    looped: ``B`` is small for large grids), limits inactive as the dense path."""
-    from simcore.smallsignal import SmallSignalResult, active_limits, limits_inactive
-
-    lay = system.layout
-    nx, N, B = lay.nx, lay.n, system.B
-    if z is None:
-        z = np.concatenate([system.x0, system.y0], axis=1)
-    with limits_inactive(system):
-        blocks = system.jacobian_blocks(z[:, :nx], z[:, nx:], np.arange(B))
-    mass = [blk for m in system.models for blk in m.mass_blocks(B)]
-    deflate = ~system.angle_stiff()
-    n_vec = system.angle_vector()
-    modes = []
-    for b in range(B):
-        pen = Pencil(to_csc(blocks, b, N), to_csc(mass, b, nx), n_vec, bool(deflate[b]))
-        modes.append(compute_modes(pen, vectors=vectors))
-    width = max((m.eigenvalues.size for m in modes), default=0)
-    eig = np.full((B, width), np.nan + 0j)
-    part = np.full((B, nx, width), np.nan)
-    for b, m in enumerate(modes):
-        k = m.eigenvalues.size
-        eig[b, :k] = m.eigenvalues
-        if m.right is not None:
-            part[b, :, :k] = participation(m.right, m.left)
-    return SmallSignalResult(
-        eig, part, None, list(lay.state_names),
-        np.array([m.zero_mode_removed for m in modes], dtype=bool),
-        np.array([m.eigenvalues.size for m in modes], dtype=int),
-        active_limits(system, z), "sparse",
-        np.array([m.n_total for m in modes], dtype=int),
-        np.array([m.fallback for m in modes], dtype=bool),
-    )
+    return pen.state_vectors(right, left, lam)
 
 
 def participation(right: np.ndarray, left: np.ndarray) -> np.ndarray:
