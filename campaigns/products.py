@@ -2,21 +2,33 @@
 
 Shared by ``gsc campaign report`` and the REST service. Tied followers repeat their leader's
 value, so they are analysed once, under the leader's name.
+
+Besides :func:`campaigns.analysis.summarise`, the summary carries ``maps``
+(:mod:`campaigns.maps`), ``recommended_region`` (:mod:`campaigns.region`, with the per-parameter
+ranges conditioned on it and the checks of it stored as linked campaigns) and ``sensitivity``
+(:mod:`campaigns.sensitivity`, for ``sampling: saltelli`` campaigns).
 """
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import pandas as pd
 
-from campaigns.analysis import summarise
+from campaigns import region as region_mod
+from campaigns.analysis import jsonable, summarise
+from campaigns.maps import stability_maps
 from campaigns.orchestrate import store_resolver
 from campaigns.report import render_report
 from campaigns.resimulate import resimulate_best
+from campaigns.sensitivity import sobol
 from campaigns.spec import CampaignSpec, load_spec
 from storage import Store
 from storage.repository import CampaignRecord
+
+#: How many campaigns are searched for the checks of a region.
+MAX_LINKED = 1000
 
 
 def spec_ranges(spec: CampaignSpec) -> dict[str, tuple[float, float, str]]:
@@ -44,9 +56,78 @@ def campaign_summary(store: Store, rec: CampaignRecord, **options: Any) -> dict[
     code version)."""
     spec, df = analysis_table(store, rec)
     summary = summarise(df, ranges=spec_ranges(spec), **options)
+    summary.update(insight(store, rec, spec, df, confidence=options.get("confidence", 0.95)))
     summary["campaign"] = {"id": rec.id, "name": rec.name, "state": rec.state,
-                           "seed": spec.seed, "code_version": rec.code_version}
+                           "seed": spec.seed, "code_version": rec.code_version,
+                           "origin": spec.origin.model_dump() if spec.origin else None}
     return summary
+
+
+def linked_campaigns(store: Store, campaign_id: str, kind: str) -> list[tuple[CampaignRecord,
+                                                                              CampaignSpec]]:
+    """The campaigns made from ``campaign_id`` (``origin.campaign``) of ``kind``, oldest
+    first."""
+    rows, _ = store.list_campaigns(limit=MAX_LINKED)
+    out = []
+    for r in reversed(rows):
+        origin = json.loads(r.spec_json).get("origin") or {}
+        if origin.get("campaign") == campaign_id and origin.get("kind") == kind:
+            out.append((r, load_spec(r.spec_json)))
+    return out
+
+
+def region_data(store: Store, rec: CampaignRecord) -> pd.DataFrame:
+    """The results the region is found from: the campaign's done chunks and those of its
+    region checks (realisations drawn inside earlier boxes), one table."""
+    _, df = analysis_table(store, rec)
+    parts = [df]
+    for r, check in linked_campaigns(store, rec.id, "region"):
+        if r.done:
+            parts.append(store.read_results(r.id).drop(columns=list(check.follower_columns),
+                                                       errors="ignore"))
+    return pd.concat(parts, ignore_index=True) if len(parts) > 1 else df
+
+
+def region_checks(store: Store, rec: CampaignRecord, *, alpha: float,
+                  confidence: float) -> list[dict[str, Any]]:
+    """Every check of the campaign's region, oldest first: its round, box, campaign id, state,
+    the bounds it drew in and :func:`campaigns.region.verification` of its done chunks."""
+    out = []
+    for r, spec in linked_campaigns(store, rec.id, "region"):
+        df = store.read_results(r.id) if r.done else pd.DataFrame()
+        stats = region_mod.verification(df, alpha=alpha, confidence=confidence) if len(df) \
+            else {"n": 0}
+        out.append({"round": spec.origin.round, "box": spec.origin.box, "campaign": r.id,
+                    "state": r.state, "bounds": region_mod.box_of(spec), **stats})
+    return out
+
+
+def _verified(checks: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The region the latest round checked (box 0): its bounds and verified statistics."""
+    last = [c for c in checks if c["box"] == 0 and c.get("n")]
+    return last[-1] if last else None
+
+
+def insight(store: Store, rec: CampaignRecord, spec: CampaignSpec, df: pd.DataFrame, *,
+            alpha: float = region_mod.ALPHA, confidence: float = 0.95) -> dict[str, Any]:
+    """The ``maps``, ``recommended_region`` and ``sensitivity`` blocks of a campaign."""
+    ranges = spec_ranges(spec)
+    checks = region_checks(store, rec, alpha=alpha, confidence=confidence)
+    data = region_data(store, rec) if checks else df
+    region = region_mod.find_region(data, ranges, alpha=alpha, confidence=confidence)
+    region["from_realisations"] = len(data)
+    region["conditioned"] = region_mod.conditioned_ranges(data, region, ranges,
+                                                          threshold=alpha, confidence=confidence)
+    region["verification"] = checks
+    region["verified"] = _verified(checks)
+    if spec.sampling.method == "saltelli":
+        sensitivity = sobol(df, spec, confidence=confidence)
+    else:
+        sensitivity = {"method": None, "available": False,
+                       "reason": f"sampling.method is {spec.sampling.method!r}; Sobol' indices "
+                                 "need a campaign run with sampling: saltelli"}
+    return jsonable({"maps": stability_maps(df, ranges), "recommended_region": region,
+                     "sensitivity": sensitivity})
 
 
 def campaign_report(store: Store, rec: CampaignRecord, wall: float | None = None) -> str:

@@ -8,6 +8,16 @@ those columns (point ``i`` of a scrambled Sobol' sequence, or row ``i`` of one L
 of ``n_realisations`` points), seeded by ``seed``; ``values`` columns and signs still come from
 the per-realisation generator. So any subset of indices, in any order and any chunking, gets
 the same values as the whole run. (Sobol' and LHS designs depend on the SciPy version.)
+
+``"saltelli"`` is the design of Sobol' sensitivity indices (Saltelli 2010, the one
+``scipy.stats.sobol_indices`` evaluates): with ``d`` continuous columns and
+``n = n_realisations / (d + 2)`` base points (a power of 2), the points of a scrambled Sobol'
+sequence of dimension ``2 d`` (seeded by ``seed``) give the matrices ``A`` (first ``d``
+coordinates) and ``B`` (last ``d``). Realisation ``i`` is row ``r = i % n`` of block
+``b = i // n``: ``A`` (``b = 0``), ``B`` (``b = 1``) or ``AB_j`` (``b = 2 + j``: ``A`` with
+column ``j`` taken from ``B``). Its ``values`` columns and signs come from the generator of
+``(seed, r)``: the ``d + 2`` runs of one base row share them (common random numbers), so the
+indices are those of the sampled parameters, the sign being a nuisance input averaged over.
 """
 
 from __future__ import annotations
@@ -22,7 +32,7 @@ from scipy.stats import qmc
 from campaigns.presets import parse_parameter
 from campaigns.spec import CampaignSpec, ParameterSpec, resolve_base
 
-__all__ = ["check_indices", "draw", "parameter_arrays", "unit_design"]
+__all__ = ["check_indices", "draw", "parameter_arrays", "saltelli_blocks", "unit_design"]
 
 
 def check_indices(spec: CampaignSpec, indices) -> np.ndarray:
@@ -70,6 +80,25 @@ def _sobol(d: int, seed: int, idx: np.ndarray) -> np.ndarray:
     return pts[idx - lo]
 
 
+def saltelli_blocks(spec: CampaignSpec) -> tuple[int, int]:
+    """``(n, d)`` of a ``saltelli`` design: base points and continuous columns."""
+    d = sum(1 for p in spec.parameters for _ in p.columns if p.continuous)
+    return spec.n_realisations // (d + 2), d
+
+
+def _saltelli(d: int, seed: int, n: int, idx: np.ndarray) -> np.ndarray:
+    """Rows ``idx`` of the stacked design ``[A; B; AB_1; ...; AB_d]``, ``(len(idx), d)``."""
+    base = _sobol(2 * d, seed, np.arange(n))
+    block, row = idx // n, idx % n
+    out = base[row, :d].copy()  # A
+    from_b = block == 1
+    out[from_b] = base[row[from_b], d:]
+    for j in range(d):
+        sel = block == 2 + j
+        out[sel, j] = base[row[sel], d + j]
+    return out
+
+
 def unit_design(spec: CampaignSpec, indices) -> np.ndarray:
     """``(n, k)`` uniform numbers in [0, 1) for the sorted ``indices``: one per draw column
     (spec order) then one per random load-step sign, before mapping to the ranges."""
@@ -78,12 +107,16 @@ def unit_design(spec: CampaignSpec, indices) -> np.ndarray:
     n_sign = sum(1 for ev in spec.load_steps if ev.sign == "random")
     k = len(cols) + n_sign
     u = np.empty((idx.size, k))
-    for row, i in enumerate(idx):
-        u[row] = np.random.default_rng([spec.seed, int(i)]).random(k)
-    cont = [j for j, (p, _) in enumerate(cols) if p.continuous]
     method = spec.sampling.method
+    n_base = saltelli_blocks(spec)[0] if method == "saltelli" else 0
+    for row, i in enumerate(idx):
+        key = int(i) % n_base if n_base else int(i)  # saltelli: shared by a base row
+        u[row] = np.random.default_rng([spec.seed, key]).random(k)
+    cont = [j for j, (p, _) in enumerate(cols) if p.continuous]
     if cont and idx.size and method != "random":
-        if method == "sobol":
+        if method == "saltelli":
+            u[:, cont] = _saltelli(len(cont), spec.seed, n_base, idx)
+        elif method == "sobol":
             u[:, cont] = _sobol(len(cont), spec.seed, idx)
         else:
             u[:, cont] = _lhs(len(cont), spec.seed, spec.n_realisations)[idx]

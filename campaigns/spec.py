@@ -57,6 +57,7 @@ __all__ = [
     "GSCConfig",
     "GridSpec",
     "LoadStepSpec",
+    "OriginSpec",
     "ParameterSpec",
     "SamplingSpec",
     "SimulationSpec",
@@ -227,7 +228,18 @@ class ParameterSpec(_Model):
 
 
 class SamplingSpec(_Model):
-    method: Literal["random", "sobol", "lhs"] = "random"
+    method: Literal["random", "sobol", "lhs", "saltelli"] = "random"
+
+
+class OriginSpec(_Model):
+    """The campaign a derived campaign was made from: ``kind`` ``"region"`` (a check of the
+    recommended region: ``box`` its position in the region, ``round`` the check's number) or
+    ``"refine"``."""
+
+    campaign: str = Field(min_length=1)
+    kind: Literal["region", "refine"]
+    box: int = Field(0, ge=0)
+    round: int = Field(0, ge=0)
 
 
 # ----------------------------------------------------------------------------- contingencies
@@ -321,6 +333,7 @@ class CampaignSpec(_Model):
     n_realisations: int = Field(ge=1)
     seed: int = Field(ge=0)
     chunk_size: int = Field(256, ge=1)
+    origin: OriginSpec | None = None  # set on derived campaigns (campaigns.region)
 
     @field_validator("ties")
     @classmethod
@@ -351,7 +364,22 @@ class CampaignSpec(_Model):
                 f"criteria.window_s: {self.criteria.window_s} s must be <= simulation.t_end={t_end}"
             )
         self._check_grid()
+        self._check_saltelli()
         return self
+
+    def _check_saltelli(self) -> None:
+        if self.sampling.method != "saltelli":
+            return
+        d = sum(len(p.columns) for p in self.parameters if p.continuous)
+        if d == 0:
+            raise ValueError("sampling.method: saltelli needs a log_uniform or uniform parameter")
+        n, rest = divmod(self.n_realisations, d + 2)
+        if rest or n < 2 or n & (n - 1):
+            raise ValueError(
+                f"n_realisations: saltelli with {d} parameters needs n * {d + 2} realisations "
+                f"with n a power of 2 (e.g. {64 * (d + 2)}, {256 * (d + 2)}), got "
+                f"{self.n_realisations}"
+            )
 
     def _check_parameters(self) -> None:
         covered: dict[str, list[int | None]] = {}
@@ -442,9 +470,10 @@ class CampaignSpec(_Model):
 
     def to_json(self) -> str:
         """Canonical JSON: every field (defaults included), keys sorted, no spaces."""
-        return json.dumps(
-            self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"), allow_nan=False
-        )
+        data = self.model_dump(mode="json")
+        if data["origin"] is None:  # keeps the hash of every spec without one as it was
+            del data["origin"]
+        return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 @functools.lru_cache(maxsize=16)

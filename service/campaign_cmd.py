@@ -23,6 +23,7 @@ from campaigns.orchestrate import (
     submit_campaign,
 )
 from campaigns.products import campaign_report, campaign_summary
+from campaigns.region_check import DEFAULT_CHECK_N, DEFAULT_ROUNDS, check_region
 from campaigns.report import write_report
 from campaigns.spec import (
     CampaignSpec,
@@ -51,12 +52,14 @@ def add_campaign_parser(sub) -> None:
     run.add_argument("--n", type=int, metavar="N", help="number of realisations")
     run.add_argument("--seed", type=int, metavar="S", help="random seed")
     run.add_argument("--chunk-size", type=int, metavar="C", help="realisations per task")
-    where = run.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="K",
-                       help="embedded cluster of K worker processes (default: one per core)")
-    where.add_argument("--scheduler", metavar="ADDR",
-                       help="an existing dask scheduler, e.g. tcp://host:8786 "
-                       "(default: $GSC_SCHEDULER, else an embedded cluster)")
+    run.add_argument("--sampling", choices=("random", "sobol", "lhs", "saltelli"),
+                     help="sampling.method (saltelli: the design of the Sobol' indices, "
+                     "N * (d + 2) realisations with N a power of 2)")
+    run.add_argument("--verify", type=int, default=0, metavar="N",
+                     help="then check the recommended region on N fresh realisations drawn in "
+                     f"it, as a linked campaign (e.g. {DEFAULT_CHECK_N}; default 0: no check, "
+                     "`gsc campaign verify` does it later)")
+    _cluster(run)
     run.add_argument("--resume", nargs="?", const="latest", metavar="ID",
                      help="finish an interrupted campaign (default: the latest unfinished one)")
     _out(run)
@@ -72,12 +75,36 @@ def add_campaign_parser(sub) -> None:
     _out(rep)
     rep.set_defaults(handler=cmd_report)
 
+    ver = csub.add_parser("verify", help="check a campaign's recommended region on fresh "
+                          "realisations drawn in it (a linked campaign)")
+    ver.add_argument("id", nargs="?", help="campaign id (default: the latest that is not "
+                     "itself a check)")
+    ver.add_argument("--n", type=int, default=DEFAULT_CHECK_N, metavar="N",
+                     help=f"realisations drawn in the region per round (default "
+                     f"{DEFAULT_CHECK_N})")
+    ver.add_argument("--rounds", type=int, default=DEFAULT_ROUNDS, metavar="R",
+                     help="at most R rounds: while a check falls short, find the region again "
+                     f"from all results and check it again (default {DEFAULT_ROUNDS})")
+    _cluster(ver)
+    _out(ver)
+    ver.add_argument("--quiet", action="store_true", help="no progress bar")
+    ver.set_defaults(handler=cmd_verify)
+
     exp = csub.add_parser("export", help="the results table as one CSV or Parquet file")
     exp.add_argument("id", nargs="?", help="campaign id (default: the latest)")
     exp.add_argument("--format", choices=("csv", "parquet"), default="csv")
     exp.add_argument("--to", metavar="PATH", help="output file (default: DIR/results.<format>)")
     _out(exp)
     exp.set_defaults(handler=cmd_export)
+
+
+def _cluster(p: argparse.ArgumentParser) -> None:
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="K",
+                       help="embedded cluster of K worker processes (default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDR",
+                       help="an existing dask scheduler, e.g. tcp://host:8786 "
+                       "(default: $GSC_SCHEDULER, else an embedded cluster)")
 
 
 def _out(p: argparse.ArgumentParser) -> None:
@@ -93,6 +120,8 @@ def _spec(args) -> CampaignSpec:
         value = getattr(args, opt)
         if value is not None:
             overrides[key] = value
+    if args.sampling:
+        overrides["sampling"] = {"method": args.sampling}
     try:
         if args.preset:
             return spec_from_preset(args.preset, **overrides)
@@ -125,6 +154,13 @@ def _pick(store: Store, wanted: str | None, states=None) -> CampaignRecord:
     return rows[0]
 
 
+def _counts_line(rec: CampaignRecord) -> str:
+    """Counts in the one meaning used everywhere: unstable includes numerical failures."""
+    return (f"{rec.done}/{rec.total} realisations, {rec.stable} stable, "
+            f"{rec.unstable + rec.failed} unstable (of which {rec.failed} numerical failures), "
+            f"{rec.chunks_failed} failed chunks")
+
+
 def _bar(p: Progress) -> None:
     share = p.stable / p.done if p.done else 0.0
     eta = f"{p.eta_s:6.0f} s" if p.eta_s is not None else "     ?"
@@ -133,11 +169,17 @@ def _bar(p: Progress) -> None:
     sys.stderr.flush()
 
 
-def cmd_run(args) -> int:
+def _settings(args) -> ClusterSettings:
     try:
-        settings = ClusterSettings.from_env(scheduler=args.scheduler, workers=args.workers)
+        return ClusterSettings.from_env(scheduler=args.scheduler, workers=args.workers)
     except ValueError as exc:
         raise CLIError("--workers", str(exc)) from None
+
+
+def cmd_run(args) -> int:
+    if args.verify < 0:
+        raise CLIError("--verify", f"must be >= 0, got {args.verify}")
+    settings = _settings(args)
     store = _store(args)
     if args.resume:
         rec = _pick(store, args.resume, RESUMABLE)
@@ -154,15 +196,64 @@ def cmd_run(args) -> int:
     t0 = time.perf_counter()
     with connect(settings) as client:
         rec = run_campaign(store, rec.id, client, progress=None if args.quiet else _bar)
-    if not args.quiet:
-        sys.stderr.write("\n")
-    wall = time.perf_counter() - t0
-    print(f"{rec.state}: {rec.done}/{rec.total} realisations, {rec.stable} stable, "
-          f"{rec.unstable} unstable, {rec.failed} numerical failures, "
-          f"{rec.chunks_failed} failed chunks; {wall:.1f} s")
+        if not args.quiet:
+            sys.stderr.write("\n")
+        wall = time.perf_counter() - t0
+        print(f"{rec.state}: {_counts_line(rec)}; {wall:.1f} s")
+        derived = load_spec(rec.spec_json).origin is not None
+        if rec.state == "completed" and args.verify and not derived:
+            _verify(store, rec, client, args.verify, args.quiet)
+        elif rec.state == "completed" and not derived:
+            print(f"check the recommended region with: gsc campaign verify {rec.id} "
+                  f"--out {args.out}")
     if rec.done:
         _write_outputs(store, rec, Path(args.out), wall)
     return 0 if rec.state == "completed" else 1
+
+
+def _verify(store: Store, rec: CampaignRecord, client, n: int, quiet: bool,
+            rounds: int = DEFAULT_ROUNDS) -> None:
+    from service.cli import version
+
+    def report(done: CampaignRecord) -> None:
+        if not quiet:
+            sys.stderr.write("\n")
+        share = done.stable / done.done if done.done else float("nan")
+        print(f"region check {done.id} ({done.name}): {done.state}: {_counts_line(done)}; "
+              f"verified stable share {share:.1%}")
+
+    checks = check_region(store, rec, client, n, code_version=version(), rounds=rounds,
+                          progress=None if quiet else _bar, on_round=report)
+    if not checks:
+        print("recommended region: none found (no box reaches the target stable share)")
+
+
+def _latest_original(store: Store) -> CampaignRecord:
+    """The latest campaign that is not itself derived (a region check, a refinement)."""
+    rows, _ = store.list_campaigns(limit=1000)
+    for r in rows:
+        if json.loads(r.spec_json).get("origin") is None:
+            return r
+    raise CLIError("--out", f"no campaign in {store.data_dir}")
+
+
+def cmd_verify(args) -> int:
+    if args.n < 1:
+        raise CLIError("--n", f"must be >= 1, got {args.n}")
+    if args.rounds < 1:
+        raise CLIError("--rounds", f"must be >= 1, got {args.rounds}")
+    settings = _settings(args)
+    store = _store(args)
+    rec = _pick(store, args.id) if args.id else _latest_original(store)
+    if not rec.done:
+        raise CLIError("id", f"campaign {rec.id} has no finished chunk yet")
+    if load_spec(rec.spec_json).origin is not None:
+        raise CLIError("id", f"campaign {rec.id} is itself a derived campaign; verify the "
+                       "campaign it was made from")
+    with connect(settings) as client:
+        _verify(store, rec, client, args.n, args.quiet, args.rounds)
+    _write_outputs(store, rec, Path(args.out), None)
+    return 0
 
 
 def _write_outputs(store: Store, rec: CampaignRecord, folder: Path, wall: float | None) -> None:

@@ -49,7 +49,7 @@ def _progress_events(chunks, after: int) -> tuple[list[str], int]:
     for seq, c in enumerate(finished, start=1):
         if c.state == "done":
             done, stable = done + c.rows, stable + c.stable
-            unstable, failed = unstable + c.unstable, failed + c.failed
+            unstable, failed = unstable + c.unstable + c.failed, failed + c.failed
         if seq > after:
             out.append(_sse("progress", {
                 "seq": seq, "chunk": c.index, "chunk_state": c.state, "rows": c.rows,

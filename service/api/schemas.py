@@ -20,8 +20,10 @@ class Counts(BaseModel):
     total: int = Field(description="realisations asked for")
     done: int = Field(description="realisations in finished chunks")
     stable: int
-    unstable: int
-    failed: int = Field(description="realisations whose simulation failed numerically")
+    unstable: int = Field(description="realisations not stable, numerical failures included "
+                                      "(done = stable + unstable)")
+    failed: int = Field(description="realisations whose simulation failed numerically "
+                                    "(counted in unstable too)")
 
 
 class ChunkCounts(BaseModel):
@@ -143,7 +145,7 @@ def campaign_out(rec: CampaignRecord, live: LiveProgress | None, *,
     return CampaignOut(
         id=rec.id, name=rec.name, state=rec.state,
         counts=Counts(total=rec.total, done=rec.done, stable=rec.stable,
-                      unstable=rec.unstable, failed=rec.failed),
+                      unstable=rec.unstable + rec.failed, failed=rec.failed),
         chunks=ChunkCounts(total=rec.n_chunks, done=rec.chunks_done, failed=rec.chunks_failed),
         progress=rec.progress, realisations_per_s=rate, eta_s=eta,
         created_at=rec.created_at, started_at=rec.started_at, finished_at=rec.finished_at,

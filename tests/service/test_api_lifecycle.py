@@ -78,7 +78,8 @@ def test_completed_campaign_shows_counts_rate_and_timestamps(client, finished):
     assert finished["state"] == "completed" and finished["error"] is None
     c = finished["counts"]
     assert c["total"] == c["done"] == N
-    assert c["stable"] + c["unstable"] + c["failed"] == N and c["stable"] > 0
+    # one meaning of unstable everywhere: numerical failures are unstable (and counted apart)
+    assert c["stable"] + c["unstable"] == N and c["stable"] > 0 and c["failed"] <= c["unstable"]
     assert finished["chunks"] == {"total": N // CHUNK, "done": N // CHUNK, "failed": 0}
     assert finished["progress"] == 1.0 and finished["eta_s"] is None
     assert finished["realisations_per_s"] > 0

@@ -87,7 +87,7 @@ export function render(root, { id, query }) {
       ...item("done", `${c.counts.done} / ${c.counts.total}`),
       ...item("stable share", pct(stableShare(c))),
       ...item("unstable", String(c.counts.unstable)),
-      ...item("failed (numeric)", String(c.counts.failed)),
+      ...item("numerical failures", `${c.counts.failed} (in unstable)`),
       ...item("chunks", `${c.chunks.done} / ${c.chunks.total}${c.chunks.failed
         ? ` (${c.chunks.failed} failed)` : ""}`),
       ...item("realisations/s", rate(c.realisations_per_s)),
