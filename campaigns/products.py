@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from campaigns import region as region_mod
@@ -76,16 +77,23 @@ def linked_campaigns(store: Store, campaign_id: str, kind: str) -> list[tuple[Ca
     return out
 
 
-def region_data(store: Store, rec: CampaignRecord) -> pd.DataFrame:
+def region_data(store: Store, rec: CampaignRecord) -> tuple[pd.DataFrame, np.ndarray | None]:
     """The results the region is found from: the campaign's done chunks and those of its
-    region checks (realisations drawn inside earlier boxes), one table."""
-    _, df = analysis_table(store, rec)
-    parts = [df]
+    region checks (realisations drawn inside earlier boxes), one table, with the importance
+    weights (:func:`campaigns.region.mixture_weights`) that make the pooled rows a sample of
+    the campaign's distribution (``None`` without checks)."""
+    spec, df = analysis_table(store, rec)
+    parts, draws = [df], [(len(df), {})]
     for r, check in linked_campaigns(store, rec.id, "region"):
         if r.done:
-            parts.append(store.read_results(r.id).drop(columns=list(check.follower_columns),
-                                                       errors="ignore"))
-    return pd.concat(parts, ignore_index=True) if len(parts) > 1 else df
+            rows = store.read_results(r.id).drop(columns=list(check.follower_columns),
+                                                  errors="ignore")
+            parts.append(rows)
+            draws.append((len(rows), region_mod.box_of(check)))
+    if len(parts) == 1:
+        return df, None
+    pooled = pd.concat(parts, ignore_index=True)
+    return pooled, region_mod.mixture_weights(pooled, draws, spec_ranges(spec))
 
 
 def region_checks(store: Store, rec: CampaignRecord, *, alpha: float,
@@ -113,8 +121,9 @@ def insight(store: Store, rec: CampaignRecord, spec: CampaignSpec, df: pd.DataFr
     """The ``maps``, ``recommended_region`` and ``sensitivity`` blocks of a campaign."""
     ranges = spec_ranges(spec)
     checks = region_checks(store, rec, alpha=alpha, confidence=confidence)
-    data = region_data(store, rec) if checks else df
-    region = region_mod.find_region(data, ranges, alpha=alpha, confidence=confidence)
+    data, weights = region_data(store, rec) if checks else (df, None)
+    region = region_mod.find_region(data, ranges, alpha=alpha, confidence=confidence,
+                                    weights=weights)
     region["from_realisations"] = len(data)
     region["conditioned"] = region_mod.conditioned_ranges(data, region, ranges,
                                                           threshold=alpha, confidence=confidence)
@@ -146,4 +155,5 @@ def campaign_report(store: Store, rec: CampaignRecord, wall: float | None = None
         provenance["realisations/s"] = f"{rec.done / rec.wall_s:.1f}"
     best = resimulate_best(spec, df, store_resolver(store))
     return render_report(df, rec.spec_json, provenance, ranges=spec_ranges(spec),
-                         resimulation=best)
+                         resimulation=best, campaign_spec=spec,
+                         insight=insight(store, rec, spec, df))

@@ -7,8 +7,13 @@ parameters (``log10`` for log-scale parameters), start from the whole sampled bo
 again and again, the ``peel`` share of the remaining realisations off the one face (a low or a
 high bound of one parameter) whose removal leaves the highest stable share; stop when fewer than
 ``min_n`` realisations are left. Of the boxes on that trajectory, the region is the one with the
-most stable realisations among those whose stable share is at least ``1 - alpha``; then it is
-pasted (each face moved back out, one step at a time, while the share stays above the target).
+most stable realisations among those whose stable share is *confidently* at least
+``1 - alpha`` (the lower end of its Wilson interval at ``confidence``); when no box is (too few
+realisations: all 73 of a box must be stable for a 95 % lower bound of 0.95), the one with the
+most stable realisations among those whose share is at least ``1 - alpha``, pasted (each face
+moved back out, one step at a time, while the share stays above the target). ``criterion``
+says which rule chose it (``"ci_low"`` or ``"share"``): region checks add realisations inside
+the box, so later rounds reach the confident rule.
 A union: with ``max_boxes > 1`` the realisations of a box are removed and the search is repeated
 on the rest (covering). Each box carries its Wilson interval at ``confidence`` and its best
 (lowest) ``mu_ts`` among its stable realisations.
@@ -38,6 +43,7 @@ __all__ = [
     "conditioned_ranges",
     "find_region",
     "inside",
+    "mixture_weights",
     "region_seed",
     "region_specs",
     "verification",
@@ -75,13 +81,31 @@ def inside(df: pd.DataFrame, bounds: Mapping[str, Sequence[float]],
     return keep
 
 
-def _share(y: np.ndarray, box: np.ndarray, X: np.ndarray) -> tuple[int, int]:
+class _Stats:
+    """Weighted counts of the realisations in a box: ``n`` (raw), ``share`` (the weighted
+    stable share), ``n_eff`` (Kish's effective sample size, ``n`` without weights)."""
+
+    __slots__ = ("n", "n_eff", "share")
+
+    def __init__(self, y: np.ndarray, w: np.ndarray, m: np.ndarray):
+        self.n = int(m.sum())
+        wm = w[m]
+        total = wm.sum()
+        self.share = float((wm * y[m]).sum() / total) if self.n else 0.0
+        self.n_eff = float(total**2 / (wm**2).sum()) if self.n else 0.0
+
+    def ci_low(self, confidence: float) -> float:
+        return float(analysis.wilson_interval(self.share * self.n_eff, self.n_eff,
+                                              confidence)[0])
+
+
+def _in_box(box: np.ndarray, X: np.ndarray) -> np.ndarray:
     lo, hi = box[:, 0], box[:, 1]
-    m = np.all((lo <= X) & (hi >= X), axis=1)
-    return int(m.sum()), int(y[m].sum())
+    return np.all((lo <= X) & (hi >= X), axis=1)
 
 
-def _peel(X: np.ndarray, y: np.ndarray, peel: float, min_n: int) -> list[np.ndarray]:
+def _peel(X: np.ndarray, y: np.ndarray, w: np.ndarray, peel: float,
+          min_n: int) -> list[np.ndarray]:
     """The PRIM peeling trajectory: boxes ``(d, 2)`` in the unit cube, widest first."""
     d = X.shape[1]
     box = np.column_stack([np.zeros(d), np.ones(d)])
@@ -91,13 +115,20 @@ def _peel(X: np.ndarray, y: np.ndarray, peel: float, min_n: int) -> list[np.ndar
         best = None
         for j in range(d):
             xj = X[m, j]
-            for side, q in ((0, np.quantile(xj, peel)), (1, np.quantile(xj, 1 - peel))):
+            uniq = np.unique(xj)
+            if uniq.size < 2:
+                continue
+            lo_q, hi_q = np.quantile(xj, peel), np.quantile(xj, 1 - peel)
+            # tied values (a Saltelli design repeats coordinates): peel the extreme value
+            lo_q = lo_q if lo_q > uniq[0] else uniq[1]
+            hi_q = hi_q if hi_q < uniq[-1] else uniq[-2]
+            for side, q in ((0, lo_q), (1, hi_q)):
                 keep = (X[:, j] >= q) if side == 0 else (X[:, j] <= q)
                 keep &= m
                 n = keep.sum()
                 if n == m.sum() or n < min_n:  # peels nothing, or too much
                     continue
-                share = y[keep].mean()
+                share = (w[keep] * y[keep]).sum() / w[keep].sum()
                 if best is None or share > best[0] or (share == best[0] and n > best[1]):
                     best = (share, n, j, side, q, keep)
         if best is None:
@@ -109,14 +140,15 @@ def _peel(X: np.ndarray, y: np.ndarray, peel: float, min_n: int) -> list[np.ndar
     return boxes
 
 
-def _paste(X: np.ndarray, y: np.ndarray, box: np.ndarray, target: float,
+def _paste(X: np.ndarray, y: np.ndarray, w: np.ndarray, box: np.ndarray, target: float,
            step: float) -> np.ndarray:
     """Move faces back out by ``step`` (unit cube) while the share stays >= ``target``."""
     box = box.copy()
     improved = True
     while improved:
         improved = False
-        n0, k0 = _share(y, box, X)
+        m0 = _in_box(box, X)
+        k0 = (w[m0] * y[m0]).sum()
         best = None
         for j in range(box.shape[0]):
             for side, sgn in ((0, -1), (1, 1)):
@@ -124,8 +156,10 @@ def _paste(X: np.ndarray, y: np.ndarray, box: np.ndarray, target: float,
                 trial[j, side] = np.clip(trial[j, side] + sgn * step, 0.0, 1.0)
                 if trial[j, side] == box[j, side]:
                     continue
-                n, k = _share(y, trial, X)
-                if n > n0 and k / n >= target and (best is None or k > best[0]):
+                m = _in_box(trial, X)
+                k = (w[m] * y[m]).sum()
+                if m.sum() > m0.sum() and _Stats(y, w, m).share >= target and (
+                        best is None or k > best[0]):
                     best = (k, trial)
         if best is not None and best[0] > k0:
             box, improved = best[1], True
@@ -143,6 +177,7 @@ def find_region(
     max_boxes: int = MAX_BOXES,
     verdict: str = "stable",
     by: str = "mu_ts",
+    weights: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """The recommended region of ``df`` (schema of ``summary["recommended_region"]`` without
     its ``verification`` and ``conditioned`` blocks)::
@@ -150,9 +185,15 @@ def find_region(
         {"alpha": float, "target": 1 - alpha, "confidence": float, "method": "prim",
          "parameters": [NAME, ...], "found": bool,
          "boxes": [{"bounds": {NAME: [low, high]}, "n": int, "stable": int,
-                    "share": float, "ci_low": float, "ci_high": float,
+                    "share": float, "ci_low": float, "ci_high": float, "n_eff": float,
                     "meets_target": bool,          # share >= 1 - alpha
-                    "best_mu_ts": float | null, "best_index": int | null}, ...]}
+                    "best_mu_ts": float | null, "best_index": int | null}, ...],
+         "criterion": "ci_low" | "share"}     # the rule that chose the (last) box
+
+    ``weights`` (one per row, default 1): importance weights that make the rows a sample of
+    the sampled distribution when they come from several (a campaign and its region checks,
+    :func:`mixture_weights`); ``share`` is then the weighted stable share and the Wilson
+    interval uses Kish's effective sample size ``n_eff``.
 
     ``found`` is False (and ``boxes`` empty) when no box along the trajectory reaches the
     target share with ``min_n`` realisations."""
@@ -162,6 +203,9 @@ def find_region(
         raise ValueError(f"peel: must be in (0, 0.5), got {peel}")
     if max_boxes < 1:
         raise ValueError(f"max_boxes: must be >= 1, got {max_boxes}")
+    w_all = np.ones(len(df)) if weights is None else np.asarray(weights, dtype=float)
+    if w_all.shape != (len(df),) or not np.all(np.isfinite(w_all) & (w_all > 0)):
+        raise ValueError("weights: expected one finite positive weight per row")
     resolved = {p: r for p, r in analysis.resolve_ranges(df, ranges).items()
                 if np.isfinite(r[0]) and np.isfinite(r[1]) and r[1] > r[0]}
     params = list(resolved)
@@ -172,23 +216,28 @@ def find_region(
         return out
     X = np.column_stack([_unit(df[p].to_numpy(dtype=float), *resolved[p]) for p in params])
     finite = np.all(np.isfinite(X), axis=1)
-    y = ~analysis.unstable_mask(df, verdict)
+    y = (~analysis.unstable_mask(df, verdict)).astype(float)
     left = finite.copy()
     for _ in range(int(max_boxes)):
         idx = np.flatnonzero(left)
         if idx.size < min_n:
             break
-        Xs, ys = X[idx], y[idx].astype(float)
-        trajectory = _peel(Xs, ys, peel, min_n)
-        good = []
+        Xs, ys, ws = X[idx], y[idx], w_all[idx]
+        trajectory = _peel(Xs, ys, ws, peel, min_n)
+        sure, good = [], []
         for box in trajectory:
-            n, k = _share(ys, box, Xs)
-            if n >= min_n and k / n >= target:
-                good.append((k, n, box))
+            st = _Stats(ys, ws, _in_box(box, Xs))
+            if st.n >= min_n and st.share >= target:
+                good.append((st.share * st.n_eff, st.n, box))
+                if st.ci_low(confidence) >= target:
+                    sure.append((st.share * st.n_eff, st.n, box))
         if not good:
             break
-        k, n, box = max(good, key=lambda t: (t[0], t[1]))
-        box = _paste(Xs, ys, box, target, peel / 2)
+        # the confident boxes first (lower bound >= target); else the point estimate
+        _, _, box = max(sure or good, key=lambda t: (t[0], t[1]))
+        if not sure:
+            box = _paste(Xs, ys, ws, box, target, peel / 2)
+        out["criterion"] = "ci_low" if sure else "share"
         bounds = {p: [_from_unit(box[j, 0], *resolved[p]), _from_unit(box[j, 1], *resolved[p])]
                   for j, p in enumerate(params)}
         # outermost faces are the sampled ranges themselves (no rounding through log10)
@@ -198,22 +247,47 @@ def find_region(
             if box[j, 1] == 1.0:
                 bounds[p][1] = float(resolved[p][1])
         member = left & inside(df, bounds)
-        out["boxes"].append(_box_stats(df, member, bounds, target, confidence, verdict, by))
+        out["boxes"].append(_box_stats(df, member, w_all, bounds, target, confidence,
+                                       verdict, by))
         left &= ~member
     out["found"] = bool(out["boxes"])
     return out
 
 
-def _box_stats(df: pd.DataFrame, member: np.ndarray, bounds: dict, target: float,
-               confidence: float, verdict: str, by: str) -> dict[str, Any]:
-    n = int(member.sum())
-    stable = member & ~analysis.unstable_mask(df, verdict)
-    k = int(stable.sum())
-    lo, hi = analysis.wilson_interval(k, n, confidence)
+def mixture_weights(df: pd.DataFrame, draws: Sequence[tuple[int, Mapping[str, Any]]],
+                    ranges: Mapping[str, Sequence]) -> np.ndarray:
+    """Importance weights of rows pooled from several uniform (in the unit cube of
+    ``ranges``: log10 for log scale) draws: ``draws`` lists ``(n_c, box_c)`` per source, the
+    box ``{NAME: (low, high)}`` it drew in (a parameter left out: its whole range). A row's
+    weight is ``1 / q(x)`` with ``q(x) = sum_c n_c 1[x in box_c] / vol_c`` the pooled
+    density, normalised to a mean of 1, so weighted shares estimate the shares under the
+    original (whole-range) distribution."""
+    q = np.zeros(len(df))
+    resolved = {p: tuple(ranges[p]) for p in ranges}
+    for n_c, box in draws:
+        vol = 1.0
+        for p, (lo, hi, scale) in resolved.items():
+            b = box.get(p, (lo, hi))
+            u = _unit(np.array([b[0], b[1]], dtype=float), lo, hi, scale)
+            vol *= max(u[1] - u[0], 1e-12)
+        q += n_c * inside(df, {p: box[p] for p in box if p in ranges}) / vol
+    if np.any(q <= 0):
+        raise ValueError("draws: a row lies outside every source box")
+    w = 1.0 / q
+    return w / w.mean()
+
+
+def _box_stats(df: pd.DataFrame, member: np.ndarray, w: np.ndarray, bounds: dict,
+               target: float, confidence: float, verdict: str, by: str) -> dict[str, Any]:
+    stable_row = ~analysis.unstable_mask(df, verdict)
+    st = _Stats(stable_row.astype(float), w, member)
+    lo, hi = analysis.wilson_interval(st.share * st.n_eff, st.n_eff, confidence)
+    stable = member & stable_row
     best_mu, best_index = _best(df[stable], by)
-    return {"bounds": bounds, "n": n, "stable": k, "share": k / n if n else None,
+    return {"bounds": bounds, "n": st.n, "stable": int(stable.sum()),
+            "share": st.share if st.n else None, "n_eff": st.n_eff,
             "ci_low": float(lo), "ci_high": float(hi),
-            "meets_target": bool(n and k / n >= target),
+            "meets_target": bool(st.n and st.share >= target),
             "best_mu_ts": best_mu, "best_index": best_index}
 
 

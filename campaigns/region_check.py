@@ -36,7 +36,8 @@ def submit_region_check(store: Store, rec: CampaignRecord, n: int, *, code_versi
     if n < 1:
         raise ValueError(f"n: must be >= 1, got {n}")
     spec, _ = analysis_table(store, rec)
-    region = find_region(region_data(store, rec), spec_ranges(spec), alpha=alpha)
+    data, weights = region_data(store, rec)
+    region = find_region(data, spec_ranges(spec), alpha=alpha, weights=weights)
     if not region["found"]:
         return []
     return [submit_campaign(store, s, code_version=code_version)

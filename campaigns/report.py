@@ -33,6 +33,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from campaigns import analysis
+from campaigns import report_sections as sections
+from campaigns.spec import CampaignSpec, grid_case
 
 REASON_COLOURS = {
     "eig_unstable": "#d62728",
@@ -77,6 +79,10 @@ figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
 figcaption { font-size: .85em; color: #555; }
 .note { font-size: .85em; color: #555; }
 details summary { cursor: pointer; color: #335; }
+.mono, code { font-family: ui-monospace, Menlo, Consolas, monospace; font-size: .9em; }
+p.scenario { background: #f4f7fb; border-left: 4px solid #4a78b0; padding: .6em .9em; }
+table.glossary td { text-align: left; }
+table { max-width: 100%; display: block; overflow-x: auto; }
 """
 
 
@@ -292,8 +298,15 @@ def mu_ts_figure(
     return fig
 
 
-def trajectory_figure(resimulation: Mapping[str, Any]) -> Figure:
-    """Frequency and voltage against time, one line per bus."""
+def trajectory_figure(
+    resimulation: Mapping[str, Any],
+    *,
+    f_hz: float | None = None,
+    events: Sequence[tuple[float, str]] = (),
+) -> Figure:
+    """Frequency and voltage against time, one line per bus; with ``f_hz`` (the nominal
+    frequency) a second frequency axis in Hz, and each ``(time s, label)`` of ``events`` marked
+    by a dashed vertical line."""
     fig = Figure(figsize=(7.0, 5.2))
     ax_w, ax_v = fig.subplots(2, 1, sharex=True)
     t = np.asarray(resimulation.get("t", []), dtype=float)
@@ -305,11 +318,24 @@ def trajectory_figure(resimulation: Mapping[str, Any]) -> Figure:
             ax.plot(t[:m], y[:m], lw=1, label=f"bus {bus}")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
+        for time_s, text in events:
+            ax.axvline(time_s, color="#c00000", lw=0.9, ls="--")
+            if ax is ax_w:
+                ax.annotate(text, (time_s, 1.0), xycoords=("data", "axes fraction"),
+                            xytext=(3, -10), textcoords="offset points", fontsize=7,
+                            color="#c00000")
         if series:
-            ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+            ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.13 if f_hz else 1.01,
+                                                                     0.5), frameon=False)
+    if f_hz:
+        hz = ax_w.secondary_yaxis("right", functions=(lambda w: w * f_hz, lambda f: f / f_hz))
+        hz.set_ylabel("frequency (Hz)")
+        hz.ticklabel_format(useOffset=False)
+    ax_w.ticklabel_format(axis="y", useOffset=False)
     ax_w.set_title("Best configuration: re-simulation")
     ax_v.set_xlabel("time (s)")
-    fig.subplots_adjust(left=0.11, right=0.84, bottom=0.1, top=0.93, hspace=0.12)
+    fig.subplots_adjust(left=0.11, right=0.72 if f_hz else 0.84, bottom=0.1, top=0.93,
+                        hspace=0.12)
     return fig
 
 
@@ -341,11 +367,19 @@ def render_report(
     threshold: float = 0.05,
     confidence: float = 0.95,
     title: str | None = None,
+    campaign_spec: CampaignSpec | None = None,
+    insight: Mapping[str, Any] | None = None,
 ) -> str:
     """The report as one HTML string. ``ranges``: ``{param: (low, high[, scale])}`` (default:
     the data's min/max, log when every value is > 0); ``resimulation``: ``{"t": [...],
     "omega": {bus: [...]}, "v": {bus: [...]}}`` (optional ``"configuration"``: a dict shown as
-    a table). Figures: two per parameter, plus one with ``resimulation``."""
+    a table). Figures: two per parameter, plus one with ``resimulation``.
+
+    ``campaign_spec``: the spec as an object, for the scenario in words at the top (and the
+    event times and nominal frequency of the trajectory figure); ``insight``: the ``maps``,
+    ``recommended_region`` and ``sensitivity`` blocks of the summary
+    (:func:`campaigns.products.insight`), each adding its section (and a figure for the maps
+    and the indices)."""
     resolved = analysis.resolve_ranges(df, ranges)
     summary = analysis.summarise(
         df,
@@ -370,6 +404,11 @@ def render_report(
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         f"<title>{_esc(title)}</title><style>{CSS}</style></head><body>",
         f"<h1>{_esc(title)}</h1>",
+    ]
+    if campaign_spec is not None:
+        parts.append(sections.render("scenario", s=sections.scenario_words(campaign_spec),
+                                     glossary=sections.GLOSSARY))
+    parts += [
         "<h2>Provenance</h2>",
         _table(_provenance_rows(df, provenance), ["key", "value"]),
     ]
@@ -381,7 +420,7 @@ def render_report(
             [
                 ("total", c["total"]),
                 ("stable", c["stable"]),
-                ("unstable", c["unstable"]),
+                ("unstable (numerical failures included)", c["unstable"]),
                 ("unstable rate", c["unstable_rate"]),
                 ("numeric failures (sim_ok False)", c["failed_numeric"]),
                 ("not simulated (eigen screening)", c["not_simulated"]),
@@ -393,6 +432,9 @@ def render_report(
         "rows.</p>",
         _table([(k, v) for k, v in summary["by_criterion"].items()], ["criterion", "count"]),
     ]
+
+    if insight:
+        parts += _insight_sections(insight, confidence)
 
     parts.append("<h2>Unstable simulation rate per parameter</h2>")
     parts.append(
@@ -452,7 +494,8 @@ def render_report(
     if len(top):
         cols = [col for col in TOP_COLUMNS[:2] if col in top]
         cols += params + [col for col in TOP_COLUMNS[2:] if col in top]
-        parts.append(_table(top[cols].itertuples(index=False, name=None), cols))
+        parts.append(_table(top[cols].itertuples(index=False, name=None),
+                            [_with_unit(col) for col in cols]))
     else:
         parts.append("<p>No stable realisation.</p>")
 
@@ -473,17 +516,62 @@ def render_report(
         conf = resimulation.get("configuration")
         if isinstance(conf, Mapping):
             parts.append(_table(list(conf.items()), ["parameter", "value"]))
+        f_hz, events = _trajectory_context(campaign_spec)
         parts.append(
             _img(
-                trajectory_figure(resimulation),
+                trajectory_figure(resimulation, f_hz=f_hz, events=events),
                 "trajectories of the best configuration",
-                "Frequency (top) and voltage magnitude (bottom) "
-                "of the re-simulated best configuration.",
+                "Frequency (top, pu and Hz) and voltage magnitude (bottom, pu) "
+                "of the re-simulated best configuration; dashed red lines: the events.",
             )
         )
 
     parts += ["<h2>Campaign spec</h2>", f"<pre>{_esc(spec_json)}</pre>", "</body></html>"]
     return "\n".join(parts) + "\n"
+
+
+#: Units of the result columns shown in tables (pu of the device base for the parameters).
+UNITS = {
+    "rank": "", "index": "", "sign": "±1", "mu_ts": "–", "mu_t_rho": "–", "mu_t_omega": "–",
+    "mu_s_omega": "–", "mu_s_v": "–", "final_frequency": "pu", "frequency_nadir": "pu",
+    "frequency_zenith": "pu", "max_rocof_hz_s": "Hz/s", "min_voltage": "pu",
+    "max_voltage": "pu",
+}
+
+
+def _with_unit(column: str) -> str:
+    unit = UNITS.get(column, "pu")  # the sampled parameters: pu, device base
+    return f"{column} ({unit})" if unit else column
+
+
+def _trajectory_context(spec: CampaignSpec | None) -> tuple[float | None, list]:
+    if spec is None:
+        return None, []
+    events = []
+    for ev in spec.contingency:
+        label = {"load_step": "load step", "branch_outage": "branch outage",
+                 "device_trip": "converter trip"}[ev.type]
+        events.append((ev.time, f"{label}, t = {ev.time:g} s"))
+    return grid_case(spec).f_hz, events
+
+
+def _insight_sections(insight: Mapping[str, Any], confidence: float) -> list[str]:
+    out = []
+    maps, region = insight.get("maps"), insight.get("recommended_region")
+    if region is not None:
+        out.append(sections.render("region", r=region))
+    if maps and maps.get("pairs"):
+        fig = _img(sections.maps_figure(maps, region), "stability maps",
+                   "Stable share per cell (colour), stable realisations (dots), "
+                   "recommended region (red).")
+        out.append(sections.render("maps", m=maps, figure=fig))
+    sens = insight.get("sensitivity")
+    if sens is not None:
+        fig = (_img(sections.sensitivity_figure(sens), "Sobol indices",
+                    "First-order and total Sobol' indices with their intervals.")
+               if sens.get("available") else "")
+        out.append(sections.render("sensitivity", s=sens, figure=fig, confidence=confidence))
+    return out
 
 
 def write_report(path: str | os.PathLike, html_text: str) -> Path:

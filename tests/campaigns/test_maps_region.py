@@ -14,6 +14,7 @@ from campaigns.region import (
     conditioned_ranges,
     find_region,
     inside,
+    mixture_weights,
     region_seed,
     region_specs,
     verification,
@@ -154,3 +155,25 @@ def test_verification_counts_numeric_failures_as_unstable():
     assert v["failed_numeric"] == 4 and v["share"] == v["stable"] / 200
     assert v["ci_low"] <= v["share"] <= v["ci_high"]
     assert v["meets_target"] == (v["share"] >= 0.95)
+
+
+def test_mixture_weights_undo_the_extra_draws_inside_a_box():
+    rng = np.random.default_rng(3)
+    whole = pd.DataFrame({p: 10 ** rng.uniform(-2, 2, 2000) for p in PARAMS})
+    box = {"D22": (0.01, 1.0)}
+    extra = pd.DataFrame({p: 10 ** rng.uniform(-2, 2, 3000) for p in PARAMS})
+    extra["D22"] = 10 ** rng.uniform(-2, 0, 3000)
+    pooled = pd.concat([whole, extra], ignore_index=True)
+    pooled["stable"] = pooled["D22"] < 1.0  # true share under the original draw: 1/2
+    w = mixture_weights(pooled, [(2000, {}), (3000, box)], RANGES)
+    assert w.mean() == pytest.approx(1.0)
+    assert pooled["stable"].mean() > 0.75  # the pooled rows are biased towards the box
+    assert np.average(pooled["stable"], weights=w) == pytest.approx(0.5, abs=0.03)
+    # rows in the box weigh less: 2000 + 3000 * 2 (the box is half the log range) vs 2000
+    ratio = w[pooled["D22"] >= 1.0].mean() / w[pooled["D22"] < 1.0].mean()
+    assert ratio == pytest.approx((2000 + 3000 * 2) / 2000, rel=1e-9)
+    region = find_region(pooled, RANGES, weights=w)
+    b = region["boxes"][0]
+    assert region["found"] and b["bounds"]["D22"][1] <= 1.0 and b["n_eff"] <= b["n"]
+    with pytest.raises(ValueError, match="weights"):
+        find_region(pooled, RANGES, weights=w[:-1])

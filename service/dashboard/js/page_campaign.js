@@ -7,6 +7,7 @@ import { API, follow, get, openWithKey, post } from "./api.js";
 import {
   criterionChart, rateChart, scatterChart, scatterLegend,
 } from "./charts.js";
+import { regionBox, regionPanel, sensitivityPanel, stabilityMap } from "./maps.js";
 import { fmt, h } from "./svg.js";
 import {
   duration, errorBox, pct, progressBar, rate, stableShare, toast, updateProgressBar, when,
@@ -53,9 +54,13 @@ export function render(root, { id, query }) {
   const topBox = h("div", { class: "table-wrap" });
   const recBox = h("div", {});
   const critBox = h("div", {});
+  const regionBoxEl = h("div", {});
+  const mapsBox = h("div", { class: "map-grid chart-grid" });
+  const sensBox = h("div", {});
   const liveNote = h("span", { class: "live muted small" });
   const waiting = () => h("p", { class: "muted placeholder" }, "waiting for the first chunk…");
-  for (const box of [rateBox, scatterBox, topBox, recBox, critBox]) box.append(waiting());
+  for (const box of [rateBox, scatterBox, topBox, recBox, critBox, regionBoxEl, mapsBox,
+    sensBox]) box.append(waiting());
   const topSel = h("select", { id: "top-n", "aria-label": "top N" },
     [5, 10, 20, 50].map((n) => h("option", { value: n, selected: n === topN }, `top ${n}`)));
   topSel.addEventListener("change", () => {
@@ -63,13 +68,17 @@ export function render(root, { id, query }) {
   });
   root.append(h("section", { class: "page campaign-page", "data-id": id },
     head, bar, facts, actions, message,
+    section("Recommended region (joint box of the parameters)", regionBoxEl),
+    section("Stability maps (stable share per cell; dots: stable realisations; red: region)",
+      mapsBox),
     section("Unstable rate per parameter bin (95 % confidence band; green: recommended)",
       rateBox),
     section("mu_ts against each parameter (click a point to re-simulate it)", scatterLegend(),
       scatterBox),
     section(`Top ${topN} (stable, lowest mu_ts)`, topSel, topBox),
     section("Recommended ranges", recBox),
-    section("Unstable realisations by criterion", critBox)));
+    section("Unstable realisations by criterion", critBox),
+    section("Sensitivity (Sobol' indices)", sensBox)));
 
   let campaign = null;
   let summary = null;
@@ -146,8 +155,17 @@ export function render(root, { id, query }) {
         h("td", { "data-label": "recommended" }, info.recommended.length
           ? info.recommended.map(([lo, hi]) => `[${fmt(lo)}, ${fmt(hi)}]`).join(", ")
           : "none"))))));
+    const region = summary.recommended_region;
+    regionBoxEl.replaceChildren(regionPanel(region));
+    const maps = summary.maps;
+    if (maps && maps.pairs.length) {
+      mapsBox.replaceChildren(...maps.pairs.map((pair) => stabilityMap(pair, maps.parameters,
+        maps.stable_points, regionBox(region))));
+    }
+    sensBox.replaceChildren(sensitivityPanel(summary.sensitivity));
     critBox.replaceChildren(criterionChart(summary.by_criterion, summary.counts.unstable),
-      h("p", { class: "muted small" }, `${summary.counts.unstable} unstable of `
+      h("p", { class: "muted small" }, `${summary.counts.unstable} unstable (of which `
+        + `${summary.counts.failed_numeric} numerical failures) of `
         + `${summary.counts.total}; one realisation may fail several criteria`));
     drawPoints();
   }
