@@ -174,7 +174,7 @@ def unstable_rate_figure(
     ax = fig.add_subplot()
     if not (np.isfinite(low) and np.isfinite(high)):
         ax.text(0.5, 0.5, "no finite values", ha="center", va="center", transform=ax.transAxes)
-        ax.set_xlabel(param)
+        ax.set_xlabel(_with_unit(param))
         return fig
     rate = analysis.unstable_rate_bins(df, param, bins, low, high, scale, confidence)
     parts = analysis.primary_reason_bins(df, param, bins, low, high, scale)
@@ -224,7 +224,7 @@ def unstable_rate_figure(
     if scale == "log" and low > 0 and high > low:
         ax.set_xscale("log")
     ax.set_ylim(0, 105)
-    ax.set_xlabel(param)
+    ax.set_xlabel(_with_unit(param))
     ax.set_ylabel("unstable simulations (%)")
     ax.set_title(f"Unstable simulation rate vs {param}")
     ax.grid(True, which="major", alpha=0.3)
@@ -290,8 +290,8 @@ def mu_ts_figure(
         if np.all(y[ok] > 0) and y[ok].max() / y[ok].min() > 100:
             ax.set_yscale("log")
         ax.legend(fontsize=7, loc="best", markerscale=2)
-    ax.set_xlabel(param)
-    ax.set_ylabel(by)
+    ax.set_xlabel(_with_unit(param))
+    ax.set_ylabel(_with_unit(by))
     ax.set_title(f"{by} vs {param} (stable realisations)")
     ax.grid(True, which="major", alpha=0.3)
     fig.subplots_adjust(left=0.1, right=0.97, bottom=0.14, top=0.9)
