@@ -6,7 +6,9 @@ value, so they are analysed once, under the leader's name.
 Besides :func:`campaigns.analysis.summarise`, the summary carries ``maps``
 (:mod:`campaigns.maps`), ``recommended_region`` (:mod:`campaigns.region`, with the per-parameter
 ranges conditioned on it and the checks of it stored as linked campaigns) and ``sensitivity``
-(:mod:`campaigns.sensitivity`, for ``sampling: saltelli`` campaigns).
+(:mod:`campaigns.sensitivity`, for ``sampling: saltelli`` campaigns); a refinement
+(``sampling.focus``) adds ``weighted``, its rates for the original distribution
+(:func:`campaigns.refine.weighted_rates`).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from campaigns import region as region_mod
 from campaigns.analysis import jsonable, summarise
 from campaigns.maps import stability_maps
 from campaigns.orchestrate import store_resolver
+from campaigns.refine import weighted_rates
 from campaigns.report import render_report
 from campaigns.resimulate import resimulate_best
 from campaigns.sensitivity import sobol
@@ -135,8 +138,11 @@ def insight(store: Store, rec: CampaignRecord, spec: CampaignSpec, df: pd.DataFr
         sensitivity = {"method": None, "available": False,
                        "reason": f"sampling.method is {spec.sampling.method!r}; Sobol' indices "
                                  "need a campaign run with sampling: saltelli"}
-    return jsonable({"maps": stability_maps(df, ranges), "recommended_region": region,
-                     "sensitivity": sensitivity})
+    out = {"maps": stability_maps(df, ranges), "recommended_region": region,
+           "sensitivity": sensitivity}
+    if spec.sampling.focus is not None:  # a refinement: rates back on the original ranges
+        out["weighted"] = weighted_rates(spec, df, confidence=confidence)
+    return jsonable(out)
 
 
 def campaign_report(store: Store, rec: CampaignRecord, wall: float | None = None) -> str:

@@ -18,6 +18,13 @@ coordinates) and ``B`` (last ``d``). Realisation ``i`` is row ``r = i % n`` of b
 column ``j`` taken from ``B``). Its ``values`` columns and signs come from the generator of
 ``(seed, r)``: the ``d + 2`` runs of one base row share them (common random numbers), so the
 indices are those of the sampled parameters, the sign being a nuisance input averaged over.
+
+``sampling.focus`` (random sampling only; campaigns.refine) makes the draw a defensive
+mixture: the generator of ``(seed, i)`` gives one more uniform number, after all the others
+(so the unbounded columns and the signs are those of the same spec without focus);
+below ``focus.share`` the realisation is drawn inside ``focus.bounds`` (each bounded column's
+uniform number mapped into the bounds' part of the unit interval), else as without focus.
+:func:`focus_weights` gives the importance weights back to the parameters' own distribution.
 """
 
 from __future__ import annotations
@@ -32,7 +39,8 @@ from scipy.stats import qmc
 from campaigns.presets import parse_parameter
 from campaigns.spec import CampaignSpec, ParameterSpec, resolve_base
 
-__all__ = ["check_indices", "draw", "parameter_arrays", "saltelli_blocks", "unit_design"]
+__all__ = ["check_indices", "draw", "focus_weights", "parameter_arrays", "saltelli_blocks",
+           "unit_design"]
 
 
 def check_indices(spec: CampaignSpec, indices) -> np.ndarray:
@@ -106,12 +114,20 @@ def unit_design(spec: CampaignSpec, indices) -> np.ndarray:
     cols = [(p, c) for p in spec.parameters for c in p.columns]
     n_sign = sum(1 for ev in spec.load_steps if ev.sign == "random")
     k = len(cols) + n_sign
-    u = np.empty((idx.size, k))
+    focus = spec.sampling.focus
+    u = np.empty((idx.size, k + (focus is not None)))
     method = spec.sampling.method
     n_base = saltelli_blocks(spec)[0] if method == "saltelli" else 0
     for row, i in enumerate(idx):
         key = int(i) % n_base if n_base else int(i)  # saltelli: shared by a base row
-        u[row] = np.random.default_rng([spec.seed, key]).random(k)
+        u[row] = np.random.default_rng([spec.seed, key]).random(u.shape[1])
+    if focus is not None:
+        inside = u[:, k] < focus.share
+        for j, (p, col) in enumerate(cols):
+            if col in focus.bounds:
+                a, b = _unit_bounds(p, *focus.bounds[col])
+                u[inside, j] = a + u[inside, j] * (b - a)
+        u = u[:, :k]
     cont = [j for j, (p, _) in enumerate(cols) if p.continuous]
     if cont and idx.size and method != "random":
         if method == "saltelli":
@@ -121,6 +137,34 @@ def unit_design(spec: CampaignSpec, indices) -> np.ndarray:
         else:
             u[:, cont] = _lhs(len(cont), spec.seed, spec.n_realisations)[idx]
     return u
+
+
+def _unit_bounds(p: ParameterSpec, low: float, high: float) -> tuple[float, float]:
+    """``[low, high]`` of parameter ``p`` as a part of the unit interval of its draw."""
+    if p.distribution == "log_uniform":
+        lo, hi = np.log(p.low), np.log(p.high)
+        return (np.log(low) - lo) / (hi - lo), (np.log(high) - lo) / (hi - lo)
+    return (low - p.low) / (p.high - p.low), (high - p.low) / (p.high - p.low)
+
+
+def focus_weights(spec: CampaignSpec, draws: pd.DataFrame) -> np.ndarray:
+    """Importance weights ``p(x) / q(x)`` of the rows of ``draws`` (columns of ``spec``): ``p``
+    the parameters' own distribution, ``q`` the focus mixture ``(1 - s) p + s p_box``, so
+    ``mean(w * f)`` estimates ``E_p[f]`` without bias; all 1 without focus. In
+    ``[1 / (1 - s + s / vol), 1 / (1 - s)]``, ``vol`` the box's share of the unit cube."""
+    focus = spec.sampling.focus
+    if focus is None:
+        return np.ones(len(draws))
+    cont = {c: p for p in spec.parameters if p.continuous for c in p.columns}
+    vol = 1.0
+    inside = np.ones(len(draws), dtype=bool)
+    for col, (lo, hi) in focus.bounds.items():
+        a, b = _unit_bounds(cont[col], lo, hi)
+        vol *= b - a
+        v = draws[col].to_numpy(dtype=float)
+        inside &= (v >= lo) & (v <= hi)
+    s = focus.share
+    return 1.0 / ((1 - s) + s * inside / vol)
 
 
 def _map(p: ParameterSpec, u: np.ndarray) -> np.ndarray:

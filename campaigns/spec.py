@@ -54,6 +54,7 @@ __all__ = [
     "CampaignSpec",
     "CriteriaSpec",
     "DeviceTripSpec",
+    "FocusSpec",
     "GSCConfig",
     "GridSpec",
     "LoadStepSpec",
@@ -227,8 +228,34 @@ class ParameterSpec(_Model):
         return self.distribution in ("log_uniform", "uniform")
 
 
+class FocusSpec(_Model):
+    """A defensive mixture (campaigns.refine): each realisation is drawn, with probability
+    ``share``, inside ``bounds`` (``{column: [low, high]}``, same distribution restricted),
+    else from the parameters' own ranges."""
+
+    bounds: dict[str, tuple[float, float]]
+    share: float = Field(0.5, gt=0, lt=1)
+
+    @field_validator("bounds")
+    @classmethod
+    def _bounds(cls, v: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+        if not v:
+            raise ValueError("must name at least one parameter column")
+        for col, (lo, hi) in v.items():
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+                raise ValueError(f"{col}: expected finite low < high, got [{lo}, {hi}]")
+        return v
+
+
 class SamplingSpec(_Model):
     method: Literal["random", "sobol", "lhs", "saltelli"] = "random"
+    focus: FocusSpec | None = None
+
+    @model_validator(mode="after")
+    def _focus_random(self) -> SamplingSpec:
+        if self.focus is not None and self.method != "random":
+            raise ValueError(f"sampling.focus: needs method 'random', got {self.method!r}")
+        return self
 
 
 class OriginSpec(_Model):
@@ -365,7 +392,22 @@ class CampaignSpec(_Model):
             )
         self._check_grid()
         self._check_saltelli()
+        self._check_focus()
         return self
+
+    def _check_focus(self) -> None:
+        focus = self.sampling.focus
+        if focus is None:
+            return
+        cont = {c: p for p in self.parameters if p.continuous for c in p.columns}
+        for col, (lo, hi) in focus.bounds.items():
+            if col not in cont:
+                raise ValueError(f"sampling.focus.bounds.{col}: not a log_uniform or uniform "
+                                 f"column (one of {', '.join(cont) or 'none'})")
+            p = cont[col]
+            if lo < p.low or hi > p.high:
+                raise ValueError(f"sampling.focus.bounds.{col}: [{lo}, {hi}] must lie in the "
+                                 f"parameter's range [{p.low}, {p.high}]")
 
     def _check_saltelli(self) -> None:
         if self.sampling.method != "saltelli":
@@ -473,6 +515,8 @@ class CampaignSpec(_Model):
         data = self.model_dump(mode="json")
         if data["origin"] is None:  # keeps the hash of every spec without one as it was
             del data["origin"]
+        if data["sampling"]["focus"] is None:
+            del data["sampling"]["focus"]
         return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 

@@ -23,6 +23,7 @@ from campaigns.orchestrate import (
     submit_campaign,
 )
 from campaigns.products import campaign_report, campaign_summary
+from campaigns.refine_submit import submit_refinement
 from campaigns.region_check import DEFAULT_CHECK_N, DEFAULT_ROUNDS, check_region
 from campaigns.report import write_report
 from campaigns.spec import (
@@ -89,6 +90,18 @@ def add_campaign_parser(sub) -> None:
     _out(ver)
     ver.add_argument("--quiet", action="store_true", help="no progress bar")
     ver.set_defaults(handler=cmd_verify)
+
+    ref = csub.add_parser("refine", help="a linked campaign of N realisations concentrated "
+                          "where a campaign is stable or undecided (importance weighted)")
+    ref.add_argument("id", nargs="?", help="campaign id (default: the latest that is not "
+                     "itself derived)")
+    ref.add_argument("--n", type=int, required=True, metavar="N", help="realisations")
+    ref.add_argument("--share", type=float, default=0.5, metavar="S",
+                     help="share drawn inside the focus box, in (0, 1) (default 0.5)")
+    _cluster(ref)
+    _out(ref)
+    ref.add_argument("--quiet", action="store_true", help="no progress bar")
+    ref.set_defaults(handler=cmd_refine)
 
     exp = csub.add_parser("export", help="the results table as one CSV or Parquet file")
     exp.add_argument("id", nargs="?", help="campaign id (default: the latest)")
@@ -279,6 +292,40 @@ def cmd_report(args) -> int:
         raise CLIError("id", f"campaign {rec.id} has no finished chunk yet")
     _write_outputs(store, rec, Path(args.out), None)
     return 0
+
+
+def cmd_refine(args) -> int:
+    from service.cli import version
+
+    if args.n < 1:
+        raise CLIError("--n", f"must be >= 1, got {args.n}")
+    if not 0 < args.share < 1:
+        raise CLIError("--share", f"must be in (0, 1), got {args.share}")
+    settings = _settings(args)
+    store = _store(args)
+    rec = _pick(store, args.id) if args.id else _latest_original(store)
+    if not rec.done:
+        raise CLIError("id", f"campaign {rec.id} has no finished chunk yet")
+    try:
+        new = submit_refinement(store, rec, args.n, share=args.share, code_version=version())
+    except ValueError as exc:
+        raise CLIError("id", f"campaign {rec.id}: {exc}") from None
+    print(f"campaign {new.id} ({new.name}): {new.total} realisations refining {rec.id}, "
+          f"data in {store.data_dir}")
+    t0 = time.perf_counter()
+    with connect(settings) as client:
+        new = run_campaign(store, new.id, client, progress=None if args.quiet else _bar)
+    if not args.quiet:
+        sys.stderr.write("\n")
+    wall = time.perf_counter() - t0
+    print(f"{new.state}: {_counts_line(new)}; {wall:.1f} s")
+    if new.done:
+        w = campaign_summary(store, new)["weighted"]
+        print(f"unstable rate for the original ranges (importance weighted): "
+              f"{w['unstable_rate']:.1%} (95 % CI {w['ci_low']:.1%} - {w['ci_high']:.1%}, "
+              f"n_eff {w['n_eff']:.0f}); unweighted {w['unweighted_unstable_rate']:.1%}")
+        _write_outputs(store, new, Path(args.out), wall)
+    return 0 if new.state == "completed" else 1
 
 
 def cmd_export(args) -> int:
