@@ -25,6 +25,9 @@ mixture: the generator of ``(seed, i)`` gives one more uniform number, after all
 below ``focus.share`` the realisation is drawn inside ``focus.bounds`` (each bounded column's
 uniform number mapped into the bounds' part of the unit interval), else as without focus.
 :func:`focus_weights` gives the importance weights back to the parameters' own distribution.
+
+``sampling.points`` (campaigns.tune) gives the values outright: realisation ``i`` takes
+``points[col][i]`` for each listed column (the others, and the signs, are drawn as usual).
 """
 
 from __future__ import annotations
@@ -192,6 +195,8 @@ def draw(spec: CampaignSpec, indices) -> pd.DataFrame:
         for col in p.columns:
             out[col] = _map(p, u[:, j])
             j += 1
+    for col, values in (spec.sampling.points or {}).items():  # explicit points (tuning)
+        out[col] = np.asarray(values, dtype=float)[idx]
     for follower, leader in spec.follower_columns.items():
         out[follower] = out[leader].copy()
     steps = spec.load_steps

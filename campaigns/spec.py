@@ -250,21 +250,27 @@ class FocusSpec(_Model):
 class SamplingSpec(_Model):
     method: Literal["random", "sobol", "lhs", "saltelli"] = "random"
     focus: FocusSpec | None = None
+    # explicit values, realisation i takes points[col][i] (campaigns.tune: one generation)
+    points: dict[str, list[float]] | None = None
 
     @model_validator(mode="after")
     def _focus_random(self) -> SamplingSpec:
-        if self.focus is not None and self.method != "random":
-            raise ValueError(f"sampling.focus: needs method 'random', got {self.method!r}")
+        for name in ("focus", "points"):
+            if getattr(self, name) is not None and self.method != "random":
+                raise ValueError(f"sampling.{name}: needs method 'random', got {self.method!r}")
+        if self.focus is not None and self.points is not None:
+            raise ValueError("sampling.points: not with sampling.focus (one or the other)")
         return self
 
 
 class OriginSpec(_Model):
     """The campaign a derived campaign was made from: ``kind`` ``"region"`` (a check of the
-    recommended region: ``box`` its position in the region, ``round`` the check's number) or
-    ``"refine"``."""
+    recommended region: ``box`` its position in the region, ``round`` the check's number),
+    ``"refine"`` or ``"tune"`` (a generation of a tuning: ``campaign`` is the tuning's id,
+    ``round`` the generation)."""
 
     campaign: str = Field(min_length=1)
-    kind: Literal["region", "refine"]
+    kind: Literal["region", "refine", "tune"]
     box: int = Field(0, ge=0)
     round: int = Field(0, ge=0)
 
@@ -393,7 +399,25 @@ class CampaignSpec(_Model):
         self._check_grid()
         self._check_saltelli()
         self._check_focus()
+        self._check_points()
         return self
+
+    def _check_points(self) -> None:
+        points = self.sampling.points
+        if points is None:
+            return
+        cont = {c: p for p in self.parameters if p.continuous for c in p.columns}
+        for col, values in points.items():
+            if col not in cont:
+                raise ValueError(f"sampling.points.{col}: not a log_uniform or uniform column "
+                                 f"(one of {', '.join(cont) or 'none'})")
+            if len(values) != self.n_realisations:
+                raise ValueError(f"sampling.points.{col}: {len(values)} values for "
+                                 f"n_realisations={self.n_realisations}")
+            p = cont[col]
+            if not all(np.isfinite(v) and p.low <= v <= p.high for v in values):
+                raise ValueError(f"sampling.points.{col}: values must be finite and lie in "
+                                 f"[{p.low}, {p.high}]")
 
     def _check_focus(self) -> None:
         focus = self.sampling.focus
@@ -515,8 +539,9 @@ class CampaignSpec(_Model):
         data = self.model_dump(mode="json")
         if data["origin"] is None:  # keeps the hash of every spec without one as it was
             del data["origin"]
-        if data["sampling"]["focus"] is None:
-            del data["sampling"]["focus"]
+        for key in ("focus", "points"):
+            if data["sampling"][key] is None:
+                del data["sampling"][key]
         return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 

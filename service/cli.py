@@ -17,6 +17,7 @@ from service.campaign_cmd import add_campaign_parser
 from service.errors import CLIError
 from service.outputs import FORMATS
 from service.serve_cmd import add_serve_parser
+from service.tune_cmd import add_tune_parser
 from simcore.models.loads import LOAD_MODELS
 
 EXIT_USAGE = 2
@@ -56,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     add_campaign_parser(sub)
     add_serve_parser(sub)
+    add_tune_parser(sub)
     sim = sub.add_parser(
         "simulate",
         help="run one case and report verdict, criteria, eigenvalues and mu",
