@@ -10,8 +10,8 @@ study each realisation's result:
 
 - objective ``log10(mu_ts)`` of a stable realisation; ``PENALTY`` for an unstable one (or one
   without a finite ``mu_ts``);
-- constraint (Optuna's ``constraints_func``, feasible when <= 0): ``-1`` stable, ``+1``
-  unstable, so TPE models the stable region apart from the objective.
+- constraint ``unstable`` (``Trial.set_constraint``, feasible when <= 0): ``-1`` stable,
+  ``+1`` unstable, so TPE models the stable region apart from the objective.
 
 The load-step sign stays random per realisation, as in the spec: the best configuration is the
 best *realisation*, sign included.
@@ -97,10 +97,8 @@ def tune(
     cols = _columns(spec)
     tuning_id = tuning_id or uuid.uuid4().hex
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    sampler = optuna.samplers.TPESampler(
-        seed=spec.seed, multivariate=True, constant_liar=True,
-        n_startup_trials=min(batch, budget),
-        constraints_func=lambda t: t.user_attrs.get("constraint", (1.0,)))
+    sampler = optuna.samplers.TPESampler(seed=spec.seed, multivariate=True, constant_liar=True,
+                                         n_startup_trials=min(batch, budget))
     study = optuna.create_study(direction="minimize", sampler=sampler)
     generations, rows = [], []
     best_so_far = math.inf
@@ -120,7 +118,7 @@ def tune(
             if j is None:  # a chunk that failed: the trial is lost, not scored
                 study.tell(trial, state=optuna.trial.TrialState.FAIL)
                 continue
-            trial.set_user_attr("constraint", (-1.0,) if stable[j] else (1.0,))
+            trial.set_constraint("unstable", -1.0 if stable[j] else 1.0)
             study.tell(trial, _objective(df.iloc[j], bool(stable[j])))
         if len(df):
             part = df.assign(campaign=rec.id)
