@@ -30,6 +30,7 @@ from service.api import (
     routes_misc,
     routes_refine,
     routes_results,
+    routes_tunings,
 )
 from service.api.auth import KeyRing
 from service.api.deps import Services
@@ -135,7 +136,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     app.state.keys = KeyRing(settings.keys())
     app.state.services = None
     for module in (routes_campaigns, routes_events, routes_results, routes_misc,
-                   routes_dashboard, routes_refine):
+                   routes_dashboard, routes_refine, routes_tunings):
         app.include_router(module.router, prefix=API_PREFIX)
     routes_dashboard.mount_dashboard(app)
     _install_handlers(app)
