@@ -203,7 +203,7 @@ def run_chunk(spec: CampaignSpec, context: GridContext, indices) -> pd.DataFrame
         M[~valid] = context.M  # placeholder rows, overwritten below
     scenario = Scenario(
         context.case,
-        GSCSpec(M, D, K, dual),
+        GSCSpec(M, D, K, dual, dual_sign=spec.gsc.sign),
         B=idx.size,
         events=build_events(spec, context, draws),
         **scenario_options(spec),

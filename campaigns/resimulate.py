@@ -26,7 +26,7 @@ def resimulate(spec: CampaignSpec, row: pd.DataFrame, resolver=None) -> dict:
     M, D, K, dual = parameter_arrays(spec, row, context.n_gsc, context.gsc_buses,
                                      base=context.base)
     options = scenario_options(spec) | {"screen_eigen": False}
-    scenario = Scenario(context.case, GSCSpec(M, D, K, dual), B=1,
+    scenario = Scenario(context.case, GSCSpec(M, D, K, dual, dual_sign=spec.gsc.sign), B=1,
                         events=build_events(spec, context, row), **options)
     result = simulate(scenario, record=True, pf=context.pf)
     tr = result.trajectory

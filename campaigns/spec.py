@@ -67,6 +67,7 @@ __all__ = [
     "format_validation_error",
     "grid_case",
     "load_spec",
+    "merge_fields",
     "preset_spec_names",
     "resolve_base",
     "spec_from_preset",
@@ -121,6 +122,22 @@ class GSCConfig(_Model):
     K: Matrix2 | None = None
     dual: bool | None = None
     base_from: BaseFrom | None = None
+    # sign of p_o - p in the voltage row of a dual converter (docs/model.md); None: +1
+    dual_sign: Literal[1, -1] | None = None
+
+    @field_validator("dual_sign", mode="before")
+    @classmethod
+    def _sign(cls, v):
+        if isinstance(v, bool):
+            raise ValueError("expected 1 or -1")
+        if isinstance(v, int | float) and v in (1, -1):
+            return int(v)
+        return v
+
+    @property
+    def sign(self) -> float:
+        """``dual_sign`` as a float (+1 when not given)."""
+        return float(self.dual_sign or 1)
 
     @field_validator("preset")
     @classmethod
@@ -542,6 +559,8 @@ class CampaignSpec(_Model):
         for key in ("focus", "points"):
             if data["sampling"][key] is None:
                 del data["sampling"][key]
+        if data["gsc"]["dual_sign"] is None:
+            del data["gsc"]["dual_sign"]
         return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
@@ -631,6 +650,12 @@ def _merge(base: dict, over: dict) -> dict:
         else:
             out[key] = copy.deepcopy(value)
     return out
+
+
+def merge_fields(base: dict, over: dict) -> dict:
+    """``base`` with ``over`` applied as :func:`spec_from_preset` applies its overrides
+    (mappings merge into the mapping they replace)."""
+    return _merge(base, over)
 
 
 def spec_from_preset(name: str, /, **overrides: Any) -> CampaignSpec:

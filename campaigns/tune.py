@@ -59,7 +59,9 @@ def generation_spec(spec: CampaignSpec, tuning_id: str, round_: int,
     n = len(next(iter(points.values())))
     data = spec.model_dump(mode="json")
     data.update({"name": f"{spec.name} tune {tuning_id[:8]} g{round_ + 1}", "n_realisations": n,
-                 "seed": spec.seed + round_, "chunk_size": min(spec.chunk_size, n),
+                 "seed": spec.seed + round_,
+                 # a few chunks per generation, so that every worker takes part
+                 "chunk_size": min(spec.chunk_size, max(8, math.ceil(n / 4))),
                  "sampling": {"method": "random", "points": points},
                  "origin": {"campaign": tuning_id, "kind": "tune", "round": round_}})
     return CampaignSpec.model_validate(data)

@@ -31,6 +31,7 @@ from campaigns.spec import (
     SpecError,
     format_validation_error,
     load_spec,
+    merge_fields,
     preset_spec_names,
     spec_from_preset,
 )
@@ -56,6 +57,9 @@ def add_campaign_parser(sub) -> None:
     run.add_argument("--sampling", choices=("random", "sobol", "lhs", "saltelli"),
                      help="sampling.method (saltelli: the design of the Sobol' indices, "
                      "N * (d + 2) realisations with N a power of 2)")
+    run.add_argument("--dual-sign", type=int, choices=(1, -1),
+                     help="gsc.dual_sign: sign of p_o - p in a dual converter's voltage row "
+                     "(docs/model.md; default +1)")
     run.add_argument("--verify", type=int, default=0, metavar="N",
                      help="then check the recommended region on N fresh realisations drawn in "
                      f"it, as a linked campaign (e.g. {DEFAULT_CHECK_N}; default 0: no check, "
@@ -135,12 +139,15 @@ def _spec(args) -> CampaignSpec:
             overrides[key] = value
     if args.sampling:
         overrides["sampling"] = {"method": args.sampling}
+    if getattr(args, "dual_sign", None) is not None:
+        overrides["gsc"] = {"dual_sign": args.dual_sign}
     try:
         if args.preset:
             return spec_from_preset(args.preset, **overrides)
         spec = load_spec(Path(args.spec))
         if overrides:
-            return CampaignSpec.model_validate({**spec.model_dump(mode="json"), **overrides})
+            return CampaignSpec.model_validate(merge_fields(spec.model_dump(mode="json"),
+                                                            overrides))
         return spec
     except ValidationError as exc:
         raise CLIError(None, "invalid campaign spec: " + "; ".join(

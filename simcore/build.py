@@ -45,6 +45,7 @@ class GSCSpec:
     K: np.ndarray
     dual: np.ndarray | bool = False
     filter: FilterSpec = field(default_factory=FilterSpec)
+    dual_sign: np.ndarray | float = 1.0  # sign of p_o - p in a dual converter's voltage row
 
 
 def build_system(
@@ -92,7 +93,8 @@ def build_system(
                               s_n.shape).copy(),
             b=capacitance_to_susceptance_pu(flt.cf_uF, v_n, s_n, case.f_hz),
         )
-        params = GSCParams.broadcast(gsc.M, gsc.D, gsc.K, gsc.dual, B, len(conv))
+        params = GSCParams.broadcast(gsc.M, gsc.D, gsc.K, gsc.dual, B, len(conv),
+                                     gsc.dual_sign)
         model = GSCModel(layout, bus_pos, s_n, case.base_mva, omega_base(case.f_hz), filt,
                          params, _labels("gsc", [g.bus for _, g in conv]))
         x_parts.append(model.init(pf.v, pf.theta, s_gen[[k for k, _ in conv]]).reshape(-1))

@@ -94,7 +94,7 @@ def _residual(b, z, x0, fterm, h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_
         dq = (q_o - q_int) * st
         w = omega - 1.0
         dual = c[8]
-        sig1 = dq + dual * (dp - dq)
+        sig1 = dq + dual * (c[9] * dp - dq)
         sig2 = dp + dual * (dq - dp)
         dl = l - l_o
         dd = delta - d_o
@@ -170,12 +170,13 @@ def _jacobian(b, z, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_status, omega_
         ds_bus = (a * cEcV, -1j * a * cEcV, a * cEcV / v - 2 * a * v + 2j * bf * v,
                   1j * a * cEcV)
         dual = c[8] != 0
+        sgn = c[9]
         J[s, s + 2] = 1.0
         J[s + 1, s + 3] = omega_b
         for m in range(4):
             re = -ds_int[m].real * st
             im = -ds_int[m].imag * st
-            J[s + 2, cols[m]] += re if dual else im
+            J[s + 2, cols[m]] += sgn * re if dual else im
             J[s + 3, cols[m]] += im if dual else re
             J[nx + bus, cols[m]] += ds_bus[m].real * st * scale
             J[nx + nb + bus, cols[m]] += ds_bus[m].imag * st * scale
@@ -415,7 +416,7 @@ class KernelArrays:
     Bm: np.ndarray
     gsc_s0: int
     gsc_dev: np.ndarray  # (n, 9): bus, scale, a.re, a.im, b_f, l_o, delta_o, p_o, q_o
-    gsc_coef: np.ndarray  # (B, n, 9): D11 D12 D21 D22 K11 K12 K21 K22 dual
+    gsc_coef: np.ndarray  # (B, n, 10): D11 D12 D21 D22 K11 K12 K21 K22 dual dual_sign
     gsc_status: np.ndarray  # (B, n)
     omega_b: float
     ld_dev: np.ndarray  # (n_load, 4): bus, P0, Q0, v0 (voltage-dependent loads only)

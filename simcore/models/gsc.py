@@ -7,7 +7,8 @@ Per device, on its own base (``S_n``, ``V_n``), states ``u = [l, delta]`` with `
     delta' = Omega_b (omega - 1)
     M eta' = sigma - D [rho, omega - 1] - K [l - l_o, delta - delta_o]
 
-``sigma = [q_o - q, p_o - p]`` (VSM family) or ``[p_o - p, q_o - q]`` (``dual``), with ``p + jq``
+``sigma = [q_o - q, p_o - p]`` (VSM family) or ``[s (p_o - p), q_o - q]`` (``dual``, with the
+sign ``s = dual_sign``, +1 by default: docs/model.md, "The dual VSM sign"), with ``p + jq``
 the power leaving the internal node ``e exp(j delta)`` through the series filter
 ``z_f = r_f + j x_f`` towards the terminal bus; the filter capacitor ``b_f`` sits at that bus.
 ``M, D, K`` are full 2x2 matrices per realisation and device; ``M`` may be singular.
@@ -36,9 +37,14 @@ class GSCParams:
     D: np.ndarray  # (B, n, 2, 2) damping
     K: np.ndarray  # (B, n, 2, 2) stiffness, 1/s... (pu power per pu of u)
     dual: np.ndarray  # (B, n) bool: sigma ordered [p, q] instead of [q, p]
+    dual_sign: np.ndarray | None = None  # (B, n) +-1: sign of p_o - p in a dual voltage row
+
+    def __post_init__(self) -> None:
+        if self.dual_sign is None:
+            object.__setattr__(self, "dual_sign", np.ones(self.dual.shape))
 
     @staticmethod
-    def broadcast(M, D, K, dual, B: int, n: int) -> GSCParams:
+    def broadcast(M, D, K, dual, B: int, n: int, dual_sign=1.0) -> GSCParams:
         def mat(name: str, value) -> np.ndarray:
             arr = np.asarray(value, dtype=float)
             try:
@@ -56,10 +62,14 @@ class GSCParams:
         if np.any(np.linalg.eigvalsh(sym) < -1e-12 * np.maximum(1.0, np.abs(M_).max())):
             raise ModelError("M: must be positive semi-definite (symmetric part)")
         dual_ = np.broadcast_to(np.asarray(dual, dtype=bool), (B, n)).copy()
-        return GSCParams(M_, D_, K_, dual_)
+        sign = np.broadcast_to(np.asarray(dual_sign, dtype=float), (B, n)).copy()
+        if not np.all(np.abs(sign) == 1.0):
+            raise ModelError("dual_sign: entries must be +1 or -1")
+        return GSCParams(M_, D_, K_, dual_, sign)
 
     def take(self, sel: np.ndarray) -> GSCParams:
-        return GSCParams(self.M[sel], self.D[sel], self.K[sel], self.dual[sel])
+        return GSCParams(self.M[sel], self.D[sel], self.K[sel], self.dual[sel],
+                         self.dual_sign[sel])
 
 
 @dataclass(frozen=True)
@@ -183,22 +193,22 @@ class GSCModel:
         return self._powers(l, delta, v, theta)[3] * self.status[ctx.sel]
 
     def packed_coefficients(self, last: bool = False) -> np.ndarray:
-        """``(9, B, n)`` D11, D12, D21, D22, K11, K12, K21, K22, dual (built once); with
-        ``last`` the same as ``(B, n, 9)``."""
+        """``(10, B, n)`` D11, D12, D21, D22, K11, K12, K21, K22, dual, dual_sign (built
+        once); with ``last`` the same as ``(B, n, 10)``."""
         if self._packed is None:
             prm = self.params
             packed = np.concatenate(
                 [prm.D.reshape(*prm.D.shape[:2], 4), prm.K.reshape(*prm.K.shape[:2], 4),
-                 prm.dual[..., None].astype(float)], axis=-1)
+                 prm.dual[..., None].astype(float), prm.dual_sign[..., None]], axis=-1)
             self._packed = np.ascontiguousarray(np.moveaxis(packed, -1, 0))
             self._packed_last = packed
         return self._packed_last if last else self._packed
 
     def _coefficients(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`packed_coefficients` of ``ctx.sel``, ``(9, b, n)``; and ``status (b, n)``."""
+        """:meth:`packed_coefficients` of ``ctx.sel``, ``(10, b, n)``; and ``status (b, n)``."""
         if ctx.full:
             return self.packed_coefficients(), self.status
-        # a first-axis gather (cheap), returned as a (9, b, n) view
+        # a first-axis gather (cheap), returned as a (10, b, n) view
         return (self.packed_coefficients(last=True)[ctx.sel].transpose(2, 0, 1),
                 self.status[ctx.sel])
 
@@ -227,7 +237,7 @@ class GSCModel:
         fv = ctx.f[:, s0 : s0 + 4 * self.n].reshape(-1, self.n, 4)
         fv[..., 0] = rho
         fv[..., 1] = self.omega_b * w
-        sigma = (dq + dual * (dp - dq), dp + dual * (dq - dp))
+        sigma = (dq + dual * (c[9] * dp - dq), dp + dual * (dq - dp))
         for i, terms in enumerate(self._control_terms()):
             acc = sigma[i]
             for k, j in terms:
@@ -241,6 +251,7 @@ class GSCModel:
         c = self.packed_coefficients(last=True)
         c, status = (c, self.status) if ctx.full else (c[ctx.sel], self.status[ctx.sel])
         dual = c[..., 8:9] != 0
+        sign = c[..., 9:10]
         b = ctx.x.shape[0]
         l, delta, _, _, v, theta = self._unpack(ctx)
         EcV = np.exp(l + 1j * delta) * np.conj(v * np.exp(1j * theta))  # as in _powers
@@ -257,9 +268,9 @@ class GSCModel:
         main = np.empty((b, self.n, 18))
         main[..., 0] = 1.0
         main[..., 1] = self.omega_b
-        # sigma_1, sigma_2 derivatives: -dq, -dp (VSM) or -dp, -dq (dual)
+        # sigma_1, sigma_2 derivatives: -dq, -dp (VSM) or -s dp, -dq (dual, s = dual_sign)
         re, im = -ds_int.real, -ds_int.imag
-        main[..., 2:6] = np.where(dual, re, im) * status[..., None]
+        main[..., 2:6] = np.where(dual, sign * re, im) * status[..., None]
         main[..., 6:10] = np.where(dual, im, re) * status[..., None]
         main[..., 2:4] -= c[..., 4:6]  # K11, K12
         main[..., 6:8] -= c[..., 6:8]  # K21, K22

@@ -26,7 +26,8 @@ def _random_params(B: int, rng: np.random.Generator):
     D = rng.uniform(-1.0, 5.0, (B, 3, 2, 2))
     K = rng.uniform(0.0, 5.0, (B, 3, 2, 2))
     dual = rng.random((B, 3)) < 0.3
-    return GSCSpec(M=M, D=D, K=K, dual=dual)
+    # the dual voltage row's sign of p_o - p: both, per device (docs/model.md)
+    return GSCSpec(M=M, D=D, K=K, dual=dual, dual_sign=rng.choice([-1.0, 1.0], (B, 3)))
 
 
 def _perturbed(system, rng):

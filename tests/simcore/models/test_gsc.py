@@ -32,6 +32,45 @@ def test_jacobian_for_each_ordering(case, pf, dual):
     assert_jacobian_matches_fd(system, x, y, np.arange(B))
 
 
+@pytest.mark.parametrize("dual_sign", [-1.0, "mixed"])
+def test_jacobian_with_the_dual_sign(case, pf, dual_sign):
+    """The dual voltage row with ``s (p_o - p)``: s = -1 everywhere, or drawn per device."""
+    rng = np.random.default_rng(23)
+    spec = random_gsc_spec(rng, B, dual=True)
+    sign = rng.choice([-1.0, 1.0], (B, 3)) if dual_sign == "mixed" else dual_sign
+    system = build_system(case, dataclasses.replace(spec, dual_sign=sign), B=B, pf=pf)
+    x, y = perturbed_state(system, rng)
+    assert_jacobian_matches_fd(system, x, y, np.arange(B))
+
+
+def test_dual_sign_flips_the_p_term_of_the_voltage_row_only(case, pf):
+    """With the same D, K and state: VSM rows ``[dq - T1, dp - T2]``, dual ``[s dp - T1,
+    dq - T2]``, ``T1 = D11 rho + D12 w + K11 dl + K12 dd``; so ``dq = f_vsm(rho) + T1``,
+    ``dp = dq + f_vsm(w) - f+(w)`` and ``f+(rho) - f-(rho) = 2 dp``."""
+    rng = np.random.default_rng(24)
+    spec = random_gsc_spec(rng, 2, dual=True)
+    systems = {name: build_system(case, dataclasses.replace(spec, **kw), B=2, pf=pf)
+               for name, kw in (("plus", {}), ("minus", {"dual_sign": -1.0}),
+                                ("vsm", {"dual": False}))}
+    x, y = perturbed_state(systems["plus"], rng)
+    f = {name: s.residual(x, y, np.arange(2))[0] for name, s in systems.items()}
+    gsc = systems["plus"].model("gsc")
+    rho, w = gsc.x_idx[:, 2], gsc.x_idx[:, 3]
+    np.testing.assert_array_equal(f["plus"][:, w], f["minus"][:, w])  # frequency row as is
+    sp = gsc.setpoints
+    xl, xd, xr, xw = (x[:, gsc.x_idx[:, k]] for k in range(4))
+    D, K = spec.D, spec.K
+    T1 = (D[..., 0, 0] * xr + D[..., 0, 1] * (xw - 1) + K[..., 0, 0] * (xl - sp["l_o"])
+          + K[..., 0, 1] * (xd - sp["delta_o"]))
+    dq = f["vsm"][:, rho] + T1
+    two_dp = 2 * (dq + f["vsm"][:, w] - f["plus"][:, w])
+    np.testing.assert_allclose(f["plus"][:, rho] - f["minus"][:, rho], two_dp,
+                               rtol=1e-10, atol=1e-12)
+    assert np.abs(two_dp).max() > 1e-3  # the state is off the equilibrium: dp is not zero
+    with pytest.raises(ModelError, match="dual_sign"):
+        build_system(case, dataclasses.replace(spec, dual_sign=0.5), B=2, pf=pf)
+
+
 def test_jacobian_on_a_subset_of_the_batch(case, pf):
     """``sel`` picks per-realisation parameters: realisations 2 and 0, in that order."""
     rng = np.random.default_rng(5)
