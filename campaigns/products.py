@@ -27,7 +27,7 @@ from campaigns.refine import weighted_rates
 from campaigns.report import render_report
 from campaigns.resimulate import resimulate_best
 from campaigns.sensitivity import sobol
-from campaigns.spec import CampaignSpec, load_spec
+from campaigns.spec import CampaignSpec, load_spec, resolve_base
 from storage import Store
 from storage.repository import CampaignRecord
 
@@ -113,6 +113,28 @@ def region_checks(store: Store, rec: CampaignRecord, *, alpha: float,
     return out
 
 
+def dual_sign_rows(store: Store, rec: CampaignRecord, spec: CampaignSpec) -> list[dict]:
+    """The campaigns of the same study (same name, same parameters) by ``gsc.dual_sign``,
+    for a campaign with dual converters: ``[{"sign", "campaign", "done", "stable",
+    "unstable" (numerical failures included), "failed", "rate", "this"}]``; ``[]`` without a
+    dual converter."""
+    dual = np.asarray(resolve_base(spec, store_resolver(store))[3])
+    if not dual.any():
+        return []
+    rows, _ = store.list_campaigns(name=spec.name, limit=MAX_LINKED)
+    out = []
+    for r in rows:
+        other = load_spec(r.spec_json)
+        if other.name != spec.name or other.parameters != spec.parameters or other.origin \
+                or not r.done:
+            continue
+        unstable = r.unstable + r.failed
+        out.append({"sign": int(other.gsc.sign), "campaign": r.id, "done": r.done,
+                    "stable": r.stable, "unstable": unstable, "failed": r.failed,
+                    "rate": unstable / r.done, "this": r.id == rec.id})
+    return sorted(out, key=lambda x: (-x["sign"], not x["this"]))
+
+
 def _verified(checks: list[dict[str, Any]]) -> dict[str, Any] | None:
     """The region the latest round checked (box 0): its bounds and verified statistics."""
     last = [c for c in checks if c["box"] == 0 and c.get("n")]
@@ -160,6 +182,7 @@ def campaign_report(store: Store, rec: CampaignRecord, wall: float | None = None
     if rec.wall_s:
         provenance["realisations/s"] = f"{rec.done / rec.wall_s:.1f}"
     best = resimulate_best(spec, df, store_resolver(store))
+    extra = insight(store, rec, spec, df)
+    extra["dual_sign"] = dual_sign_rows(store, rec, spec)
     return render_report(df, rec.spec_json, provenance, ranges=spec_ranges(spec),
-                         resimulation=best, campaign_spec=spec,
-                         insight=insight(store, rec, spec, df))
+                         resimulation=best, campaign_spec=spec, insight=extra)

@@ -558,6 +558,9 @@ def _trajectory_context(spec: CampaignSpec | None) -> tuple[float | None, list]:
 def _insight_sections(insight: Mapping[str, Any], confidence: float) -> list[str]:
     out = []
     maps, region = insight.get("maps"), insight.get("recommended_region")
+    if insight.get("dual_sign"):
+        this = next((r for r in insight["dual_sign"] if r["this"]), insight["dual_sign"][0])
+        out.append(sections.render("dual_sign", rows=insight["dual_sign"], sign=this["sign"]))
     if region is not None:
         out.append(sections.render("region", r=region))
     if maps and maps.get("pairs"):

@@ -18,6 +18,7 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined, select_autoes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from campaigns.presets import get_preset
 from campaigns.spec import BranchOutageSpec, CampaignSpec, DeviceTripSpec, grid_case
 
 __all__ = [
@@ -77,7 +78,10 @@ def scenario_words(spec: CampaignSpec) -> dict[str, Any]:
     buses = [g.bus for g in case.generators]
     base = spec.gsc.preset or ("the campaign " + spec.gsc.base_from.campaign
                                if spec.gsc.base_from else "explicit matrices")
-    dual = " (dual ordering: p drives the voltage row)" if spec.gsc.dual else ""
+    is_dual = spec.gsc.dual if spec.gsc.dual is not None else bool(
+        spec.gsc.preset and np.any(get_preset(spec.gsc.preset).dual))
+    dual = (f" (dual ordering: p drives the voltage row, with the sign "
+            f"{int(spec.gsc.sign):+d} on p_o - p)") if is_dual else ""
     events = []
     for ev in spec.contingency:
         if isinstance(ev, BranchOutageSpec):
