@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -17,7 +16,6 @@ from pydantic import ValidationError
 
 from campaigns.orchestrate import (
     ClusterSettings,
-    Progress,
     connect,
     run_campaign,
     submit_campaign,
@@ -36,6 +34,8 @@ from campaigns.spec import (
     spec_from_preset,
 )
 from service.errors import CLIError
+from service.progress import bar as progress_bar
+from service.progress import dask_log
 from storage import Store
 from storage.repository import CampaignRecord, NotFound
 
@@ -181,14 +181,6 @@ def _counts_line(rec: CampaignRecord) -> str:
             f"{rec.chunks_failed} failed chunks")
 
 
-def _bar(p: Progress) -> None:
-    share = p.stable / p.done if p.done else 0.0
-    eta = f"{p.eta_s:6.0f} s" if p.eta_s is not None else "     ?"
-    sys.stderr.write(f"\r  {p.done:>7d}/{p.total:<7d} {p.done / p.total:6.1%}  stable "
-                     f"{share:6.1%}  {p.rate:7.1f} realisations/s  ETA {eta}")
-    sys.stderr.flush()
-
-
 def _settings(args) -> ClusterSettings:
     try:
         return ClusterSettings.from_env(scheduler=args.scheduler, workers=args.workers)
@@ -214,10 +206,9 @@ def cmd_run(args) -> int:
         print(f"campaign {rec.id} ({rec.name}): {rec.total} realisations in {rec.n_chunks} "
               f"chunks, data in {store.data_dir}")
     t0 = time.perf_counter()
-    with connect(settings) as client:
-        rec = run_campaign(store, rec.id, client, progress=None if args.quiet else _bar)
-        if not args.quiet:
-            sys.stderr.write("\n")
+    with dask_log(Path(args.out)), connect(settings) as client:
+        with progress_bar(args.quiet) as bar:
+            rec = run_campaign(store, rec.id, client, progress=bar)
         wall = time.perf_counter() - t0
         print(f"{rec.state}: {_counts_line(rec)}; {wall:.1f} s")
         derived = load_spec(rec.spec_json).origin is not None
@@ -236,14 +227,13 @@ def _verify(store: Store, rec: CampaignRecord, client, n: int, quiet: bool,
     from service.cli import version
 
     def report(done: CampaignRecord) -> None:
-        if not quiet:
-            sys.stderr.write("\n")
         share = done.stable / done.done if done.done else float("nan")
         print(f"region check {done.id} ({done.name}): {done.state}: {_counts_line(done)}; "
               f"verified stable share {share:.1%}")
 
-    checks = check_region(store, rec, client, n, code_version=version(), rounds=rounds,
-                          progress=None if quiet else _bar, on_round=report)
+    with progress_bar(quiet, "region checks") as bar:
+        checks = check_region(store, rec, client, n, code_version=version(), rounds=rounds,
+                              progress=bar, on_round=report)
     if not checks:
         print("recommended region: none found (no box reaches the target stable share)")
 
@@ -270,7 +260,7 @@ def cmd_verify(args) -> int:
     if load_spec(rec.spec_json).origin is not None:
         raise CLIError("id", f"campaign {rec.id} is itself a derived campaign; verify the "
                        "campaign it was made from")
-    with connect(settings) as client:
+    with dask_log(Path(args.out)), connect(settings) as client:
         _verify(store, rec, client, args.n, args.quiet, args.rounds)
     _write_outputs(store, rec, Path(args.out), None)
     return 0
@@ -320,10 +310,9 @@ def cmd_refine(args) -> int:
     print(f"campaign {new.id} ({new.name}): {new.total} realisations refining {rec.id}, "
           f"data in {store.data_dir}")
     t0 = time.perf_counter()
-    with connect(settings) as client:
-        new = run_campaign(store, new.id, client, progress=None if args.quiet else _bar)
-    if not args.quiet:
-        sys.stderr.write("\n")
+    with dask_log(Path(args.out)), connect(settings) as client, \
+            progress_bar(args.quiet) as bar:
+        new = run_campaign(store, new.id, client, progress=bar)
     wall = time.perf_counter() - t0
     print(f"{new.state}: {_counts_line(new)}; {wall:.1f} s")
     if new.done:

@@ -6,7 +6,6 @@ generation a stored campaign in the data directory; writes ``tuning-<id>.json`` 
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -14,8 +13,10 @@ from campaigns.orchestrate import connect, run_campaign, submit_campaign
 from campaigns.report import write_report
 from campaigns.tune import tune
 from campaigns.tune_report import render_tuning
-from service.campaign_cmd import DEFAULT_DIR, _bar, _cluster, _settings, _spec, _store
+from service.campaign_cmd import DEFAULT_DIR, _cluster, _settings, _spec, _store
 from service.errors import CLIError
+from service.progress import bar as progress_bar
+from service.progress import dask_log
 
 
 def add_tune_parser(sub) -> None:
@@ -48,14 +49,12 @@ def cmd_tune(args) -> int:
     settings = _settings(args)
     store = _store(args)
     t0 = time.perf_counter()
-    with connect(settings) as client:
+    with dask_log(Path(args.out)), connect(settings) as client:
 
         def run(gen_spec):
             rec = submit_campaign(store, gen_spec, code_version=version())
-            done = run_campaign(store, rec.id, client, progress=None if args.quiet else _bar)
-            if not args.quiet:
-                sys.stderr.write("\n")
-            return done
+            with progress_bar(args.quiet, gen_spec.name.rsplit(" ", 1)[-1]) as bar:
+                return run_campaign(store, rec.id, client, progress=bar)
 
         def show(g) -> None:
             best = "none" if g["best_so_far"] is None else f"{g['best_so_far']:.4g}"
