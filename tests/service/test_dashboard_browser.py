@@ -186,6 +186,12 @@ def test_dashboard_end_to_end(service, browser_page, artifacts):
     assert page.locator(".scatter-grid svg").count() == len(SAMPLED)
     assert page.locator(".criteria .crit-row").count() == 6
     assert page.locator(".rec-table tbody tr").count() == len(SAMPLED)
+    # the stability maps: one panel per pair of sampled parameters, every cell drawn
+    pairs = len(SAMPLED) * (len(SAMPLED) - 1) // 2
+    assert page.locator(".map-grid g.map-cells").count() == pairs
+    assert page.locator(".map-grid g.map-cells").first.locator("rect").count() == 100
+    assert page.locator(".region").count() + page.get_by_text("No box reaches").count() >= 1
+    assert page.inner_text("[data-fact='numerical failures']").endswith("(in unstable)")
     for label in ("HTML report", "CSV", "Parquet"):
         assert page.locator(f'[data-link="{label}"]').count() == 1
     _no_horizontal_scroll(page)
