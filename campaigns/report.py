@@ -307,7 +307,7 @@ def trajectory_figure(
     """Frequency and voltage against time, one line per bus; with ``f_hz`` (the nominal
     frequency) a second frequency axis in Hz, and each ``(time s, label)`` of ``events`` marked
     by a dashed vertical line."""
-    fig = Figure(figsize=(7.0, 5.2))
+    fig = Figure(figsize=(7.6 if f_hz else 7.0, 5.2))
     ax_w, ax_v = fig.subplots(2, 1, sharex=True)
     t = np.asarray(resimulation.get("t", []), dtype=float)
     for ax, key, label in ((ax_w, "omega", "frequency ω (pu)"), (ax_v, "v", "voltage v (pu)")):
@@ -325,7 +325,7 @@ def trajectory_figure(
                             xytext=(3, -10), textcoords="offset points", fontsize=7,
                             color="#c00000")
         if series:
-            ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.13 if f_hz else 1.01,
+            ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.17 if f_hz else 1.01,
                                                                      0.5), frameon=False)
     if f_hz:
         hz = ax_w.secondary_yaxis("right", functions=(lambda w: w * f_hz, lambda f: f / f_hz))
@@ -334,7 +334,7 @@ def trajectory_figure(
     ax_w.ticklabel_format(axis="y", useOffset=False)
     ax_w.set_title("Best configuration: re-simulation")
     ax_v.set_xlabel("time (s)")
-    fig.subplots_adjust(left=0.11, right=0.72 if f_hz else 0.84, bottom=0.1, top=0.93,
+    fig.subplots_adjust(left=0.14, right=0.72 if f_hz else 0.84, bottom=0.1, top=0.93,
                         hspace=0.12)
     return fig
 
