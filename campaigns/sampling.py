@@ -8,6 +8,26 @@ those columns (point ``i`` of a scrambled Sobol' sequence, or row ``i`` of one L
 of ``n_realisations`` points), seeded by ``seed``; ``values`` columns and signs still come from
 the per-realisation generator. So any subset of indices, in any order and any chunking, gets
 the same values as the whole run. (Sobol' and LHS designs depend on the SciPy version.)
+
+``"saltelli"`` is the design of Sobol' sensitivity indices (Saltelli 2010, the one
+``scipy.stats.sobol_indices`` evaluates): with ``d`` continuous columns and
+``n = n_realisations / (d + 2)`` base points (a power of 2), the points of a scrambled Sobol'
+sequence of dimension ``2 d`` (seeded by ``seed``) give the matrices ``A`` (first ``d``
+coordinates) and ``B`` (last ``d``). Realisation ``i`` is row ``r = i % n`` of block
+``b = i // n``: ``A`` (``b = 0``), ``B`` (``b = 1``) or ``AB_j`` (``b = 2 + j``: ``A`` with
+column ``j`` taken from ``B``). Its ``values`` columns and signs come from the generator of
+``(seed, r)``: the ``d + 2`` runs of one base row share them (common random numbers), so the
+indices are those of the sampled parameters, the sign being a nuisance input averaged over.
+
+``sampling.focus`` (random sampling only; campaigns.refine) makes the draw a defensive
+mixture: the generator of ``(seed, i)`` gives one more uniform number, after all the others
+(so the unbounded columns and the signs are those of the same spec without focus);
+below ``focus.share`` the realisation is drawn inside ``focus.bounds`` (each bounded column's
+uniform number mapped into the bounds' part of the unit interval), else as without focus.
+:func:`focus_weights` gives the importance weights back to the parameters' own distribution.
+
+``sampling.points`` (campaigns.tune) gives the values outright: realisation ``i`` takes
+``points[col][i]`` for each listed column (the others, and the signs, are drawn as usual).
 """
 
 from __future__ import annotations
@@ -23,7 +43,8 @@ from campaigns.presets import parse_parameter
 from campaigns.spec import CampaignSpec, ParameterSpec, resolve_base
 from simcore.buslist import bus_choices
 
-__all__ = ["check_indices", "draw", "parameter_arrays", "unit_design"]
+__all__ = ["check_indices", "draw", "focus_weights", "parameter_arrays", "saltelli_blocks",
+           "unit_design"]
 
 
 def check_indices(spec: CampaignSpec, indices) -> np.ndarray:
@@ -71,6 +92,25 @@ def _sobol(d: int, seed: int, idx: np.ndarray) -> np.ndarray:
     return pts[idx - lo]
 
 
+def saltelli_blocks(spec: CampaignSpec) -> tuple[int, int]:
+    """``(n, d)`` of a ``saltelli`` design: base points and continuous columns."""
+    d = sum(1 for p in spec.parameters for _ in p.columns if p.continuous)
+    return spec.n_realisations // (d + 2), d
+
+
+def _saltelli(d: int, seed: int, n: int, idx: np.ndarray) -> np.ndarray:
+    """Rows ``idx`` of the stacked design ``[A; B; AB_1; ...; AB_d]``, ``(len(idx), d)``."""
+    base = _sobol(2 * d, seed, np.arange(n))
+    block, row = idx // n, idx % n
+    out = base[row, :d].copy()  # A
+    from_b = block == 1
+    out[from_b] = base[row[from_b], d:]
+    for j in range(d):
+        sel = block == 2 + j
+        out[sel, j] = base[row[sel], d + j]
+    return out
+
+
 def unit_design(spec: CampaignSpec, indices) -> np.ndarray:
     """``(n, k)`` uniform numbers in [0, 1) for the sorted ``indices``: one per draw column
     (spec order) then one per random load-step sign, before mapping to the ranges."""
@@ -78,17 +118,57 @@ def unit_design(spec: CampaignSpec, indices) -> np.ndarray:
     cols = [(p, c) for p in spec.parameters for c in p.columns]
     n_sign = sum(1 for ev in spec.load_steps if ev.sign == "random")
     k = len(cols) + n_sign
-    u = np.empty((idx.size, k))
-    for row, i in enumerate(idx):
-        u[row] = np.random.default_rng([spec.seed, int(i)]).random(k)
-    cont = [j for j, (p, _) in enumerate(cols) if p.continuous]
+    focus = spec.sampling.focus
+    u = np.empty((idx.size, k + (focus is not None)))
     method = spec.sampling.method
+    n_base = saltelli_blocks(spec)[0] if method == "saltelli" else 0
+    for row, i in enumerate(idx):
+        key = int(i) % n_base if n_base else int(i)  # saltelli: shared by a base row
+        u[row] = np.random.default_rng([spec.seed, key]).random(u.shape[1])
+    if focus is not None:
+        inside = u[:, k] < focus.share
+        for j, (p, col) in enumerate(cols):
+            if col in focus.bounds:
+                a, b = _unit_bounds(p, *focus.bounds[col])
+                u[inside, j] = a + u[inside, j] * (b - a)
+        u = u[:, :k]
+    cont = [j for j, (p, _) in enumerate(cols) if p.continuous]
     if cont and idx.size and method != "random":
-        if method == "sobol":
+        if method == "saltelli":
+            u[:, cont] = _saltelli(len(cont), spec.seed, n_base, idx)
+        elif method == "sobol":
             u[:, cont] = _sobol(len(cont), spec.seed, idx)
         else:
             u[:, cont] = _lhs(len(cont), spec.seed, spec.n_realisations)[idx]
     return u
+
+
+def _unit_bounds(p: ParameterSpec, low: float, high: float) -> tuple[float, float]:
+    """``[low, high]`` of parameter ``p`` as a part of the unit interval of its draw."""
+    if p.distribution == "log_uniform":
+        lo, hi = np.log(p.low), np.log(p.high)
+        return (np.log(low) - lo) / (hi - lo), (np.log(high) - lo) / (hi - lo)
+    return (low - p.low) / (p.high - p.low), (high - p.low) / (p.high - p.low)
+
+
+def focus_weights(spec: CampaignSpec, draws: pd.DataFrame) -> np.ndarray:
+    """Importance weights ``p(x) / q(x)`` of the rows of ``draws`` (columns of ``spec``): ``p``
+    the parameters' own distribution, ``q`` the focus mixture ``(1 - s) p + s p_box``, so
+    ``mean(w * f)`` estimates ``E_p[f]`` without bias; all 1 without focus. In
+    ``[1 / (1 - s + s / vol), 1 / (1 - s)]``, ``vol`` the box's share of the unit cube."""
+    focus = spec.sampling.focus
+    if focus is None:
+        return np.ones(len(draws))
+    cont = {c: p for p in spec.parameters if p.continuous for c in p.columns}
+    vol = 1.0
+    inside = np.ones(len(draws), dtype=bool)
+    for col, (lo, hi) in focus.bounds.items():
+        a, b = _unit_bounds(cont[col], lo, hi)
+        vol *= b - a
+        v = draws[col].to_numpy(dtype=float)
+        inside &= (v >= lo) & (v <= hi)
+    s = focus.share
+    return 1.0 / ((1 - s) + s * inside / vol)
 
 
 def _map(p: ParameterSpec, u: np.ndarray) -> np.ndarray:
@@ -116,6 +196,8 @@ def draw(spec: CampaignSpec, indices) -> pd.DataFrame:
         for col in p.columns:
             out[col] = _map(p, u[:, j])
             j += 1
+    for col, values in (spec.sampling.points or {}).items():  # explicit points (tuning)
+        out[col] = np.asarray(values, dtype=float)[idx]
     for follower, leader in spec.follower_columns.items():
         out[follower] = out[leader].copy()
     steps = spec.load_steps

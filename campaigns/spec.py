@@ -57,10 +57,12 @@ __all__ = [
     "CampaignSpec",
     "CriteriaSpec",
     "DeviceTripSpec",
+    "FocusSpec",
     "GSCConfig",
     "GeneratorTripSpec",
     "GridSpec",
     "LoadStepSpec",
+    "OriginSpec",
     "ParameterSpec",
     "SamplingSpec",
     "SimulationSpec",
@@ -69,6 +71,7 @@ __all__ = [
     "format_validation_error",
     "grid_case",
     "load_spec",
+    "merge_fields",
     "preset_spec_names",
     "resolve_base",
     "spec_from_preset",
@@ -123,6 +126,22 @@ class GSCConfig(_Model):
     K: Matrix2 | None = None
     dual: bool | None = None
     base_from: BaseFrom | None = None
+    # sign of p_o - p in the voltage row of a dual converter (docs/model.md); None: +1
+    dual_sign: Literal[1, -1] | None = None
+
+    @field_validator("dual_sign", mode="before")
+    @classmethod
+    def _sign(cls, v):
+        if isinstance(v, bool):
+            raise ValueError("expected 1 or -1")
+        if isinstance(v, int | float) and v in (1, -1):
+            return int(v)
+        return v
+
+    @property
+    def sign(self) -> float:
+        """``dual_sign`` as a float (+1 when not given)."""
+        return float(self.dual_sign or 1)
 
     @field_validator("preset")
     @classmethod
@@ -230,8 +249,51 @@ class ParameterSpec(_Model):
         return self.distribution in ("log_uniform", "uniform")
 
 
+class FocusSpec(_Model):
+    """A defensive mixture (campaigns.refine): each realisation is drawn, with probability
+    ``share``, inside ``bounds`` (``{column: [low, high]}``, same distribution restricted),
+    else from the parameters' own ranges."""
+
+    bounds: dict[str, tuple[float, float]]
+    share: float = Field(0.5, gt=0, lt=1)
+
+    @field_validator("bounds")
+    @classmethod
+    def _bounds(cls, v: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+        if not v:
+            raise ValueError("must name at least one parameter column")
+        for col, (lo, hi) in v.items():
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+                raise ValueError(f"{col}: expected finite low < high, got [{lo}, {hi}]")
+        return v
+
+
 class SamplingSpec(_Model):
-    method: Literal["random", "sobol", "lhs"] = "random"
+    method: Literal["random", "sobol", "lhs", "saltelli"] = "random"
+    focus: FocusSpec | None = None
+    # explicit values, realisation i takes points[col][i] (campaigns.tune: one generation)
+    points: dict[str, list[float]] | None = None
+
+    @model_validator(mode="after")
+    def _focus_random(self) -> SamplingSpec:
+        for name in ("focus", "points"):
+            if getattr(self, name) is not None and self.method != "random":
+                raise ValueError(f"sampling.{name}: needs method 'random', got {self.method!r}")
+        if self.focus is not None and self.points is not None:
+            raise ValueError("sampling.points: not with sampling.focus (one or the other)")
+        return self
+
+
+class OriginSpec(_Model):
+    """The campaign a derived campaign was made from: ``kind`` ``"region"`` (a check of the
+    recommended region: ``box`` its position in the region, ``round`` the check's number),
+    ``"refine"`` or ``"tune"`` (a generation of a tuning: ``campaign`` is the tuning's id,
+    ``round`` the generation)."""
+
+    campaign: str = Field(min_length=1)
+    kind: Literal["region", "refine", "tune"]
+    box: int = Field(0, ge=0)
+    round: int = Field(0, ge=0)
 
 
 # ----------------------------------------------------------------------------- contingencies
@@ -340,6 +402,7 @@ class CampaignSpec(_Model):
     n_realisations: int = Field(ge=1)
     seed: int = Field(ge=0)
     chunk_size: int = Field(256, ge=1)
+    origin: OriginSpec | None = None  # set on derived campaigns (campaigns.region)
 
     @field_validator("ties")
     @classmethod
@@ -370,7 +433,55 @@ class CampaignSpec(_Model):
                 f"criteria.window_s: {self.criteria.window_s} s must be <= simulation.t_end={t_end}"
             )
         self._check_grid()
+        self._check_saltelli()
+        self._check_focus()
+        self._check_points()
         return self
+
+    def _check_points(self) -> None:
+        points = self.sampling.points
+        if points is None:
+            return
+        cont = {c: p for p in self.parameters if p.continuous for c in p.columns}
+        for col, values in points.items():
+            if col not in cont:
+                raise ValueError(f"sampling.points.{col}: not a log_uniform or uniform column "
+                                 f"(one of {', '.join(cont) or 'none'})")
+            if len(values) != self.n_realisations:
+                raise ValueError(f"sampling.points.{col}: {len(values)} values for "
+                                 f"n_realisations={self.n_realisations}")
+            p = cont[col]
+            if not all(np.isfinite(v) and p.low <= v <= p.high for v in values):
+                raise ValueError(f"sampling.points.{col}: values must be finite and lie in "
+                                 f"[{p.low}, {p.high}]")
+
+    def _check_focus(self) -> None:
+        focus = self.sampling.focus
+        if focus is None:
+            return
+        cont = {c: p for p in self.parameters if p.continuous for c in p.columns}
+        for col, (lo, hi) in focus.bounds.items():
+            if col not in cont:
+                raise ValueError(f"sampling.focus.bounds.{col}: not a log_uniform or uniform "
+                                 f"column (one of {', '.join(cont) or 'none'})")
+            p = cont[col]
+            if lo < p.low or hi > p.high:
+                raise ValueError(f"sampling.focus.bounds.{col}: [{lo}, {hi}] must lie in the "
+                                 f"parameter's range [{p.low}, {p.high}]")
+
+    def _check_saltelli(self) -> None:
+        if self.sampling.method != "saltelli":
+            return
+        d = sum(len(p.columns) for p in self.parameters if p.continuous)
+        if d == 0:
+            raise ValueError("sampling.method: saltelli needs a log_uniform or uniform parameter")
+        n, rest = divmod(self.n_realisations, d + 2)
+        if rest or n < 2 or n & (n - 1):
+            raise ValueError(
+                f"n_realisations: saltelli with {d} parameters needs n * {d + 2} realisations "
+                f"with n a power of 2 (e.g. {64 * (d + 2)}, {256 * (d + 2)}), got "
+                f"{self.n_realisations}"
+            )
 
     def _check_parameters(self) -> None:
         covered: dict[str, list[int | None]] = {}
@@ -467,9 +578,15 @@ class CampaignSpec(_Model):
 
     def to_json(self) -> str:
         """Canonical JSON: every field (defaults included), keys sorted, no spaces."""
-        return json.dumps(
-            self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"), allow_nan=False
-        )
+        data = self.model_dump(mode="json")
+        if data["origin"] is None:  # keeps the hash of every spec without one as it was
+            del data["origin"]
+        for key in ("focus", "points"):
+            if data["sampling"][key] is None:
+                del data["sampling"][key]
+        if data["gsc"]["dual_sign"] is None:
+            del data["gsc"]["dual_sign"]
+        return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 @functools.lru_cache(maxsize=16)
@@ -558,6 +675,12 @@ def _merge(base: dict, over: dict) -> dict:
         else:
             out[key] = copy.deepcopy(value)
     return out
+
+
+def merge_fields(base: dict, over: dict) -> dict:
+    """``base`` with ``over`` applied as :func:`spec_from_preset` applies its overrides
+    (mappings merge into the mapping they replace)."""
+    return _merge(base, over)
 
 
 def spec_from_preset(name: str, /, **overrides: Any) -> CampaignSpec:
