@@ -12,6 +12,8 @@ from typing import Protocol
 
 import numpy as np
 
+from simcore import klu
+
 
 class LinearSolver(Protocol):
     def factorize(self, A: np.ndarray) -> object: ...
@@ -41,18 +43,11 @@ class DenseBatchedSolver:
 
 
 # ----------------------------------------------------------------------------- sparse
-try:  # KLU through kvxopt (as ANDES uses it); SuperLU (scipy) when the binding is missing
-    from kvxopt import klu as _klu
-    from kvxopt import matrix as _kvx_matrix
-    from kvxopt import spmatrix as _kvx_spmatrix
-except ImportError:  # pragma: no cover - kvxopt is a dependency; exercised by a forced test
-    _klu = None
-
 SPARSE_BACKENDS = ("klu", "superlu")
 
 
 def klu_available() -> bool:
-    return _klu is not None
+    return klu.available()
 
 
 class SparseLUSolver:
@@ -73,22 +68,13 @@ class SparseLUSolver:
         if backend == "klu" and not klu_available():
             raise ValueError("backend: 'klu' needs kvxopt, which does not import")
         self.backend = backend
-        self._pattern = None  # the pattern the KLU objects below belong to
-        self._K = None  # kvxopt matrix with the pattern's structure (values set per factor)
-        self._symbolic = None
-        self._rhs = None  # (n, 1) kvxopt buffer and its numpy view
-        self._rhs_view: np.ndarray | None = None
+        self._pattern = None  # the pattern ``_klu`` belongs to
+        self._klu: klu.KLUPattern | None = None
 
     def _prepare(self, pattern) -> None:
-        if pattern is self._pattern:
-            return
-        n = pattern.n
-        cols = np.repeat(np.arange(n), np.diff(pattern.indptr))
-        self._K = _kvx_spmatrix(1.0, pattern.indices.tolist(), cols.tolist(), (n, n))
-        self._symbolic = _klu.symbolic(self._K)
-        self._rhs = _kvx_matrix(0.0, (n, 1))
-        self._rhs_view = np.asarray(self._rhs).reshape(n)  # shares the buffer
-        self._pattern = pattern
+        if pattern is not self._pattern:
+            self._klu = klu.KLUPattern(pattern.indices, pattern.indptr, pattern.n)
+            self._pattern = pattern
 
     def factorize(self, pattern, data: np.ndarray) -> np.ndarray:
         """Factors ``(b,)`` (object array) of the matrices with CSC values ``data (b, nnz)``."""
@@ -104,15 +90,7 @@ class SparseLUSolver:
             return out
         self._prepare(pattern)
         for k in range(data.shape[0]):
-            row = data[k]
-            if not np.all(np.isfinite(row)):
-                out[k] = None
-                continue
-            self._K.V = _kvx_matrix(row)
-            try:
-                out[k] = _klu.numeric(self._K, self._symbolic)
-            except ArithmeticError:  # singular
-                out[k] = None
+            out[k] = self._klu.factor(data[k])
         return out
 
     def solve(self, factors: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -125,8 +103,5 @@ class SparseLUSolver:
             elif self.backend == "superlu":
                 out[k] = F.solve(rhs[k])
             else:
-                view = self._rhs_view
-                view[:] = rhs[k]
-                _klu.solve(self._K, self._symbolic, F, self._rhs)
-                out[k] = view
+                self._klu.solve(F, rhs[k], out[k])
         return out

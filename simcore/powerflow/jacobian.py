@@ -18,18 +18,11 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from simcore import klu
 from simcore.network import Network
 from simcore.powerflow.controls import Structure
 
 SMALL_SYSTEM = 100
-
-try:  # KLU: the sparse LU that circuit and power-flow solvers use
-    from kvxopt import klu as _klu
-    from kvxopt import matrix as _kvx_matrix
-    from kvxopt import spmatrix as _kvx_spmatrix
-except ImportError:  # pragma: no cover - kvxopt is a dependency; SuperLU is the fallback
-    _klu = None
-
 
 class SingularJacobianError(ArithmeticError):
     """The Jacobian could not be factorised."""
@@ -91,10 +84,7 @@ class Assembler:
         self.indices = (uniq % m).astype(np.int32)
         self.indptr = np.searchsorted(uniq // m, np.arange(self.shape[1] + 1)).astype(np.int32)
         self.assemble_op = sp.csr_matrix((coef_a, (entry, src_a)), shape=(uniq.size, 4 * nnz))
-        self._cols64 = (uniq // m).astype(np.int64)
-        self._rows64 = (uniq % m).astype(np.int64)
-        self._symbolic = None
-        self._kvx = None
+        self._klu: klu.KLUPattern | None = None  # symbolic analysis, made at the first solve
 
     def matrix(self, d_theta: np.ndarray, d_v: np.ndarray) -> sp.csc_matrix:
         """The Jacobian from the pattern derivatives ``(nnz,)`` complex."""
@@ -104,7 +94,7 @@ class Assembler:
 
     def solve(self, jac: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray:
         """``jac^-1 rhs``; raises :class:`SingularJacobianError`."""
-        if self.shape[0] < SMALL_SYSTEM or _klu is None:
+        if self.shape[0] < SMALL_SYSTEM or not klu.available():
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", spla.MatrixRankWarning)
                 try:
@@ -112,19 +102,12 @@ class Assembler:
                 except RuntimeError as exc:  # "Factor is exactly singular"
                     raise SingularJacobianError(str(exc)) from None
         else:
-            if self._kvx is None:
-                self._kvx = _kvx_spmatrix(jac.data, self._rows64, self._cols64, self.shape)
-            else:  # same CSC pattern: only the values change
-                self._kvx.V = _kvx_matrix(jac.data)
-            a, b = self._kvx, _kvx_matrix(rhs)
-            try:
-                if self._symbolic is None:
-                    self._symbolic = _klu.symbolic(a)
-                numeric = _klu.numeric(a, self._symbolic)
-                _klu.solve(a, self._symbolic, numeric, b)
-            except ArithmeticError as exc:
-                raise SingularJacobianError(str(exc)) from None
-            dx = np.array(b).ravel()
+            if self._klu is None:
+                self._klu = klu.KLUPattern(self.indices, self.indptr, self.shape[0])
+            numeric = self._klu.factor(jac.data)
+            if numeric is None:
+                raise SingularJacobianError("KLU: the Jacobian is singular or not finite")
+            dx = self._klu.solve(numeric, rhs)
         if not np.all(np.isfinite(dx)):
             raise SingularJacobianError("the solution is not finite")
         return dx

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from campaigns.presets import get_preset
-from simcore import linsolve, sparse
+from simcore import klu, sparse
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec
 from simcore.cases import load_case
@@ -20,6 +20,7 @@ from simcore.integrate import SPARSE_ABOVE, IntegratorOptions, TrapezoidIntegrat
 from simcore.linsolve import SparseLUSolver
 from simcore.models.loads import ZIPCoefficients
 from simcore.network import injections
+from simcore.powerflow import solve_power_flow
 from simcore.run import Scenario, simulate
 from simcore.sparse import IterationPattern
 
@@ -108,7 +109,7 @@ def test_pattern_and_symbolic_analysis_survive_an_outage_and_a_trip(case300):
     before = system.jacobian_sparse(system.x0, system.y0, sel)
     solver = SparseLUSolver("klu")
     solver.factorize(before.pattern, before.data)
-    symbolic = solver._symbolic
+    symbolic = solver._klu
     BranchOutage(0.1, 10).apply(system)
     DeviceTrip(0.1, 5).apply(system)
     after = system.jacobian_sparse(system.x0, system.y0, sel)
@@ -117,7 +118,7 @@ def test_pattern_and_symbolic_analysis_survive_an_outage_and_a_trip(case300):
     np.testing.assert_array_equal(after.pattern.dense(after.data),
                                   system.jacobian_dense(system.x0, system.y0, sel))
     solver.factorize(after.pattern, after.data)
-    assert solver._symbolic is symbolic
+    assert solver._klu is symbolic
 
 
 def test_mass_diagonal_is_none_for_a_coupled_M(case):
@@ -170,7 +171,7 @@ def test_sparse_solver_solves_and_marks_singular_matrices(case300):
 
 
 def test_solver_falls_back_to_superlu_without_kvxopt(monkeypatch):
-    monkeypatch.setattr(linsolve, "_klu", None)
+    monkeypatch.setattr(klu, "_klu", None)
     assert SparseLUSolver().backend == "superlu"
     with pytest.raises(ValueError, match="backend: 'klu' needs kvxopt"):
         SparseLUSolver("klu")
@@ -314,3 +315,13 @@ def test_sparse_pair_iteration_matrix_equals_the_rotated_dense_one(case):
     A[:, :nx] = -mass.row_factor(h, sel)[:, :, None] * (Ut @ A[:, :nx])
     A[:, :nx, :nx] += Ut @ system.mass_matrix()
     np.testing.assert_allclose(J.pattern.dense(data), A, rtol=0, atol=1e-12)
+
+
+def test_power_flow_solves_with_superlu_without_kvxopt(monkeypatch):
+    """The power flow's KLU (simcore.klu, shared with the integrator) has the same fallback."""
+    case = load_case(CASE300)
+    with_klu = solve_power_flow(case)
+    monkeypatch.setattr(klu, "_klu", None)
+    without = solve_power_flow(case)
+    np.testing.assert_allclose(without.v, with_klu.v, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(without.theta, with_klu.theta, rtol=0, atol=1e-10)
