@@ -36,8 +36,10 @@ import numpy as np
 import yaml
 from pydantic import (
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
+    Strict,
     ValidationError,
     field_validator,
     model_validator,
@@ -77,7 +79,23 @@ class SpecError(ValueError):
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: no float field takes Infinity, NaN or 1e999 (they cannot be stored)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+def _not_bool(v: Any) -> Any:
+    if isinstance(v, bool):
+        raise ValueError("expected a number, not a boolean")
+    return v
+
+
+# strict scalars: ``true`` is neither the int 1 nor the float 1.0, 2.0 and "2" are not ints,
+# 1 and "yes" are not booleans; a float also takes an int, or a numeric string (PyYAML reads
+# 1e-9, without a dot, as a string)
+Int = Annotated[int, Strict()]
+Float = Annotated[float, BeforeValidator(_not_bool)]
+Bool = Annotated[bool, Strict()]
+MAX_NAME_LENGTH = 200  # characters of a campaign name (the database's limit)
 
 
 def _matrix(value: list[list[float]]) -> list[list[float]]:
@@ -94,7 +112,7 @@ Matrix2 = list[list[float]]  # 2x2, rows first
 # ----------------------------------------------------------------------------- grid and GSC
 class GridSpec(_Model):
     case: str = "wscc9"  # built-in case name or case file path
-    replace_generators: bool = True
+    replace_generators: Bool = True
 
     @field_validator("replace_generators")
     @classmethod
@@ -109,7 +127,7 @@ class GridSpec(_Model):
 
 class BaseFrom(_Model):
     campaign: str = Field(min_length=1)
-    rank: int = Field(1, ge=1)
+    rank: Int = Field(1, ge=1)
 
 
 class GSCConfig(_Model):
@@ -117,7 +135,7 @@ class GSCConfig(_Model):
     M: Matrix2 | None = None
     D: Matrix2 | None = None
     K: Matrix2 | None = None
-    dual: bool | None = None
+    dual: Bool | None = None
     base_from: BaseFrom | None = None
 
     @field_validator("preset")
@@ -155,10 +173,10 @@ class GSCConfig(_Model):
 class ParameterSpec(_Model):
     name: str
     distribution: Literal["log_uniform", "uniform", "values"] = "log_uniform"
-    low: float | None = None
-    high: float | None = None
-    values: list[float] | None = None
-    devices: list[int] | None = None
+    low: Float | None = None
+    high: Float | None = None
+    values: list[Float] | None = None
+    devices: list[Int] | None = None
 
     @field_validator("name")
     @classmethod
@@ -233,11 +251,11 @@ class SamplingSpec(_Model):
 # ----------------------------------------------------------------------------- contingencies
 class LoadStepSpec(_Model):
     type: Literal["load_step"] = "load_step"
-    bus: int = 5
-    p: float = 0.5
-    q: float = 0.5
+    bus: Int = 5
+    p: Float = 0.5
+    q: Float = 0.5
     sign: Literal["random", 1, -1] = "random"
-    time: float = 1.0
+    time: Float = 1.0
 
     @field_validator("sign", mode="before")
     @classmethod
@@ -258,14 +276,14 @@ class LoadStepSpec(_Model):
 
 class BranchOutageSpec(_Model):
     type: Literal["branch_outage"]
-    branch: int = Field(ge=0)  # 0-based position in the case's branch list
-    time: float = 1.0
+    branch: Int = Field(ge=0)  # 0-based position in the case's branch list
+    time: Float = 1.0
 
 
 class DeviceTripSpec(_Model):
     type: Literal["device_trip"]
-    device: int  # terminal bus number of the converter
-    time: float = 1.0
+    device: Int  # terminal bus number of the converter
+    time: Float = 1.0
 
 
 ContingencySpec = Annotated[
@@ -279,10 +297,10 @@ def _paper_event() -> list:
 
 # ----------------------------------------------------------------------------- settings
 class SimulationSpec(_Model):
-    t_end: float = Field(20.0, gt=0)
-    dt: float = Field(0.01, gt=0)
-    adaptive: bool = False
-    screen_eigen: bool = True
+    t_end: Float = Field(20.0, gt=0)
+    dt: Float = Field(0.01, gt=0)
+    adaptive: Bool = False
+    screen_eigen: Bool = True
 
     @model_validator(mode="after")
     def _step(self) -> SimulationSpec:
@@ -292,23 +310,23 @@ class SimulationSpec(_Model):
 
 
 class CriteriaSpec(_Model):
-    eps_rho: float = Field(1e-10, gt=0)
-    eps_omega: float = Field(1e-10, gt=0)
-    window_s: float = Field(1.0, gt=0)
-    t_min: float = Field(0.01, gt=0)
-    check_limits: bool = True
+    eps_rho: Float = Field(1e-10, gt=0)
+    eps_omega: Float = Field(1e-10, gt=0)
+    window_s: Float = Field(1.0, gt=0)
+    t_min: Float = Field(0.01, gt=0)
+    check_limits: Bool = True
 
 
 class WeightsSpec(_Model):
-    t_omega: float = Field(1.0, ge=0)
-    t_rho: float = Field(1.0, ge=0)
-    s_omega: float = Field(1.0, ge=0)
-    s_v: float = Field(1.0, ge=0)
+    t_omega: Float = Field(1.0, ge=0)
+    t_rho: Float = Field(1.0, ge=0)
+    s_omega: Float = Field(1.0, ge=0)
+    s_v: Float = Field(1.0, ge=0)
 
 
 # ----------------------------------------------------------------------------- the campaign
 class CampaignSpec(_Model):
-    name: str = Field(min_length=1)
+    name: str = Field(min_length=1, max_length=MAX_NAME_LENGTH)
     grid: GridSpec = Field(default_factory=GridSpec)
     gsc: GSCConfig = Field(default_factory=GSCConfig)
     parameters: list[ParameterSpec] = Field(default_factory=list)
@@ -318,9 +336,9 @@ class CampaignSpec(_Model):
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
     criteria: CriteriaSpec = Field(default_factory=CriteriaSpec)
     weights: WeightsSpec = Field(default_factory=WeightsSpec)
-    n_realisations: int = Field(ge=1)
-    seed: int = Field(ge=0)
-    chunk_size: int = Field(256, ge=1)
+    n_realisations: Int = Field(ge=1)
+    seed: Int = Field(ge=0)
+    chunk_size: Int = Field(256, ge=1)
 
     @field_validator("ties")
     @classmethod

@@ -32,6 +32,7 @@ from service.api import (
 )
 from service.api.auth import KeyRing
 from service.api.deps import Services
+from service.api.middleware import BodyLimit, ErrorGuard
 from service.api.schemas import API_PREFIX
 from service.api.settings import ServiceSettings
 from storage import (
@@ -101,10 +102,7 @@ def _install_handlers(app: FastAPI) -> None:
     async def results_error(request: Request, exc: Exception):
         return _problem(422, str(exc))
 
-    @app.exception_handler(Exception)
-    async def internal(request: Request, exc: Exception):
-        logger.error("internal error on %s %s", request.method, request.url.path, exc_info=exc)
-        return _problem(500, "internal server error (the service log has the details)")
+    # anything else: middleware.ErrorGuard (500 with Connection: close, logged once, cut short)
 
 
 def _openapi(app: FastAPI):
@@ -120,6 +118,21 @@ def _openapi(app: FastAPI):
         return app.openapi_schema
 
     return build
+
+
+UPLOAD_OVERHEAD_BYTES = 64 * 1024  # multipart boundaries and part headers
+
+
+def body_limits(settings: ServiceSettings):
+    """``(method, path) -> (bytes, setting)`` for the routes whose body is limited."""
+    table = {("POST", f"{API_PREFIX}/campaigns"): (settings.max_spec_bytes, "max_spec_bytes"),
+             ("POST", f"{API_PREFIX}/cases"): (settings.max_upload_bytes + UPLOAD_OVERHEAD_BYTES,
+                                              "max_upload_bytes")}
+
+    def limits(method: str, path: str) -> tuple[int, str] | None:
+        return table.get((method, path.rstrip("/") or "/"))
+
+    return limits
 
 
 def create_app(settings: ServiceSettings | None = None) -> FastAPI:
@@ -138,5 +151,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         app.include_router(module.router, prefix=API_PREFIX)
     routes_dashboard.mount_dashboard(app)
     _install_handlers(app)
+    app.add_middleware(BodyLimit, limits=body_limits(settings))
+    app.add_middleware(ErrorGuard)  # added last: the outermost of the two
     app.openapi = _openapi(app)
     return app

@@ -9,6 +9,7 @@ overriding that field (mappings merge, see :func:`campaigns.spec.spec_from_prese
 from __future__ import annotations
 
 import json
+import sys
 from typing import Any
 
 import yaml
@@ -21,17 +22,57 @@ from storage import Store
 
 JSON_TYPES = ("application/json",)
 YAML_TYPES = ("application/yaml", "application/x-yaml", "text/yaml", "text/x-yaml")
+TOO_MANY_DIGITS = (f"a number has more than {sys.get_int_max_str_digits()} digits "
+                   "(no field takes one that large)")
 
 
 class _NoAliasLoader(yaml.SafeLoader):
-    """YAML without anchors and aliases: a spec needs none, and aliases let a small body expand
-    into an exponentially large one."""
+    """YAML without anchors and aliases (a spec needs none, and aliases let a small body expand
+    into an exponentially large one) and without repeated keys in a mapping."""
 
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
             raise yaml.composer.ComposerError(None, None, "aliases (*name) are not accepted",
                                               self.peek_event().start_mark)
         return super().compose_node(parent, index)
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: set = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                if not isinstance(key, str | int | float | bool):
+                    continue  # unhashable keys are refused by SafeLoader itself
+                if (type(key), key) in seen:  # typed: 1 and true are different keys
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {_short(key)}", key_node.start_mark)
+                seen.add((type(key), key))
+        return super().construct_mapping(node, deep)
+
+
+class _DuplicateKeyError(ValueError):
+    pass
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (bad input is never echoed in full)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _number(n: int) -> str:
+    """``n``, or how many digits it has when that is more than 20."""
+    digits = len(str(abs(n)))
+    return str(n) if digits <= 20 else f"a number of {digits} digits"
+
+
+def _unique_pairs(pairs: list[tuple[str, Any]]) -> dict:
+    out: dict = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKeyError(f"duplicate key {_short(key)}")
+        out[key] = value
+    return out
 
 
 class BodyError(Exception):
@@ -74,10 +115,14 @@ def parse_body(raw: bytes, content_type: str | None, settings: ServiceSettings) 
         raise field_error([], f"the body is not UTF-8 ({exc.reason} at byte {exc.start})") from None
     if media in JSON_TYPES:
         try:
-            data = json.loads(text)
+            data = json.loads(text, object_pairs_hook=_unique_pairs)
         except json.JSONDecodeError as exc:
             raise field_error([], f"invalid JSON at line {exc.lineno} column {exc.colno}: "
                                   f"{exc.msg}", "json_invalid") from None
+        except _DuplicateKeyError as exc:
+            raise field_error([], f"invalid JSON: {exc}", "json_invalid") from None
+        except ValueError:  # Python's int-string limit (sys.get_int_max_str_digits)
+            raise field_error([], f"invalid JSON: {TOO_MANY_DIGITS}", "json_invalid") from None
         except RecursionError:
             raise field_error([], "the JSON is nested too deeply", "json_invalid") from None
     elif media in YAML_TYPES:
@@ -89,6 +134,8 @@ def parse_body(raw: bytes, content_type: str | None, settings: ServiceSettings) 
             problem = getattr(exc, "problem", None)
             why = f": {problem}" if problem else ""
             raise field_error([], f"invalid YAML{where}{why}", "yaml_invalid") from None
+        except ValueError:  # an int over Python's int-string limit
+            raise field_error([], f"invalid YAML: {TOO_MANY_DIGITS}", "yaml_invalid") from None
         except RecursionError:
             raise field_error([], "the YAML is nested too deeply", "yaml_invalid") from None
     else:
@@ -135,10 +182,10 @@ def build_spec(data: dict, store: Store, settings: ServiceSettings) -> CampaignS
     except SpecError as exc:
         raise field_error([], str(exc)) from None
     if spec.n_realisations > settings.max_realisations:
-        raise field_error(["n_realisations"], f"{spec.n_realisations} is more than this "
+        raise field_error(["n_realisations"], f"{_number(spec.n_realisations)} is more than this "
                           f"server's limit of {settings.max_realisations} per campaign")
     if spec.chunk_size > settings.max_chunk_size:
-        raise field_error(["chunk_size"], f"{spec.chunk_size} is more than this server's "
+        raise field_error(["chunk_size"], f"{_number(spec.chunk_size)} is more than this server's "
                           f"limit of {settings.max_chunk_size}")
     steps = spec.simulation.t_end / spec.simulation.dt
     if steps > settings.max_steps:
