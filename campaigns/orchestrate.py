@@ -43,8 +43,9 @@ from campaigns.analysis import top_configurations
 from campaigns.chunk import pass_context, prepare, run_chunk
 from campaigns.sampling import parameter_arrays
 from campaigns.spec import CampaignSpec, SpecError, load_spec, spec_hash
+from campaigns.watchdog import Watchdog
 from storage import Store
-from storage.repository import CampaignRecord, NotFound
+from storage.repository import CampaignRecord, NotFound, StorageError
 
 logger = logging.getLogger(__name__)
 
@@ -178,6 +179,45 @@ def _chunk_counts(df) -> dict[str, int]:
     return {"rows": rows, "stable": stable, "failed": failed, "unstable": rows - stable - failed}
 
 
+FIRST_ERROR_CHARS = 1000  # of a chunk's error quoted in the campaign's error
+RESULT_WAIT_S = 1.0  # s between looks at stop and the watchdog while a result is fetched
+
+
+class _Abort(Exception):  # noqa: N818
+    """The watchdog ends the run (the message is its reason)."""
+
+
+class _Detach(Exception):  # noqa: N818
+    """``stop`` was set while a result was fetched."""
+
+
+def _record_failure(store: Store, campaign_id: str, error: str) -> None:
+    """``failed`` with ``error`` if the campaign is still active; a database that refuses the
+    write is logged (the runner tries again)."""
+    try:
+        if store.get_campaign(campaign_id).state in ("running", "cancelling"):
+            store.set_state(campaign_id, "failed", error=error)
+    except StorageError as exc:
+        logger.error("campaign %s: cannot record the failure (%s)", campaign_id, exc)
+
+
+def _final_state(store: Store, campaign_id: str) -> CampaignRecord:
+    """``completed`` when every chunk finished and at least one succeeded; ``failed`` naming
+    the chunks that did not finish, or naming the first chunk error when none succeeded."""
+    chunks = store.get_chunks(campaign_id)
+    unfinished = [c.index for c in chunks if c.state in ("pending", "running")]
+    if unfinished:
+        return store.set_state(campaign_id, "failed",
+                               error=f"{len(unfinished)} chunk(s) did not finish: {unfinished}")
+    failed = [c for c in chunks if c.state == "failed"]
+    if failed and not any(c.state == "done" for c in chunks):
+        first = min(failed, key=lambda c: (c.finished_at is None, c.finished_at, c.index))
+        why = (first.error or "no error recorded")[:FIRST_ERROR_CHARS]
+        return store.set_state(campaign_id, "failed", error=(
+            f"no chunk succeeded ({len(failed)} failed); the first, chunk {first.index}: {why}"))
+    return store.set_state(campaign_id, "completed")
+
+
 def run_campaign(
     store: Store,
     campaign_id: str,
@@ -188,6 +228,7 @@ def run_campaign(
     resolver=None,
     stop: threading.Event | None = None,
     only_from: Collection[str] | None = None,
+    watchdog: Watchdog | None = None,
 ) -> CampaignRecord:
     """Run (or resume) campaign ``campaign_id`` to its end; returns its final record.
 
@@ -196,7 +237,13 @@ def run_campaign(
     :data:`STATE_POLL_S`) ends it ``cancelled``; ``stop`` detaches: the tasks in flight are
     cancelled and the campaign is left ``running`` for a later resume (a service shutting
     down). ``only_from``: start only a campaign in one of these states (a claim, one
-    transaction; else :class:`storage.repository.InvalidTransition`)."""
+    transaction; else :class:`storage.repository.InvalidTransition`). ``watchdog``: asked
+    while no chunk lands; a reason from it ends the run ``failed`` with that reason.
+
+    Every end is recorded: ``completed``; ``failed`` with the error (a chunk not finished, no
+    chunk succeeded, the watchdog's reason, or an exception, which is raised again after the
+    tasks are cancelled and the failure is recorded, if the database takes it); ``cancelled``;
+    or ``running`` when detached by ``stop``."""
     resolver = resolver or store_resolver(store)
     rec = store.get_campaign(campaign_id)
     spec = load_spec(rec.spec_json)
@@ -205,7 +252,7 @@ def run_campaign(
         store.set_state(campaign_id, "cancelled")  # settle, then resume
     store.set_state(campaign_id, "running", only_from=only_from)
     if not pending:
-        return store.set_state(campaign_id, "completed")
+        return _final_state(store, campaign_id)
     try:
         context = prepare(spec, resolver)
     except Exception as exc:
@@ -231,22 +278,36 @@ def run_campaign(
         futures[fut] = index
         return fut
 
-    for position, index in enumerate(pending):
-        store.mark_chunk_running(campaign_id, index)
-        # dask runs higher priorities first: each campaign's k-th chunk gets -k, so campaigns
-        # running at once on one cluster take turns (fair share) instead of queueing whole
-        submit(index, priority=-position)
     t0 = time.perf_counter()
     done_now = 0
     cancelled = stopped = False
-    queue = as_completed(list(futures))
+    abort: str | None = None  # the watchdog's reason
     next_check = time.monotonic() + STATE_POLL_S
 
     def cancel_requested() -> bool:
         return (cancel is not None and cancel.is_set()) or store.get_campaign(
             campaign_id).state == "cancelling"
 
+    def fetch(fut):
+        """The chunk's table. A result lost with its worker is recomputed by dask, so wait
+        for it while asking ``stop`` and the watchdog."""
+        while True:
+            try:
+                return fut.result(timeout=RESULT_WAIT_S)
+            except TimeoutError:
+                if stop is not None and stop.is_set():
+                    raise _Detach from None
+                if watchdog is not None and (reason := watchdog.check()) is not None:
+                    raise _Abort(reason) from None
+
     try:
+        for position, index in enumerate(pending):
+            store.mark_chunk_running(campaign_id, index)
+            # dask runs higher priorities first: each campaign's k-th chunk gets -k, so
+            # campaigns running at once on one cluster take turns (fair share) instead of
+            # queueing whole
+            submit(index, priority=-position)
+        queue = as_completed(list(futures))
         while not queue.is_empty():
             if stop is not None and stop.is_set():
                 stopped = True
@@ -257,12 +318,14 @@ def run_campaign(
                     if cancel_requested():
                         cancelled = True
                         break
+                if watchdog is not None and (abort := watchdog.check()) is not None:
+                    break
                 time.sleep(WAIT_S)
                 continue
             for fut in queue.next_batch(block=False):
                 index = futures.pop(fut)
                 if fut.status == "finished":
-                    df = fut.result()
+                    df = fetch(fut)
                     store.write_chunk(campaign_id, index, df)
                     counts = _chunk_counts(df)
                     rec = store.record_chunk(campaign_id, index, wall_s=float(
@@ -284,6 +347,8 @@ def run_campaign(
                         campaign_id, index, f"task {fut.status} {MAX_RESUBMITS + 1} times",
                         attempts=TASK_RETRIES + 1)
                 fut.release()
+                if watchdog is not None:
+                    watchdog.progress()
                 if progress is not None:
                     rate = done_now / max(time.perf_counter() - t0, 1e-9)
                     left = rec.total - rec.done
@@ -297,9 +362,19 @@ def run_campaign(
             next_check = time.monotonic() + STATE_POLL_S
     except KeyboardInterrupt:
         cancelled = True
-    finally:
-        if cancelled or stopped:
-            client.cancel([*futures, shared])
+    except _Detach:
+        stopped = True
+    except _Abort as exc:
+        abort = str(exc)
+    except Exception as exc:  # storage refused a write, the cluster went away, ...
+        _cancel_quietly(client, [*futures, shared])
+        logger.error("campaign %s: the run failed: %s: %s", campaign_id, type(exc).__name__,
+                     str(exc)[:300])
+        _record_failure(store, campaign_id, f"run failed: {type(exc).__name__}: "
+                                            f"{str(exc)[:FIRST_ERROR_CHARS]}")
+        raise
+    if cancelled or stopped or abort is not None:
+        _cancel_quietly(client, [*futures, shared])
     if stopped:  # left running: the next run_campaign on it resumes the missing chunks
         logger.info("campaign %s detached with %d chunk(s) in flight", campaign_id, len(futures))
         return store.get_campaign(campaign_id)
@@ -307,9 +382,14 @@ def run_campaign(
         if store.get_campaign(campaign_id).state == "running":
             store.request_cancel(campaign_id)
         return store.set_state(campaign_id, "cancelled")
-    unfinished = [i for i in store.pending_chunks(campaign_id)
-                  if store.get_chunk(campaign_id, i).state != "failed"]
-    if unfinished:
-        return store.set_state(campaign_id, "failed",
-                               error=f"{len(unfinished)} chunk(s) did not finish: {unfinished}")
-    return store.set_state(campaign_id, "completed")
+    if abort is not None:
+        logger.error("campaign %s: %s", campaign_id, abort)
+        return store.set_state(campaign_id, "failed", error=abort)
+    return _final_state(store, campaign_id)
+
+
+def _cancel_quietly(client: Client, futures: list) -> None:
+    try:
+        client.cancel(futures)
+    except Exception:
+        logger.warning("cancelling %d task(s) failed", len(futures), exc_info=True)

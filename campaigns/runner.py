@@ -14,6 +14,13 @@ The database is the source of truth; the runner keeps nothing that a restart wou
   :data:`campaigns.orchestrate.STATE_POLL_S` and keeps its finished chunks.
 - :meth:`CampaignRunner.stop` detaches the running campaigns (left ``running``, resumed by the
   next start) instead of cancelling them.
+- Every run ends in a recorded state: a run that raises (the database refused a write, the
+  disk is full) is recorded ``failed`` with the error; when the database refuses that write
+  too, the failure is kept here (:meth:`CampaignRunner.unsettled`) and written as soon as the
+  database takes writes again, and no queued campaign is started meanwhile. A run thread that
+  ended with its campaign still ``running`` or ``cancelling`` is settled (``failed`` or
+  ``cancelled``). ``no_workers_s``: a :class:`campaigns.watchdog.Watchdog` per run (no
+  progress and no worker for that long: restart the embedded cluster, else fail the run).
 """
 
 from __future__ import annotations
@@ -26,8 +33,15 @@ from dataclasses import dataclass
 from distributed import Client
 
 from campaigns.orchestrate import Progress, run_campaign
+from campaigns.watchdog import Watchdog
 from storage import Store
-from storage.repository import MAX_LIMIT, InvalidTransition, NotFound, StorageError
+from storage.repository import (
+    ACTIVE_STATES,
+    MAX_LIMIT,
+    InvalidTransition,
+    NotFound,
+    StorageError,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -47,13 +61,18 @@ class LiveProgress:
 class CampaignRunner:
     """Runs the campaigns of ``store`` on ``client``, at most ``max_concurrent`` at once."""
 
-    def __init__(self, store: Store, client: Client, *, max_concurrent: int = 2):
+    def __init__(self, store: Store, client: Client, *, max_concurrent: int = 2,
+                 no_workers_s: float | None = None):
         if isinstance(max_concurrent, bool) or not isinstance(max_concurrent, int) \
                 or max_concurrent < 0:
             raise ValueError(f"max_concurrent must be an int >= 0, not {max_concurrent!r}")
+        if no_workers_s is not None and not no_workers_s > 0:
+            raise ValueError(f"no_workers_s must be > 0 (or None), not {no_workers_s!r}")
         self.store = store
         self.client = client
         self.max_concurrent = max_concurrent
+        self.no_workers_s = no_workers_s
+        self._unsettled: dict[str, str] = {}  # campaign id -> failure not yet recorded
         self._threads: dict[str, threading.Thread] = {}
         self._live: dict[str, LiveProgress] = {}
         self._lock = threading.Lock()
@@ -80,6 +99,16 @@ class CampaignRunner:
         """Ids of the campaigns this runner is running now."""
         with self._lock:
             return [cid for cid, t in self._threads.items() if t.is_alive()]
+
+    def has_unsettled(self) -> bool:
+        """Whether a failure waits for the database to take writes."""
+        with self._lock:
+            return bool(self._unsettled)
+
+    def unsettled(self, campaign_id: str) -> str | None:
+        """The error of a failed run whose ``failed`` state the database has not taken yet."""
+        with self._lock:
+            return self._unsettled.get(campaign_id)
 
     def live(self, campaign_id: str) -> LiveProgress | None:
         """The latest progress of a campaign running here, else ``None``."""
@@ -133,10 +162,17 @@ class CampaignRunner:
 
     def _dispatch(self) -> None:
         with self._lock:
-            for cid in [c for c, t in self._threads.items() if not t.is_alive()]:
+            ended = [c for c, t in self._threads.items() if not t.is_alive()]
+            for cid in ended:
                 del self._threads[cid]
                 self._live.pop(cid, None)
             busy = set(self._threads)
+        if not self._stop.is_set():
+            for cid in ended:
+                self._settle_ended(cid)
+        self._settle_unsettled()
+        if self._unsettled or not self.store.write_status().ok:
+            return  # the database does not take writes: start nothing now
         free = self.max_concurrent - len(busy)
         if free <= 0:
             return
@@ -149,14 +185,46 @@ class CampaignRunner:
                 self._threads[cid] = thread
             thread.start()
 
+    def _settle_ended(self, campaign_id: str) -> None:
+        """A run thread ended: its campaign must not be left active."""
+        try:
+            rec = self.store.get_campaign(campaign_id)
+            if rec.state == "cancelling":
+                self.store.set_state(campaign_id, "cancelled")
+            elif rec.state == "running" and campaign_id not in self._unsettled:
+                self.store.set_state(campaign_id, "failed",
+                                     error="the run ended without recording a final state")
+        except NotFound:
+            pass
+        except StorageError as exc:
+            logger.error("campaign %s: cannot settle its state (%s)", campaign_id, exc)
+
+    def _settle_unsettled(self) -> None:
+        with self._lock:
+            pending = dict(self._unsettled)
+        for cid, error in pending.items():
+            try:
+                rec = self.store.get_campaign(cid)
+                if rec.state in ACTIVE_STATES:
+                    self.store.set_state(cid, "failed", error=error)
+                    logger.info("campaign %s: failure recorded (%s)", cid, error)
+            except NotFound:
+                pass
+            except StorageError:
+                continue  # still refused: next time
+            with self._lock:
+                self._unsettled.pop(cid, None)
+
     def _run(self, campaign_id: str, claim_from: str) -> None:
         def progress(p: Progress) -> None:
             with self._lock:
                 self._live[campaign_id] = LiveProgress(p.rate, p.eta_s, time.time())
 
+        watchdog = None if self.no_workers_s is None else Watchdog(self.client,
+                                                                   self.no_workers_s)
         try:
             rec = run_campaign(self.store, campaign_id, self.client, progress=progress,
-                               stop=self._stop, only_from=(claim_from,))
+                               stop=self._stop, only_from=(claim_from,), watchdog=watchdog)
             logger.info("campaign %s: %s", campaign_id, rec.state)
         except NotFound:  # deleted while it waited
             logger.info("campaign %s is gone", campaign_id)
@@ -165,13 +233,18 @@ class CampaignRunner:
         except Exception as exc:
             if self._stop.is_set():
                 return  # shutting down: left as it is, resumed by the next start
-            logger.exception("campaign %s: the run failed", campaign_id)
+            error = f"run failed: {type(exc).__name__}: {str(exc)[:1000]}"
+            logger.error("campaign %s: %s", campaign_id, error[:300])
             try:
                 rec = self.store.get_campaign(campaign_id)
-                if rec.state in ("running", "cancelling", "queued"):
-                    self.store.set_state(campaign_id, "failed",
-                                         error=f"run failed: {type(exc).__name__}: {exc}")
-            except StorageError:
-                logger.exception("campaign %s: cannot record the failure", campaign_id)
+                if rec.state in ACTIVE_STATES:
+                    self.store.set_state(campaign_id, "failed", error=error)
+            except NotFound:
+                pass
+            except StorageError as again:  # the database refuses writes: record it later
+                logger.error("campaign %s: cannot record the failure now (%s); will retry",
+                             campaign_id, again)
+                with self._lock:
+                    self._unsettled[campaign_id] = error
         finally:
             self._wake.set()  # a slot is free

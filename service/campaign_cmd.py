@@ -143,6 +143,8 @@ def cmd_run(args) -> int:
         rec = _pick(store, args.resume, RESUMABLE)
         if rec.state == "completed":
             raise CLIError("--resume", f"campaign {rec.id} is already completed")
+        if rec.state in ("failed", "cancelled"):  # its given-up chunks run again
+            rec = store.reopen_campaign(rec.id)
         print(f"resuming campaign {rec.id} ({rec.name}): {rec.done}/{rec.total} done")
     else:
         spec = _spec(args)

@@ -14,8 +14,8 @@ Campaign states and the legal transitions (:data:`TRANSITIONS`)::
     running    -> running (a new orchestrator takes over after a crash) | completed | failed
                   | cancelling | cancelled
     cancelling -> cancelled | completed | failed
-    failed     -> running   (resume)
-    cancelled  -> running   (resume)
+    failed     -> running | queued   (resume; queued: :meth:`Store.reopen_campaign`)
+    cancelled  -> running | queued   (resume)
     completed  -> (final)
 
 ``completed`` also needs every chunk finished (``done``, or ``failed`` and given up on). A
@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
+import time
 import uuid
 from collections.abc import Collection, Iterator
 from contextlib import contextmanager
@@ -41,7 +43,8 @@ from pathlib import Path
 from typing import Literal
 
 import pandas as pd
-from sqlalchemy import Engine, case, delete, func, insert, select, text
+from sqlalchemy import Engine, case, delete, func, insert, select, text, update
+from sqlalchemy import exc as sa_exc
 from sqlalchemy.orm import Session
 
 from storage import casefiles, parquet
@@ -59,13 +62,14 @@ from storage.tables import (
 DB_FILENAME = "campaigns.sqlite"
 MAX_ATTEMPTS = 2  # a chunk that failed this many times is given up on
 MAX_LIMIT = 1000
+MAX_NAME_LENGTH = 200  # characters of a campaign name
 
 TRANSITIONS: dict[str, frozenset[str]] = {
     "queued": frozenset({"running", "cancelled", "failed"}),
     "running": frozenset({"running", "completed", "failed", "cancelling", "cancelled"}),
     "cancelling": frozenset({"cancelled", "completed", "failed"}),
-    "failed": frozenset({"running"}),
-    "cancelled": frozenset({"running"}),
+    "failed": frozenset({"running", "queued"}),
+    "cancelled": frozenset({"running", "queued"}),
     "completed": frozenset(),
 }
 ACTIVE_STATES = frozenset({"running", "cancelling"})
@@ -86,6 +90,22 @@ class CampaignBusyError(StorageError):
 
 class IdempotencyConflict(StorageError):  # noqa: N818
     """An idempotency key used again for a different request."""
+
+
+class DatabaseUnavailable(StorageError):  # noqa: N818
+    """The database cannot be read or written (a read-only file or file system, a full disk,
+    a locked or broken file); the message names the operation and SQLite's reason."""
+
+
+@dataclass(frozen=True)
+class WriteStatus:
+    """Whether the data directory takes writes: ``ok``, and ``detail`` saying why not."""
+
+    ok: bool
+    detail: str | None = None
+
+
+MIN_FREE_BYTES = 1 << 20  # a data directory with less free space is reported not writable
 
 
 @dataclass(frozen=True)
@@ -222,6 +242,12 @@ def _chunk_record(c: Chunk) -> ChunkRecord:
     )
 
 
+def _sqlite_reason(exc: Exception) -> str:
+    """SQLite's own message (``attempt to write a readonly database``), without the SQL."""
+    orig = getattr(exc, "orig", None)
+    return f"{type(orig or exc).__name__}: {orig if orig is not None else exc}"[:300]
+
+
 def _positive_int(name: str, value: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"{name} must be a positive int, not {value!r}")
@@ -247,8 +273,9 @@ def _seconds(name: str, value: float) -> float:
 def _check_new_campaign(
     *, name: str, spec_json: str, spec_hash: str, code_version: str, total: int, chunk_size: int
 ) -> None:
-    if not isinstance(name, str) or not 1 <= len(name) <= 200:
-        raise ValueError(f"name must be a string of 1 to 200 characters, not {name!r}")
+    if not isinstance(name, str) or not 1 <= len(name) <= MAX_NAME_LENGTH:
+        got = f"{len(name)} characters" if isinstance(name, str) else type(name).__name__
+        raise ValueError(f"name must be a string of 1 to {MAX_NAME_LENGTH} characters, not {got}")
     for field, value in (
         ("spec_json", spec_json),
         ("spec_hash", spec_hash),
@@ -273,6 +300,7 @@ class Store:
         self.data_dir = Path(data_dir)
         self._read = session_factory(engine)
         self._write_sessions = session_factory(engine, write=True)
+        self._last_write_error: tuple[float, str] | None = None  # (time.time(), reason)
 
     @classmethod
     def open(cls, data_dir: str | Path) -> Store:
@@ -295,15 +323,48 @@ class Store:
 
     @contextmanager
     def _write(self) -> Iterator[Session]:
-        """One write transaction (``BEGIN IMMEDIATE``): committed on success, else rolled back."""
-        with self._write_sessions() as session, session.begin():
-            yield session
+        """One write transaction (``BEGIN IMMEDIATE``): committed on success, else rolled back.
+        A database that refuses the write raises :class:`DatabaseUnavailable` (and is
+        remembered for :meth:`write_status` until a write succeeds)."""
+        try:
+            with self._write_sessions() as session, session.begin():
+                yield session
+        except sa_exc.OperationalError as exc:
+            reason = _sqlite_reason(exc)
+            self._last_write_error = (time.time(), reason)
+            raise DatabaseUnavailable(f"the database refused a write: {reason}") from None
+        self._last_write_error = None
 
     @contextmanager
     def _reading(self) -> Iterator[Session]:
-        """One read transaction (a consistent snapshot), rolled back at the end."""
-        with self._read() as session, session.begin():
-            yield session
+        """One read transaction (a consistent snapshot), rolled back at the end;
+        :class:`DatabaseUnavailable` when the database cannot be read."""
+        try:
+            with self._read() as session, session.begin():
+                yield session
+        except sa_exc.OperationalError as exc:
+            raise DatabaseUnavailable(f"the database cannot be read: {_sqlite_reason(exc)}") \
+                from None
+
+    def write_status(self) -> WriteStatus:
+        """Whether writes can succeed, without writing: the data directory's file system is
+        not read-only, has at least :data:`MIN_FREE_BYTES` free, and the last write (if any
+        failed since the last success) did not fail."""
+        try:
+            st = os.statvfs(self.data_dir)
+        except OSError as exc:
+            return WriteStatus(False, f"cannot look at {self.data_dir}: {exc.strerror}")
+        if st.f_flag & os.ST_RDONLY:
+            return WriteStatus(False, f"{self.data_dir} is on a read-only file system")
+        free = st.f_bavail * st.f_frsize
+        if free < MIN_FREE_BYTES:
+            return WriteStatus(False, f"{self.data_dir} has {free} bytes free (less than "
+                                      f"{MIN_FREE_BYTES})")
+        last = self._last_write_error
+        if last is not None:
+            ago = max(0.0, time.time() - last[0])
+            return WriteStatus(False, f"the last write failed {ago:.0f} s ago: {last[1]}")
+        return WriteStatus(True)
 
     @staticmethod
     def _campaign(session: Session, campaign_id: str) -> Campaign:
@@ -541,6 +602,29 @@ class Store:
                     f"campaign {c.id}: cannot go from {c.state!r} to 'cancelling' (cancel)"
                 )
             self._transition(s, c, "cancelling" if c.state == "running" else "cancelled", None)
+            return _campaign_record(c)
+
+    def reopen_campaign(self, campaign_id: str) -> CampaignRecord:
+        """Resume a ``failed`` or ``cancelled`` campaign through the queue: ``-> queued``, its
+        ``failed`` chunks back to ``pending`` (their attempts are kept), its ``done`` chunks
+        and their files untouched, the error cleared. One transaction. Any other state raises
+        :class:`InvalidTransition`."""
+        with self._write() as s:
+            c = self._campaign(s, campaign_id)
+            if c.state not in ("failed", "cancelled"):
+                raise InvalidTransition(
+                    f"campaign {c.id} is {c.state!r}: only a failed or cancelled campaign can "
+                    "be resumed"
+                )
+            s.execute(
+                update(Chunk)
+                .where(Chunk.campaign_id == c.id, Chunk.state.in_(("failed", "running")))
+                .values(state="pending", error=None, finished_at=None)
+            )
+            self._refresh_counts(s, c)
+            self._transition(s, c, "queued", None)
+            c.finished_at = None
+            s.flush()
             return _campaign_record(c)
 
     def delete_campaign(self, campaign_id: str) -> None:
@@ -797,8 +881,10 @@ __all__ = [
     "CampaignRecord",
     "CaseRecord",
     "ChunkRecord",
+    "DatabaseUnavailable",
     "IdempotencyConflict",
     "InvalidTransition",
     "NotFound",
     "Store",
+    "WriteStatus",
 ]

@@ -37,6 +37,7 @@ from service.api.schemas import API_PREFIX
 from service.api.settings import ServiceSettings
 from storage import (
     CampaignBusyError,
+    DatabaseUnavailable,
     IdempotencyConflict,
     InvalidCampaignIdError,
     InvalidTransition,
@@ -54,7 +55,8 @@ def _open(settings: ServiceSettings, stack: contextlib.ExitStack) -> Services:
     cluster = ClusterSettings(scheduler=settings.scheduler,
                               workers=None if settings.scheduler else settings.workers)
     client = stack.enter_context(connect(cluster))
-    runner = CampaignRunner(store, client, max_concurrent=settings.max_concurrent)
+    runner = CampaignRunner(store, client, max_concurrent=settings.max_concurrent,
+                            no_workers_s=settings.no_workers_s)
     runner.start()
     stack.callback(runner.stop)  # first out: detach the running campaigns
     return Services(settings=settings, store=store, client=client, runner=runner)
@@ -93,6 +95,10 @@ def _install_handlers(app: FastAPI) -> None:
     @app.exception_handler(IdempotencyConflict)
     async def conflict(request: Request, exc: Exception):
         return _problem(409, str(exc))
+
+    @app.exception_handler(DatabaseUnavailable)
+    async def database_unavailable(request: Request, exc: Exception):
+        return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "30"})
 
     @app.exception_handler(QueueFullError)
     async def queue_full(request: Request, exc: Exception):

@@ -52,6 +52,15 @@ def _presented(bearer: HTTPAuthorizationCredentials | None, header: str | None) 
     return None
 
 
+def has_valid_key(request: Request) -> bool:
+    """Whether the request carries a configured key (any role)."""
+    header = request.headers.get("x-api-key")
+    auth = request.headers.get("authorization", "")
+    scheme, _, credentials = auth.partition(" ")
+    key = header or (credentials.strip() if scheme.lower() == "bearer" else None)
+    return bool(key) and request.app.state.keys.role(key) is not None
+
+
 def require(right: str):
     """A dependency that admits a request with ``right`` (``"read"`` or ``"write"``)."""
 

@@ -14,8 +14,10 @@ from fastapi import HTTPException, Request
 from starlette.concurrency import run_in_threadpool
 
 from campaigns.runner import CampaignRunner
+from service.api.schemas import CampaignOut, campaign_out
 from service.api.settings import ServiceSettings
 from storage import Store
+from storage.repository import CampaignRecord
 
 
 class ProductCache:
@@ -60,6 +62,11 @@ class Services:
     client: Client
     runner: CampaignRunner
     cache: ProductCache = field(default_factory=ProductCache)
+
+    def out(self, rec: CampaignRecord, *, with_spec: bool = False) -> CampaignOut:
+        """``rec`` as the API shows it, with this runner's live progress."""
+        return campaign_out(rec, self.runner.live(rec.id), with_spec=with_spec,
+                            unsettled=self.runner.unsettled(rec.id))
 
     @staticmethod
     async def in_thread(fn: Callable, *args: Any, **kwargs: Any) -> Any:

@@ -10,7 +10,7 @@ from fastapi.responses import JSONResponse
 from campaigns.orchestrate import submit_campaign, submit_campaign_once
 from service.api.auth import read_access, write_access
 from service.api.deps import Services, check_page, services
-from service.api.schemas import API_PREFIX, CampaignOut, CampaignPage, Problem, State, campaign_out
+from service.api.schemas import API_PREFIX, CampaignOut, CampaignPage, Problem, State
 from service.api.submit import BodyError, build_spec, parse_body
 
 router = APIRouter(tags=["campaigns"])
@@ -77,7 +77,7 @@ async def submit(
     if created:
         svc.runner.notify()
     response.headers["Location"] = f"{API_PREFIX}/campaigns/{rec.id}"
-    return campaign_out(rec, svc.runner.live(rec.id), with_spec=True)
+    return svc.out(rec, with_spec=True)
 
 
 @router.get("/campaigns", response_model=CampaignPage, summary="campaigns, newest first")
@@ -92,7 +92,7 @@ def list_campaigns(
     check_page(limit, svc.settings)
     rows, total = svc.store.list_campaigns(state=state or None, name=name or None,
                                            offset=offset, limit=limit)
-    return CampaignPage(items=[campaign_out(r, svc.runner.live(r.id)) for r in rows],
+    return CampaignPage(items=[svc.out(r) for r in rows],
                         total=total, offset=offset, limit=limit)
 
 
@@ -104,7 +104,7 @@ def get_campaign(
     svc: Annotated[Services, Depends(services)],
 ) -> CampaignOut:
     rec = svc.store.get_campaign(campaign_id)
-    return campaign_out(rec, svc.runner.live(rec.id), with_spec=True)
+    return svc.out(rec, with_spec=True)
 
 
 @router.post("/campaigns/{campaign_id}/cancel", status_code=status.HTTP_202_ACCEPTED,
@@ -116,7 +116,7 @@ def cancel(
     svc: Annotated[Services, Depends(services)],
 ) -> CampaignOut:
     rec = svc.store.request_cancel(campaign_id)
-    return campaign_out(rec, svc.runner.live(rec.id))
+    return svc.out(rec)
 
 
 @router.delete("/campaigns/{campaign_id}", status_code=status.HTTP_204_NO_CONTENT,
@@ -130,3 +130,17 @@ def delete(
     svc.store.delete_campaign(campaign_id)
     svc.cache.forget(campaign_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.post("/campaigns/{campaign_id}/resume", status_code=status.HTTP_202_ACCEPTED,
+             response_model=CampaignOut, responses={**ERRORS, 409: {"model": Problem}},
+             summary="resume a failed or cancelled campaign (its done chunks are kept)")
+def resume(
+    campaign_id: str,
+    _: Annotated[object, Depends(write_access)],
+    svc: Annotated[Services, Depends(services)],
+) -> CampaignOut:
+    rec = svc.store.reopen_campaign(campaign_id)
+    svc.cache.forget(campaign_id)
+    svc.runner.notify()
+    return svc.out(rec)

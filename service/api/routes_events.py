@@ -29,7 +29,7 @@ from fastapi.responses import StreamingResponse
 
 from service.api.auth import read_access
 from service.api.deps import Services, services
-from service.api.schemas import Problem, campaign_out
+from service.api.schemas import Problem
 from storage.repository import NotFound
 
 router = APIRouter(tags=["campaigns"])
@@ -71,7 +71,7 @@ async def _stream(svc: Services, campaign_id: str, after: int,
             yield _sse("end", {"id": campaign_id, "state": "deleted"})
             return
         events, after = _progress_events(chunks, after)
-        snapshot = campaign_out(rec, svc.runner.live(rec.id)).model_dump(mode="json")
+        snapshot = svc.out(rec).model_dump(mode="json")
         key = (rec.state, rec.done, rec.chunks_done, rec.chunks_failed, rec.error)
         if key != last_state:
             events.append(_sse("state", snapshot))

@@ -22,12 +22,13 @@ from campaigns.cases import (
     upload_case,
 )
 from campaigns.spec import preset_spec_names, spec_from_preset
-from service.api.auth import read_access, write_access
+from service.api.auth import has_valid_key, read_access, write_access
 from service.api.deps import Services, services
 from service.api.schemas import (
     API_PREFIX,
     CaseList,
     CaseOut,
+    DatabaseCheck,
     Health,
     PresetList,
     PresetOut,
@@ -145,8 +146,9 @@ def _presets() -> PresetList:
                              for n in preset_spec_names()])
 
 
-def _db_check(svc: Services) -> None:
+def _db_check(svc: Services):
     svc.store.list_campaigns(limit=1)
+    return svc.store.write_status()
 
 
 def _scheduler_check(svc: Services) -> int:
@@ -161,20 +163,31 @@ async def health(request: Request):
     svc: Services | None = getattr(request.app.state, "services", None)
     if svc is None:
         raise HTTPException(503, "the service is starting or stopping")
-    db = {"ok": True, "detail": None}
+    problems: list[str] = []
+    db = DatabaseCheck(ok=True)
     try:
-        await asyncio.wait_for(svc.in_thread(_db_check, svc), HEALTH_TIMEOUT_S)
+        writes = await asyncio.wait_for(svc.in_thread(_db_check, svc), HEALTH_TIMEOUT_S)
+        db.writable = writes.ok
+        if not writes.ok:
+            db.detail = writes.detail
+            problems.append(f"the database does not take writes: {writes.detail}")
     except Exception as exc:
-        db = {"ok": False, "detail": f"{type(exc).__name__}: {exc}"[:300]}
-    sched = SchedulerCheck(ok=True, address=svc.client.scheduler.address)
+        db.ok, db.detail = False, f"{type(exc).__name__}: {exc}"[:300]
+    sched = SchedulerCheck(ok=True, address=svc.client.scheduler.address
+                           if has_valid_key(request) else None)
     try:
         sched.workers = await asyncio.wait_for(svc.in_thread(_scheduler_check, svc),
                                                HEALTH_TIMEOUT_S)
         if svc.client.status != "running":
             raise RuntimeError(f"dask client is {svc.client.status}")
+        if not sched.workers:
+            problems.append("the dask cluster has no worker")
     except Exception as exc:
         sched.ok, sched.detail = False, f"{type(exc).__name__}: {exc}"[:300]
-    ok = db["ok"] and sched.ok
-    body = Health(status="ok" if ok else "unavailable", database=db, scheduler=sched,
+    if svc.runner.has_unsettled():
+        problems.append("a failed campaign's state is not stored yet")
+    ok = db.ok and sched.ok
+    status_ = "unavailable" if not ok else "degraded" if problems else "ok"
+    body = Health(status=status_, problems=problems, database=db, scheduler=sched,
                   running=len(svc.runner.running()))
     return JSONResponse(body.model_dump(mode="json"), status_code=200 if ok else 503)

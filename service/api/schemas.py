@@ -37,6 +37,7 @@ class Links(BaseModel):
     summary: str
     report: str
     cancel: str
+    resume: str
 
 
 class CampaignOut(BaseModel):
@@ -113,9 +114,17 @@ class SchedulerCheck(Check):
     workers: int | None = None
 
 
+class DatabaseCheck(Check):
+    writable: bool | None = Field(None, description="the data directory takes writes")
+
+
 class Health(BaseModel):
-    status: Literal["ok", "unavailable"]
-    database: Check
+    status: Literal["ok", "degraded", "unavailable"] = Field(
+        description="ok; degraded (200): the database does not take writes, no dask worker, "
+                    "or a failure not yet stored; unavailable (503): the database cannot be "
+                    "read or the scheduler does not answer")
+    problems: list[str] = Field(default_factory=list, description="why not ok")
+    database: DatabaseCheck
     scheduler: SchedulerCheck
     running: int = Field(description="campaigns running in this process (ids need a key)")
 
@@ -129,10 +138,16 @@ def _finite(x: float | None) -> float | None:
 
 
 def campaign_out(rec: CampaignRecord, live: LiveProgress | None, *,
-                 with_spec: bool = False) -> CampaignOut:
+                 with_spec: bool = False, unsettled: str | None = None) -> CampaignOut:
+    """The campaign as the API shows it. ``unsettled``: the error of a run that failed while
+    the database refused writes (the stored state is still active): shown as ``failed``."""
     base = f"{API_PREFIX}/campaigns/{rec.id}"
     rate = eta = None
-    if rec.state in ("running", "cancelling"):
+    state, error = rec.state, rec.error
+    if unsettled is not None and rec.state in ("running", "cancelling"):
+        state = "failed"
+        error = f"{unsettled} (not stored yet: the database refuses writes)"
+    elif rec.state in ("running", "cancelling"):
         if live is not None:
             rate, eta = _finite(live.rate), _finite(live.eta_s)
         elif rec.started_at is not None and rec.done:
@@ -141,15 +156,16 @@ def campaign_out(rec: CampaignRecord, live: LiveProgress | None, *,
     elif rec.wall_s > 0 and rec.done:
         rate = rec.done / rec.wall_s
     return CampaignOut(
-        id=rec.id, name=rec.name, state=rec.state,
+        id=rec.id, name=rec.name, state=state,
         counts=Counts(total=rec.total, done=rec.done, stable=rec.stable,
                       unstable=rec.unstable, failed=rec.failed),
         chunks=ChunkCounts(total=rec.n_chunks, done=rec.chunks_done, failed=rec.chunks_failed),
         progress=rec.progress, realisations_per_s=rate, eta_s=eta,
         created_at=rec.created_at, started_at=rec.started_at, finished_at=rec.finished_at,
-        wall_s=rec.wall_s, error=rec.error, spec_hash=rec.spec_hash,
+        wall_s=rec.wall_s, error=error, spec_hash=rec.spec_hash,
         code_version=rec.code_version,
         links=Links(self=base, events=f"{base}/events", results=f"{base}/results",
-                    summary=f"{base}/summary", report=f"{base}/report", cancel=f"{base}/cancel"),
+                    summary=f"{base}/summary", report=f"{base}/report", cancel=f"{base}/cancel",
+                    resume=f"{base}/resume"),
         spec=json.loads(rec.spec_json) if with_spec else None,
     )

@@ -54,6 +54,9 @@ class ServiceSettings(BaseSettings):
     max_page_size: int = Field(1000, ge=1, le=1000, description="limit of paginated lists")
     events_poll_s: float = Field(0.5, gt=0, description="server-sent events: database poll")
     events_heartbeat_s: float = Field(15.0, gt=0, description="server-sent events: keep-alive")
+    no_workers_s: float = Field(120.0, gt=0, description="watchdog: a running campaign with no "
+                                "progress and no dask worker for this long restarts the "
+                                "embedded cluster, else fails")
 
     @field_validator("api_keys")
     @classmethod
