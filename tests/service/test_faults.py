@@ -241,8 +241,10 @@ def test_full_disk_mid_run(rig):
     cid = rig.submit("disk-full", n, chunk)
     rig.wait(cid, lambda b: b["counts"]["done"] >= 2 * chunk)
     filler = rig.data / "filler.bin"
-    with open(filler, "wb") as f, contextlib.suppress(OSError):  # until ENOSPC
-        block = b"\0" * 2**20
+    with open(filler, "wb") as f, contextlib.suppress(OSError):  # every block, then ENOSPC
+        st = os.statvfs(rig.data)
+        os.posix_fallocate(f.fileno(), 0, st.f_bfree * st.f_frsize)
+        block = b"\0" * 4096
         while True:
             f.write(block)
             f.flush()
