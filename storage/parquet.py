@@ -19,7 +19,7 @@ import os
 import re
 import secrets
 import shutil
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -198,6 +198,44 @@ def read_results(
     if table is None:
         return pd.DataFrame(columns=list(columns) if columns is not None else [])
     return table.to_pandas().reset_index(drop=True)
+
+
+def iter_results(
+    data_dir: str | Path,
+    campaign_id: str,
+    filters: Filters = None,
+    *,
+    indices: Iterable[int] | None = None,
+    files_per_batch: int = 8,
+) -> Iterator[pa.Table]:
+    """The rows of :func:`read_results` (all columns), as tables of at most
+    ``files_per_batch`` chunk files each, in ``index`` order, all with one schema (the files'
+    unified one): memory grows with the batch, not with the campaign. Nothing is yielded when
+    there is no file."""
+    files = _chunk_files(data_dir, campaign_id)
+    if indices is not None:
+        keep = {_validate_index(i) for i in indices}
+        files = {i: f for i, f in files.items() if i in keep}
+    paths = list(files.values())  # by chunk index: chunks hold consecutive realisations
+    if not paths:
+        return
+    try:
+        schemas = [pq.read_schema(f) for f in paths]
+        schema = pa.unify_schemas(schemas, promote_options="permissive")
+        schema = schema.with_metadata(schemas[0].metadata)
+    except (pa.ArrowException, OSError) as exc:
+        raise ResultsError(f"cannot read results: {exc}") from exc
+    expr = pq.filters_to_expression(filters) if isinstance(filters, list) else filters
+    for start in range(0, len(paths), files_per_batch):
+        group = paths[start : start + files_per_batch]
+        try:
+            dataset = ds.dataset([str(f) for f in group], schema=schema, format="parquet")
+            table = dataset.to_table(filter=expr)
+        except (pa.ArrowException, OSError) as exc:
+            raise ResultsError(f"cannot read results: {exc}") from exc
+        if INDEX_COLUMN in schema.names:
+            table = table.sort_by(INDEX_COLUMN)
+        yield table
 
 
 def export(

@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Literal
 
 import pandas as pd
+import pyarrow as pa
 from sqlalchemy import Engine, case, delete, func, insert, select, text, update
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.orm import Session
@@ -856,6 +857,12 @@ class Store:
         return parquet.read_results(
             self.data_dir, campaign_id, columns=columns, filters=filters, indices=indices
         )
+
+    def iter_results(self, campaign_id: str, filters: Filters = None) -> Iterator[pa.Table]:
+        """The done chunks' rows in ``index`` order, a few chunk files at a time
+        (:func:`storage.parquet.iter_results`)."""
+        indices = self._done_indices(campaign_id)
+        return parquet.iter_results(self.data_dir, campaign_id, filters, indices=indices)
 
     def export(
         self,

@@ -31,7 +31,8 @@ from service.api import (
     routes_results,
 )
 from service.api.auth import KeyRing
-from service.api.deps import Services
+from service.api.deps import BusyError, ResimPool, Services
+from service.api.event_hub import EventHub
 from service.api.middleware import BodyLimit, ErrorGuard
 from service.api.schemas import API_PREFIX
 from service.api.settings import ServiceSettings
@@ -59,7 +60,12 @@ def _open(settings: ServiceSettings, stack: contextlib.ExitStack) -> Services:
                             no_workers_s=settings.no_workers_s)
     runner.start()
     stack.callback(runner.stop)  # first out: detach the running campaigns
-    return Services(settings=settings, store=store, client=client, runner=runner)
+    resim = ResimPool(settings.resim_workers, settings.max_resim_per_key)
+    stack.callback(resim.close)
+    hub = EventHub(store, poll_s=settings.events_poll_s, max_streams=settings.max_streams,
+                   max_streams_per_key=settings.max_streams_per_key)
+    return Services(settings=settings, store=store, client=client, runner=runner, events=hub,
+                    resim=resim)
 
 
 @asynccontextmanager
@@ -73,6 +79,8 @@ async def lifespan(app: FastAPI):
                     len(settings.keys()))
         yield
     finally:
+        if app.state.services is not None:
+            await app.state.services.events.close()
         app.state.services = None
         await run_in_threadpool(stack.close)
 
@@ -99,6 +107,10 @@ def _install_handlers(app: FastAPI) -> None:
     @app.exception_handler(DatabaseUnavailable)
     async def database_unavailable(request: Request, exc: Exception):
         return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "30"})
+
+    @app.exception_handler(BusyError)
+    async def busy(request: Request, exc: Exception):
+        return JSONResponse({"detail": str(exc)}, status_code=429, headers={"Retry-After": "5"})
 
     @app.exception_handler(QueueFullError)
     async def queue_full(request: Request, exc: Exception):

@@ -52,13 +52,28 @@ def _presented(bearer: HTTPAuthorizationCredentials | None, header: str | None) 
     return None
 
 
+def presented_key(request: Request) -> str | None:
+    """The key a request carries (``X-API-Key``, else ``Authorization: Bearer``), if any."""
+    header = request.headers.get("x-api-key")
+    if header:
+        return header
+    scheme, _, credentials = request.headers.get("authorization", "").partition(" ")
+    return credentials.strip() or None if scheme.lower() == "bearer" else None
+
+
 def has_valid_key(request: Request) -> bool:
     """Whether the request carries a configured key (any role)."""
-    header = request.headers.get("x-api-key")
-    auth = request.headers.get("authorization", "")
-    scheme, _, credentials = auth.partition(" ")
-    key = header or (credentials.strip() if scheme.lower() == "bearer" else None)
-    return bool(key) and request.app.state.keys.role(key) is not None
+    key = presented_key(request)
+    return key is not None and request.app.state.keys.role(key) is not None
+
+
+def client_identity(request: Request) -> str:
+    """Whom per-client limits count: the key's digest (a valid key), else the client's
+    address."""
+    key = presented_key(request)
+    if key is not None and request.app.state.keys.role(key) is not None:
+        return "key:" + _digest(key).hex()[:16]
+    return "addr:" + (request.client.host if request.client else "unknown")
 
 
 def require(right: str):

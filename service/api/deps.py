@@ -3,9 +3,11 @@ the expensive products (summary, report), all owned by the app's lifespan."""
 
 from __future__ import annotations
 
+import asyncio
 import threading
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -14,6 +16,7 @@ from fastapi import HTTPException, Request
 from starlette.concurrency import run_in_threadpool
 
 from campaigns.runner import CampaignRunner
+from service.api.event_hub import EventHub
 from service.api.schemas import CampaignOut, campaign_out
 from service.api.settings import ServiceSettings
 from storage import Store
@@ -29,6 +32,11 @@ class ProductCache:
         self._size = size
         self._lock = threading.Lock()
         self._building: dict[tuple, threading.Lock] = {}
+
+    def peek(self, key: tuple) -> Any | None:
+        """The cached value of ``key``, else ``None`` (nothing is built)."""
+        with self._lock:
+            return self._items.get(key)
 
     def get(self, key: tuple, build: Callable[[], Any]) -> Any:
         """The cached value of ``key``, else ``build()`` (once, even when asked concurrently)."""
@@ -55,12 +63,51 @@ class ProductCache:
                 del self._items[key]
 
 
+class ResimPool:
+    """Re-simulations on a few threads of their own (not the server's thread pool), at most
+    ``per_key`` in flight per client and ``4 * workers`` in all; beyond: :class:`BusyError`."""
+
+    def __init__(self, workers: int, per_key: int):
+        self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="resim")
+        self.per_key = per_key
+        self.max_in_flight = 4 * workers
+        self._in_flight: Counter[str] = Counter()
+        self._lock = threading.Lock()
+
+    async def run(self, who: str, fn: Callable[[], Any]) -> Any:
+        with self._lock:
+            total = sum(self._in_flight.values())
+            if self._in_flight[who] >= self.per_key:
+                raise BusyError(f"this key has {self._in_flight[who]} re-simulations in flight "
+                                f"(the limit is {self.per_key}, max_resim_per_key)")
+            if total >= self.max_in_flight:
+                raise BusyError(f"{total} re-simulations are in flight on this server (the "
+                                f"limit is {self.max_in_flight})")
+            self._in_flight[who] += 1
+        try:
+            return await asyncio.get_running_loop().run_in_executor(self._pool, fn)
+        finally:
+            with self._lock:
+                self._in_flight[who] -= 1
+                if self._in_flight[who] <= 0:
+                    del self._in_flight[who]
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+class BusyError(Exception):
+    """A request refused for now (429): too much of its kind in flight."""
+
+
 @dataclass
 class Services:
     settings: ServiceSettings
     store: Store
     client: Client
     runner: CampaignRunner
+    events: EventHub
+    resim: ResimPool
     cache: ProductCache = field(default_factory=ProductCache)
 
     def out(self, rec: CampaignRecord, *, with_spec: bool = False) -> CampaignOut:

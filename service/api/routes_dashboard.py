@@ -12,12 +12,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query
+from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request
 from fastapi.responses import RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from campaigns.views import ViewError, realisation_detail, sample_points
-from service.api.auth import read_access
+from service.api.auth import client_identity, read_access
 from service.api.deps import Services, services
 from service.api.schemas import Problem
 
@@ -57,15 +57,19 @@ def points(
 async def realisation(
     campaign_id: str,
     index: int,
+    request: Request,
     _: Annotated[object, Depends(read_access)],
     svc: Annotated[Services, Depends(services)],
     max_points: Annotated[int, Query(ge=10, le=20_000)] = 2000,
 ) -> dict:
     rec = await svc.in_thread(svc.store.get_campaign, campaign_id)
     key = (rec.id, "realisation", index, max_points)  # a done row never changes
-    try:
-        return await svc.in_thread(svc.cache.get, key, lambda: realisation_detail(
-            svc.store, rec, index, max_points))
+    cached = svc.cache.peek(key)
+    if cached is not None:
+        return cached
+    try:  # on the bounded re-simulation pool, a few per key (429 beyond)
+        return await svc.resim.run(client_identity(request), lambda: svc.cache.get(
+            key, lambda: realisation_detail(svc.store, rec, index, max_points)))
     except ViewError as exc:  # no such realisation (yet)
         raise HTTPException(404, str(exc)) from None
 

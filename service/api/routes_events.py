@@ -13,88 +13,115 @@ Events:
   the stream closes.
 
 A comment line (``: keep-alive``) goes out when nothing happened for ``events_heartbeat_s``.
-Polling ``GET /campaigns/{id}`` is the fallback for clients without SSE.
+Polling ``GET /campaigns/{id}`` is the fallback for clients without SSE. The database is read
+by one poller per followed campaign, shared by all its streams (:mod:`service.api.event_hub`);
+streams beyond ``max_streams`` in all or ``max_streams_per_key`` per key get a 429.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Header, Request
-from fastapi.responses import StreamingResponse
+from fastapi.responses import JSONResponse, StreamingResponse
 
-from service.api.auth import read_access
+from service.api.auth import client_identity, read_access
 from service.api.deps import Services, services
+from service.api.event_hub import EventHub, Feed, StreamLimitError, sse
 from service.api.schemas import Problem
-from storage.repository import NotFound
 
 router = APIRouter(tags=["campaigns"])
-ENDED = ("completed", "failed", "cancelled")
 
 
-def _sse(event: str, data: dict, event_id: int | None = None) -> str:
-    head = f"id: {event_id}\n" if event_id is not None else ""
-    return f"{head}event: {event}\ndata: {json.dumps(data, default=str)}\n\n"
+class _Stream(StreamingResponse):
+    """A streaming response that sets ``gone`` when the client disconnects (read from the ASGI
+    channel itself) and gives its slot back however it ends (even unsent)."""
 
+    def __init__(self, body, release: Callable[[], None], gone: asyncio.Event, **kw):
+        super().__init__(body, **kw)
+        self._release = release
+        self._gone = gone
 
-def _progress_events(chunks, after: int) -> tuple[list[str], int]:
-    finished = sorted((c for c in chunks if c.state in ("done", "failed") and c.finished_at),
-                      key=lambda c: (c.finished_at, c.index))
-    out = []
-    done = stable = unstable = failed = 0
-    for seq, c in enumerate(finished, start=1):
-        if c.state == "done":
-            done, stable = done + c.rows, stable + c.stable
-            unstable, failed = unstable + c.unstable, failed + c.failed
-        if seq > after:
-            out.append(_sse("progress", {
-                "seq": seq, "chunk": c.index, "chunk_state": c.state, "rows": c.rows,
-                "done": done, "stable": stable, "unstable": unstable, "failed": failed,
-                "chunks_finished": seq}, seq))
-    return out, max(after, len(finished))
+    async def __call__(self, scope, receive, send):
+        async def watch() -> None:
+            while (await receive())["type"] != "http.disconnect":
+                pass
+            self._gone.set()
 
-
-async def _stream(svc: Services, campaign_id: str, after: int,
-                  request: Request) -> AsyncIterator[str]:
-    yield f"retry: {int(svc.settings.events_poll_s * 4000)}\n\n"
-    last_state = None
-    quiet_since = time.monotonic()
-    while True:
+        watcher = asyncio.create_task(watch())
         try:
-            rec = await svc.in_thread(svc.store.get_campaign, campaign_id)
-            chunks = await svc.in_thread(svc.store.get_chunks, campaign_id)
-        except NotFound:
-            yield _sse("end", {"id": campaign_id, "state": "deleted"})
-            return
-        events, after = _progress_events(chunks, after)
-        snapshot = svc.out(rec).model_dump(mode="json")
-        key = (rec.state, rec.done, rec.chunks_done, rec.chunks_failed, rec.error)
-        if key != last_state:
-            events.append(_sse("state", snapshot))
-            last_state = key
-        for e in events:
-            yield e
-        if rec.state in ENDED:
-            yield _sse("end", {"id": rec.id, "state": rec.state})
-            return
-        if events:
-            quiet_since = time.monotonic()
-        elif time.monotonic() - quiet_since >= svc.settings.events_heartbeat_s:
-            yield ": keep-alive\n\n"
-            quiet_since = time.monotonic()
-        if await request.is_disconnected():
-            return
-        await asyncio.sleep(svc.settings.events_poll_s)
+            await super().__call__(scope, receive, send)
+        finally:
+            watcher.cancel()
+            self._release()
+
+
+async def _wait_change(feed: Feed, seen: int, gone: asyncio.Event, timeout: float) -> None:
+    """Until the feed changes, the client is gone, or ``timeout`` s passed."""
+    async def changed() -> None:
+        async with feed.changed:
+            await feed.changed.wait_for(
+                lambda: feed.version != seen or feed.task is None or feed.task.done())
+
+    waits = [asyncio.create_task(changed()), asyncio.create_task(gone.wait())]
+    try:
+        await asyncio.wait(waits, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for w in waits:
+            w.cancel()
+
+
+async def _stream(svc: Services, hub: EventHub, campaign_id: str, after: int,
+                  gone: asyncio.Event) -> AsyncIterator[str]:
+    yield f"retry: {int(svc.settings.events_poll_s * 4000)}\n\n"
+    feed = await hub.join(campaign_id)
+    try:
+        last_state = None
+        seen = -1
+        quiet_since = time.monotonic()
+        while True:
+            if feed.version != seen:
+                seen = feed.version
+                if feed.deleted:
+                    yield sse("end", {"id": campaign_id, "state": "deleted"})
+                    return
+                rec = feed.record
+                if rec is None:  # the database could not be read: the client retries
+                    return
+                events = feed.events[after:]
+                after = max(after, len(feed.events))
+                key = (rec.state, rec.done, rec.chunks_done, rec.chunks_failed, rec.error)
+                if key != last_state:
+                    events.append(sse("state", svc.out(rec).model_dump(mode="json")))
+                    last_state = key
+                for e in events:
+                    yield e
+                if feed.ended:
+                    yield sse("end", {"id": rec.id, "state": rec.state})
+                    return
+                if events:
+                    quiet_since = time.monotonic()
+            elif feed.task is not None and feed.task.done():
+                return  # the poller stopped (the database failed): the client retries
+            if time.monotonic() - quiet_since >= svc.settings.events_heartbeat_s:
+                yield ": keep-alive\n\n"
+                quiet_since = time.monotonic()
+            if gone.is_set():
+                return
+            wait = svc.settings.events_heartbeat_s - (time.monotonic() - quiet_since)
+            await _wait_change(feed, seen, gone, max(0.05, wait))
+    finally:
+        hub.leave(feed)
 
 
 @router.get(
     "/campaigns/{campaign_id}/events",
     response_class=StreamingResponse,
-    responses={200: {"content": {"text/event-stream": {}}}, 404: {"model": Problem}},
+    responses={200: {"content": {"text/event-stream": {}}}, 404: {"model": Problem},
+               429: {"model": Problem}},
     summary="progress as server-sent events (resumable with Last-Event-ID)",
 )
 async def events(
@@ -109,6 +136,12 @@ async def events(
         after = max(0, int(last_event_id)) if last_event_id else 0
     except ValueError:
         after = 0  # not one of ours: start from the beginning
-    return StreamingResponse(_stream(svc, campaign_id, after, request),
-                             media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+    hub: EventHub = svc.events
+    try:
+        release = hub.acquire(client_identity(request))
+    except StreamLimitError as exc:
+        return JSONResponse({"detail": str(exc)}, status_code=429, headers={"Retry-After": "10"})
+    gone = asyncio.Event()
+    return _Stream(_stream(svc, hub, campaign_id, after, gone), release, gone,
+                   media_type="text/event-stream",
+                   headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})

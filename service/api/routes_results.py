@@ -6,13 +6,15 @@ from __future__ import annotations
 import io
 import math
 import threading
+from collections.abc import Iterator
 from typing import Annotated, Literal
 
+import pandas as pd
 import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
-from fastapi import APIRouter, Depends, HTTPException, Query, Response
-from fastapi.responses import HTMLResponse
+from fastapi import APIRouter, Depends, HTTPException, Query
+from fastapi.responses import HTMLResponse, StreamingResponse
 
 from campaigns.analysis import jsonable
 from campaigns.products import campaign_report, campaign_summary
@@ -89,18 +91,65 @@ def results(
     rec = svc.store.get_campaign(campaign_id)
     check_page(limit, svc.settings)
     expr = _filter(rec, verdict, range or [])
+    if format in ("csv", "parquet"):  # streamed, a few chunk files at a time
+        tables = svc.store.iter_results(rec.id, filters=expr)
+        body, media = (_csv(tables), "text/csv") if format == "csv" else \
+            (_parquet(tables), "application/vnd.apache.parquet")
+        return StreamingResponse(body, media_type=media, headers={
+            "Content-Disposition": f'attachment; filename="campaign-{rec.id}.{format}"'})
     df = svc.store.read_results(rec.id, filters=expr)
-    if format == "csv":
-        return Response(df.to_csv(index=False), media_type="text/csv", headers={
-            "Content-Disposition": f'attachment; filename="campaign-{rec.id}.csv"'})
-    if format == "parquet":
-        buf = io.BytesIO()
-        pq.write_table(pa.Table.from_pandas(df, preserve_index=False), buf)
-        return Response(buf.getvalue(), media_type="application/vnd.apache.parquet", headers={
-            "Content-Disposition": f'attachment; filename="campaign-{rec.id}.parquet"'})
     page = df.iloc[offset: offset + limit]
     return ResultsPage(items=jsonable(page.to_dict("records")), total=len(df), offset=offset,
                        limit=limit, columns=[str(c) for c in df.columns])
+
+
+def _csv(tables: Iterator[pa.Table]) -> Iterator[str]:
+    """CSV text, the header with the first batch (as ``DataFrame.to_csv(index=False)``)."""
+    first = True
+    for table in tables:
+        yield table.to_pandas().to_csv(index=False, header=first)
+        first = False
+    if first:  # no file at all
+        yield pd.DataFrame().to_csv(index=False)
+
+
+class _Sink(io.RawIOBase):
+    """A write-only stream whose bytes are taken away as they come (Parquet's writer only
+    appends)."""
+
+    def __init__(self) -> None:
+        self._parts: list[bytes] = []
+        self._written = 0
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, b) -> int:
+        self._parts.append(bytes(b))
+        self._written += len(b)
+        return len(b)
+
+    def tell(self) -> int:
+        return self._written
+
+    def take(self) -> bytes:
+        out, self._parts = b"".join(self._parts), []
+        return out
+
+
+def _parquet(tables: Iterator[pa.Table]) -> Iterator[bytes]:
+    """One Parquet file, a row group per batch, its bytes sent as each batch is written."""
+    sink, writer = _Sink(), None
+    for table in tables:
+        if writer is None:
+            writer = pq.ParquetWriter(sink, table.schema)
+        writer.write_table(table)
+        yield sink.take()
+    if writer is None:  # no file at all: an empty table
+        pq.write_table(pa.Table.from_pandas(pd.DataFrame(), preserve_index=False), sink)
+    else:
+        writer.close()
+    yield sink.take()
 
 
 def _key(rec: CampaignRecord, *extra) -> tuple:

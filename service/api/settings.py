@@ -54,6 +54,12 @@ class ServiceSettings(BaseSettings):
     max_page_size: int = Field(1000, ge=1, le=1000, description="limit of paginated lists")
     events_poll_s: float = Field(0.5, gt=0, description="server-sent events: database poll")
     events_heartbeat_s: float = Field(15.0, gt=0, description="server-sent events: keep-alive")
+    max_streams: int = Field(500, ge=1, description="event streams open at once, in all")
+    max_streams_per_key: int = Field(100, ge=1, description="event streams open at once per "
+                                     "API key (per client address without a key)")
+    resim_workers: int = Field(2, ge=1, description="threads for re-simulations "
+                               "(GET /campaigns/{id}/realisations/{i})")
+    max_resim_per_key: int = Field(2, ge=1, description="re-simulations in flight per API key")
     no_workers_s: float = Field(120.0, gt=0, description="watchdog: a running campaign with no "
                                 "progress and no dask worker for this long restarts the "
                                 "embedded cluster, else fails")
