@@ -36,6 +36,7 @@ import uuid
 from collections.abc import Callable, Collection, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
 
 from distributed import Client, LocalCluster, as_completed
 
@@ -115,13 +116,39 @@ class QueueFullError(RuntimeError):
     """A submission refused because ``max_queued`` campaigns already wait."""
 
 
-def _check_queue(store: Store, max_queued: int | None) -> None:
-    if max_queued is None:
+@dataclass(frozen=True)
+class SubmitLimits:
+    """Per-client limits of a shared service: ``submitter`` (who submits), at most
+    ``max_queued_per_key`` of its campaigns queued, at most ``max_per_hour`` submitted in the
+    last hour (cancelled ones count too)."""
+
+    submitter: str
+    max_queued_per_key: int | None = None
+    max_per_hour: int | None = None
+
+
+def _check_queue(store: Store, max_queued: int | None,
+                 limits: SubmitLimits | None = None) -> None:
+    if max_queued is not None:
+        _, waiting = store.list_campaigns(state="queued", limit=1)
+        if waiting >= max_queued:
+            raise QueueFullError(f"{waiting} campaigns are queued already (the limit is "
+                                 f"{max_queued}); try again when some have run")
+    if limits is None:
         return
-    _, waiting = store.list_campaigns(state="queued", limit=1)
-    if waiting >= max_queued:
-        raise QueueFullError(f"{waiting} campaigns are queued already (the limit is "
-                             f"{max_queued}); try again when some have run")
+    if limits.max_queued_per_key is not None:
+        mine = store.count_submitted(limits.submitter, state="queued")
+        if mine >= limits.max_queued_per_key:
+            raise QueueFullError(f"this key has {mine} campaigns queued (the limit is "
+                                 f"{limits.max_queued_per_key}, max_queued_per_key); try "
+                                 "again when some have run")
+    if limits.max_per_hour is not None:
+        since = datetime.now(UTC) - timedelta(hours=1)
+        recent = store.count_submitted(limits.submitter, since=since)
+        if recent >= limits.max_per_hour:
+            raise QueueFullError(f"this key submitted {recent} campaigns in the last hour, "
+                                 f"cancelled ones included (the limit is "
+                                 f"{limits.max_per_hour}, max_submissions_per_hour)")
 
 
 def _fields(spec: CampaignSpec, code_version: str) -> dict:
@@ -131,21 +158,25 @@ def _fields(spec: CampaignSpec, code_version: str) -> dict:
 
 
 def submit_campaign(store: Store, spec: CampaignSpec, *, code_version: str,
-                    max_queued: int | None = None) -> CampaignRecord:
+                    max_queued: int | None = None,
+                    limits: SubmitLimits | None = None) -> CampaignRecord:
     """Store ``spec`` verbatim as a new queued campaign with its chunks (:class:`QueueFullError`
-    when ``max_queued`` campaigns wait already)."""
-    _check_queue(store, max_queued)
-    return store.create_campaign(**_fields(spec, code_version))
+    when ``max_queued`` campaigns wait already, or a limit of ``limits`` is reached)."""
+    _check_queue(store, max_queued, limits)
+    submitter = limits.submitter if limits is not None else None
+    return store.create_campaign(**_fields(spec, code_version), submitter=submitter)
 
 
 def submit_campaign_once(store: Store, spec: CampaignSpec, *, code_version: str, key: str,
-                         max_queued: int | None = None) -> tuple[CampaignRecord, bool]:
+                         max_queued: int | None = None,
+                         limits: SubmitLimits | None = None) -> tuple[CampaignRecord, bool]:
     """:func:`submit_campaign` with an idempotency ``key``: a key seen before gives the campaign
     it created and ``False`` (:class:`storage.repository.IdempotencyConflict` if it came with
     another spec)."""
-    _check_queue(store, max_queued)
+    _check_queue(store, max_queued, limits)
+    submitter = limits.submitter if limits is not None else None
     return store.create_campaign_once(idempotency_key=key, request_hash=spec_hash(spec),
-                                      **_fields(spec, code_version))
+                                      **_fields(spec, code_version), submitter=submitter)
 
 
 def store_resolver(store: Store):

@@ -35,8 +35,11 @@ def add_serve_parser(sub) -> None:
     where.add_argument("--workers", type=int, metavar="N",
                        help="embedded cluster of N worker processes (default: one per core)")
     p.add_argument("--api-key", action="append", metavar="KEY", default=[],
-                   help="an API key with the write role (repeatable; more keys, and read-only "
-                        "ones, in $GSC_API_KEYS)")
+                   help="an API key with the write role (repeatable; visible in ps: prefer "
+                        "--api-key-file or $GSC_API_KEYS)")
+    p.add_argument("--api-key-file", metavar="PATH",
+                   help="a file of API keys, KEY or KEY:ROLE (ROLE write or read), one per line "
+                        "or comma-separated, # comments (default: $GSC_API_KEY_FILE)")
     p.set_defaults(handler=run)
 
 
@@ -55,12 +58,18 @@ def settings_from_args(args: argparse.Namespace):
         update |= {"scheduler": args.scheduler, "workers": None}
     if args.workers is not None:
         update |= {"workers": args.workers, "scheduler": None}
+    if args.api_key_file:
+        update["api_key_file"] = args.api_key_file
     try:
         settings = ServiceSettings(**update)  # arguments first, then the environment
     except ValidationError as exc:
         err = exc.errors()[0]
-        name = "GSC_" + str(err["loc"][0]).upper() if err["loc"] else "GSC_*"
-        raise CLIError(None, f"environment {name}: {err['msg']}") from None
+        field = str(err["loc"][0]) if err["loc"] else ""
+        msg = err["msg"].removeprefix("Value error, ")
+        if field == "api_key_file" and args.api_key_file:
+            raise CLIError("--api-key-file", msg) from None
+        name = "GSC_" + field.upper() if field else "GSC_*"
+        raise CLIError(None, f"environment {name}: {msg}") from None
     for key in args.api_key:
         try:
             settings = settings.with_key(key)
@@ -69,12 +78,26 @@ def settings_from_args(args: argparse.Namespace):
     return settings
 
 
+def check_data_dir(data_dir) -> None:
+    """The data directory opens and takes writes, else one line naming it and why (exit 2)."""
+    from storage import DatabaseUnavailable, Store
+
+    try:
+        with Store.open(data_dir) as store:
+            status = store.write_status()
+    except DatabaseUnavailable as exc:
+        raise CLIError("--data-dir", str(exc)) from None
+    if not status.ok:
+        raise CLIError("--data-dir", f"{data_dir}: {status.detail}")
+
+
 def run(args: argparse.Namespace) -> int:
     import uvicorn
 
     from service.api.app import create_app
 
     settings = settings_from_args(args)
+    check_data_dir(settings.data_dir)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s "
                         "%(message)s")
     uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="info")

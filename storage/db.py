@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from storage.tables import Base
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: campaigns.submitter
 BUSY_TIMEOUT_S = 30.0
 _BEGIN_MODES = frozenset({"DEFERRED", "IMMEDIATE", "EXCLUSIVE"})
 
@@ -79,10 +79,25 @@ def create_schema(engine: Engine) -> None:
             f"database schema version {version} is newer than this code's ({SCHEMA_VERSION})"
         )
     Base.metadata.create_all(engine)
+    _add_missing_columns(engine)
     if version != SCHEMA_VERSION:
         with engine.connect() as conn:
             conn.exec_driver_sql(f"PRAGMA user_version={SCHEMA_VERSION:d}")
             conn.commit()
+
+
+_ADDED_COLUMNS = {"campaigns": {"submitter": "VARCHAR(64)"}}  # since schema version 2
+
+
+def _add_missing_columns(engine: Engine) -> None:
+    """Columns added by later schema versions, to tables an older version created."""
+    with engine.connect() as conn:
+        for table, columns in _ADDED_COLUMNS.items():
+            have = {row[1] for row in conn.exec_driver_sql(f"PRAGMA table_info({table})")}
+            for name, sql_type in columns.items():
+                if name not in have:
+                    conn.exec_driver_sql(f"ALTER TABLE {table} ADD COLUMN {name} {sql_type}")
+        conn.commit()
 
 
 def session_factory(engine: Engine, *, write: bool = False) -> sessionmaker[Session]:

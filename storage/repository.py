@@ -305,10 +305,24 @@ class Store:
 
     @classmethod
     def open(cls, data_dir: str | Path) -> Store:
-        """The store of ``data_dir`` (folder, database and schema created if missing)."""
+        """The store of ``data_dir`` (folder, database and schema created if missing).
+
+        A folder or database that cannot be created, opened or written raises
+        :class:`DatabaseUnavailable` naming the folder and the reason (one line)."""
         data_dir = Path(data_dir)
-        engine = make_engine(data_dir / DB_FILENAME)
-        create_schema(engine)
+        try:
+            engine = make_engine(data_dir / DB_FILENAME)
+        except OSError as exc:
+            raise DatabaseUnavailable(f"{data_dir}: {exc.strerror or exc}") from None
+        try:
+            create_schema(engine)
+        except sa_exc.DBAPIError as exc:
+            engine.dispose()
+            raise DatabaseUnavailable(f"{data_dir}: cannot open or write "
+                                      f"{DB_FILENAME} ({_sqlite_reason(exc)})") from None
+        except StorageError as exc:
+            engine.dispose()
+            raise DatabaseUnavailable(f"{data_dir}: {exc}") from None
         return cls(engine, data_dir)
 
     def close(self) -> None:
@@ -425,20 +439,23 @@ class Store:
         code_version: str,
         total: int,
         chunk_size: int,
+        submitter: str | None = None,
     ) -> CampaignRecord:
         """A new ``queued`` campaign (id made by the database) with ``ceil(total / chunk_size)``
-        ``pending`` chunks. ``spec_json`` is stored verbatim."""
+        ``pending`` chunks. ``spec_json`` is stored verbatim; ``submitter`` names who submitted
+        it (for per-client limits)."""
         _check_new_campaign(name=name, spec_json=spec_json, spec_hash=spec_hash,
                             code_version=code_version, total=total, chunk_size=chunk_size)
         with self._write() as s:
             campaign_id = self._insert_campaign(
                 s, name=name, spec_json=spec_json, spec_hash=spec_hash,
                 code_version=code_version, total=total, chunk_size=chunk_size,
+                submitter=submitter,
             )
             return _campaign_record(self._campaign(s, campaign_id))
 
     @staticmethod
-    def _insert_campaign(s: Session, *, total: int, chunk_size: int, **fields: str) -> str:
+    def _insert_campaign(s: Session, *, total: int, chunk_size: int, **fields: str | None) -> str:
         n_chunks = math.ceil(total / chunk_size)
         campaign_id = s.execute(
             insert(Campaign)
@@ -468,7 +485,7 @@ class Store:
         if not isinstance(idempotency_key, str) or not idempotency_key:
             raise ValueError("idempotency_key must be a non-empty string")
         key_hash = _key_hash(idempotency_key)
-        _check_new_campaign(**fields)
+        _check_new_campaign(**{k: v for k, v in fields.items() if k != "submitter"})
         with self._write() as s:
             row = s.get(IdempotencyKey, key_hash)
             if row is not None:
@@ -487,6 +504,19 @@ class Store:
         """The campaign ``campaign_id``; :class:`NotFound` if there is none."""
         with self._reading() as s:
             return _campaign_record(self._campaign(s, campaign_id))
+
+    def count_submitted(self, submitter: str, *, state: str | None = None,
+                        since: datetime | None = None) -> int:
+        """Campaigns of ``submitter`` (in ``state``, created at or after ``since``); deleted
+        ones are not counted."""
+        conditions = [Campaign.submitter == submitter]
+        if state is not None:
+            conditions.append(Campaign.state == state)
+        if since is not None:
+            conditions.append(Campaign.created_at >= since)
+        with self._reading() as s:
+            return int(s.execute(select(func.count()).select_from(Campaign)
+                                 .where(*conditions)).scalar_one())
 
     def list_campaigns(
         self,
@@ -808,6 +838,30 @@ class Store:
                 if row is not None:
                     return _case_record(row)
         raise NotFound(f"no uploaded case with id {case_id!r}")
+
+    def total_case_bytes(self) -> int:
+        """Bytes of all uploaded cases' files together."""
+        with self._reading() as s:
+            return int(s.execute(select(func.coalesce(func.sum(UploadedCase.size), 0)))
+                       .scalar_one())
+
+    def delete_case(self, case_id: str) -> None:
+        """Delete an uploaded case and its files. Refused (:class:`CampaignBusyError`, naming
+        up to three) while a stored campaign's spec refers to it: its summary, report and
+        re-simulations need the file. The row goes first, then the files."""
+        rec = self.get_case(case_id)
+        with self._write() as s:
+            users = s.scalars(
+                select(Campaign.id).where(Campaign.spec_json.contains(rec.id)).limit(4)
+            ).all()
+            if users:
+                more = ", ..." if len(users) > 3 else ""
+                raise CampaignBusyError(
+                    f"case {rec.id} is used by campaign(s) {', '.join(users[:3])}{more}: delete "
+                    "them first"
+                )
+            s.execute(delete(UploadedCase).where(UploadedCase.id == rec.id))
+        casefiles.delete_case_files(self.data_dir, rec.id, [rec.suffix, *rec.companions])
 
     def case_path(self, case_id: str) -> Path:
         """The main file of the uploaded case ``case_id``."""

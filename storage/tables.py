@@ -91,6 +91,8 @@ class Campaign(Base):
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
     error: Mapped[str | None] = mapped_column(Text)
     wall_s: Mapped[float] = mapped_column(Float, server_default="0.0")  # sum over runs
+    # who submitted it (the service's client identity: "key:<digest prefix>" or "addr:<ip>")
+    submitter: Mapped[str | None] = mapped_column(String(64))
 
     __table_args__ = (
         CheckConstraint("length(id) = 32 AND id NOT GLOB '*[^0-9a-f]*'", name="ck_campaign_id_hex"),

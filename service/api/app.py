@@ -33,7 +33,7 @@ from service.api import (
 from service.api.auth import KeyRing
 from service.api.deps import BusyError, ResimPool, Services
 from service.api.event_hub import EventHub
-from service.api.middleware import BodyLimit, ErrorGuard
+from service.api.middleware import BodyLimit, ErrorGuard, install_access_log_redaction
 from service.api.schemas import API_PREFIX
 from service.api.settings import ServiceSettings
 from storage import (
@@ -171,5 +171,6 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     _install_handlers(app)
     app.add_middleware(BodyLimit, limits=body_limits(settings))
     app.add_middleware(ErrorGuard)  # added last: the outermost of the two
+    install_access_log_redaction()
     app.openapi = _openapi(app)
     return app

@@ -9,6 +9,8 @@
   ``POST /cases``: ``max_upload_bytes`` plus the form's overhead) is refused with ``413`` on its
   ``Content-Length`` before any byte is read; a chunked body is counted while it is read and
   refused as soon as it passes the limit (the rest is not read; the connection is closed).
+- :class:`RedactKeysInAccessLog`: query parameters that may hold a key are redacted in
+  uvicorn's access log.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import json
 import logging
 import traceback
 from collections.abc import Callable
+from urllib.parse import unquote_plus
 
 logger = logging.getLogger("gsc.service")
 MAX_LOGGED_CHARS = 300  # of an exception's message in the log
@@ -120,3 +123,41 @@ class BodyLimit:
             return message
 
         await self.app(scope, counted_receive, send)
+
+
+SECRET_PARAMS = frozenset({"api_key", "apikey", "api-key", "key", "token", "access_token",
+                           "x-api-key", "authorization", "bearer"})
+
+
+def redact_query(target: str) -> str:
+    """``target`` (a path with its query) with the value of every query parameter that may
+    hold a key (:data:`SECRET_PARAMS`, any case) replaced by ``REDACTED``."""
+    path, sep, query = target.partition("?")
+    if not sep:
+        return target
+    parts = []
+    for item in query.split("&"):
+        name, eq, _ = item.partition("=")
+        if eq and unquote_plus(name).strip().lower() in SECRET_PARAMS:
+            item = f"{name}=REDACTED"
+        parts.append(item)
+    return f"{path}?{'&'.join(parts)}"
+
+
+class RedactKeysInAccessLog(logging.Filter):
+    """uvicorn's access log line (``client - "METHOD target HTTP/x" status``) with the query
+    parameters that may hold a key redacted: a key sent as ``?api_key=...`` (which the service
+    never accepts) is not written to the log."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        args = record.args
+        if isinstance(args, tuple) and len(args) >= 3 and isinstance(args[2], str):
+            record.args = (*args[:2], redact_query(args[2]), *args[3:])
+        return True
+
+
+def install_access_log_redaction() -> None:
+    """Add :class:`RedactKeysInAccessLog` to ``uvicorn.access`` (once)."""
+    log = logging.getLogger("uvicorn.access")
+    if not any(isinstance(f, RedactKeysInAccessLog) for f in log.filters):
+        log.addFilter(RedactKeysInAccessLog())

@@ -7,8 +7,8 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Header, Query, Request, Response, status
 from fastapi.responses import JSONResponse
 
-from campaigns.orchestrate import submit_campaign, submit_campaign_once
-from service.api.auth import read_access, write_access
+from campaigns.orchestrate import SubmitLimits, submit_campaign, submit_campaign_once
+from service.api.auth import client_identity, read_access, write_access
 from service.api.deps import Services, check_page, services
 from service.api.schemas import API_PREFIX, CampaignOut, CampaignPage, Problem, State
 from service.api.submit import BodyError, build_spec, parse_body
@@ -67,13 +67,15 @@ async def submit(
     except BodyError as exc:
         return JSONResponse({"detail": exc.detail}, status_code=exc.status)
     created = True
+    limits = SubmitLimits(client_identity(request), settings.max_queued_per_key,
+                          settings.max_submissions_per_hour)
     if idempotency_key:
         rec, created = await svc.in_thread(submit_campaign_once, svc.store, spec,
                                            code_version=_version(), key=idempotency_key,
-                                           max_queued=settings.max_queued)
+                                           max_queued=settings.max_queued, limits=limits)
     else:
         rec = await svc.in_thread(submit_campaign, svc.store, spec, code_version=_version(),
-                                  max_queued=settings.max_queued)
+                                  max_queued=settings.max_queued, limits=limits)
     if created:
         svc.runner.notify()
     response.headers["Location"] = f"{API_PREFIX}/campaigns/{rec.id}"

@@ -76,6 +76,16 @@ def get_case(case_id: str, _: Annotated[object, Depends(read_access)],
     return CaseOut(**asdict(case_info(svc.store, case_id)))
 
 
+@router.delete("/cases/{case_id}", status_code=status.HTTP_204_NO_CONTENT, tags=["cases"],
+               responses={404: {"model": Problem},
+                          409: {"model": Problem, "description": "a campaign uses it"}},
+               summary="delete an uploaded case (refused while a stored campaign uses it)")
+def delete_case(case_id: str, _: Annotated[object, Depends(write_access)],
+                svc: Annotated[Services, Depends(services)]) -> Response:
+    svc.store.delete_case(case_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
 def _too_large(settings, size: int | None = None) -> JSONResponse:
     got = f"{size} bytes" if size is not None else "the upload"
     return JSONResponse({"detail": f"{got} is over this server's limit of "
@@ -121,8 +131,16 @@ async def post_case(request: Request, response: Response,
         files[name] = (item.filename or "", content)
     if "file" not in files:
         return _field_error("file", "field required: the case file")
-    if sum(len(c) for _, c in files.values()) > limit:
+    size = sum(len(c) for _, c in files.values())
+    if size > limit:
         return _too_large(svc.settings)
+    stored = await svc.in_thread(svc.store.total_case_bytes)
+    total_limit = svc.settings.max_uploads_total_bytes
+    if stored + size > total_limit:
+        return JSONResponse({"detail": f"the uploaded cases take {stored} bytes; {size} more "
+                                       f"is over this server's limit of {total_limit} bytes "
+                                       "(max_uploads_total_bytes): delete some (DELETE "
+                                       "/cases/{id})"}, status_code=413)
     try:
         info = await svc.in_thread(upload_case, svc.store, *files["file"], files.get("dyr"))
     except CaseFormatError as exc:

@@ -34,6 +34,24 @@ def parse_api_keys(text: str) -> dict[str, str]:
     return keys
 
 
+def read_key_file(path: Path) -> dict[str, str]:
+    """The keys of a key file: ``KEY`` or ``KEY:ROLE`` entries, one per line or comma-separated;
+    ``#`` starts a comment. ``ValueError`` names the file (never a key)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read ({getattr(exc, 'strerror', None) or exc})") \
+            from None
+    lines = [line.split("#", 1)[0].strip() for line in text.splitlines()]
+    try:
+        keys = parse_api_keys(",".join(x for x in lines if x))
+    except ValueError as exc:
+        raise ValueError(f"{path}: {str(exc).removeprefix('api_keys: ')}") from None
+    if not keys:
+        raise ValueError(f"{path}: no key in the file")
+    return keys
+
+
 class ServiceSettings(BaseSettings):
     """Everything the service can be told; each field is also ``GSC_<FIELD>`` (upper case)."""
 
@@ -43,13 +61,19 @@ class ServiceSettings(BaseSettings):
     scheduler: str | None = Field(None, description="dask scheduler address; None: embedded")
     workers: int | None = Field(None, ge=1, description="embedded cluster size (default: cores)")
     api_keys: SecretStr = Field(SecretStr(""), description="KEY[:read|write],...")
+    api_key_file: Path | None = Field(None, description="a file of keys: KEY[:read|write], "
+                                      "one per line or comma-separated, # comments")
     open_reads: bool = Field(False, description="reads (GET) need no key")
     max_concurrent: int = Field(2, ge=0, description="campaigns running at once (0: none run)")
     max_queued: int = Field(100, ge=1, description="campaigns waiting at most")
+    max_queued_per_key: int = Field(50, ge=1, description="campaigns waiting at most per key")
+    max_submissions_per_hour: int = Field(500, ge=1, description="submissions per key in the "
+                                          "last hour, cancelled campaigns included")
     max_realisations: int = Field(1_000_000, ge=1, description="per campaign")
     max_chunk_size: int = Field(5000, ge=1, description="realisations per task")
     max_steps: int = Field(200_000, ge=1, description="simulation.t_end / dt at most")
     max_upload_bytes: int = Field(10 * 2**20, ge=1, description="case upload, all files")
+    max_uploads_total_bytes: int = Field(2**30, ge=1, description="all uploaded cases together")
     max_spec_bytes: int = Field(2**20, ge=1, description="body of POST /campaigns")
     max_page_size: int = Field(1000, ge=1, le=1000, description="limit of paginated lists")
     events_poll_s: float = Field(0.5, gt=0, description="server-sent events: database poll")
@@ -70,9 +94,19 @@ class ServiceSettings(BaseSettings):
         parse_api_keys(v.get_secret_value())
         return v
 
+    @field_validator("api_key_file")
+    @classmethod
+    def _key_file_parses(cls, v: Path | None) -> Path | None:
+        if v is not None:
+            read_key_file(v)
+        return v
+
     def keys(self) -> dict[str, str]:
-        """``{key: role}``."""
-        return parse_api_keys(self.api_keys.get_secret_value())
+        """``{key: role}``: ``api_keys``, then the keys of ``api_key_file``."""
+        keys = parse_api_keys(self.api_keys.get_secret_value())
+        if self.api_key_file is not None:
+            keys |= read_key_file(self.api_key_file)
+        return keys
 
     def with_key(self, key: str, role: str = "write") -> ServiceSettings:
         """A copy with one more key (``gsc serve --api-key``)."""

@@ -40,6 +40,7 @@ def app(tmp_path_factory):
     return create_app(ServiceSettings(
         data_dir=tmp_path_factory.mktemp("inputs-data"), workers=1, max_concurrent=0,
         api_keys=f"{WRITE_KEY},{READ_KEY}:read", max_realisations=1000, max_queued=100_000,
+        max_queued_per_key=100_000, max_submissions_per_hour=100_000,
         max_spec_bytes=MAX_SPEC_BYTES))
 
 
