@@ -223,7 +223,8 @@ def _chunked_post(port: int, path: str, total: int) -> int:
 
 def probe_inputs(port: int, campaign_id: str) -> tuple[int, Counter, list]:
     statuses: Counter = Counter()
-    failures = []
+    failures: list = []
+    accepted: list = []
     requests = bad_inputs(campaign_id)
     with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60) as client:
         for req in requests:
@@ -246,6 +247,10 @@ def probe_inputs(port: int, campaign_id: str) -> tuple[int, Counter, list]:
             statuses[status] += 1
             if status >= 500:
                 failures.append((req["method"], req["path"][:80], status))
+            elif status in (200, 202) and req["method"] == "POST":
+                accepted.append((req["path"][:80], str(req.get("content", ""))[:160]))
+    for item in accepted:
+        print("  accepted (not an error: queued behind the load campaign):", item)
     return len(requests), statuses, failures
 
 
@@ -291,6 +296,7 @@ async def probe_sse(port: int, campaign_id: str, streams: int, health_n: int) ->
         while len(opened) < streams and time.monotonic() < deadline:
             await asyncio.sleep(0.2)
         await asyncio.sleep(2.0)  # the streams settle into their polling
+        before = (await client.get(f"{API}/campaigns/{campaign_id}", headers=AUTH)).json()
         busy = await _health_latencies(client, health_n)
         state = (await client.get(f"{API}/campaigns/{campaign_id}", headers=AUTH)).json()
         stop.set()
@@ -298,7 +304,8 @@ async def probe_sse(port: int, campaign_id: str, streams: int, health_n: int) ->
         for t in tasks:
             t.cancel()
     return {"opened": len(opened), "ok": sum(1 for s in opened if s == 200), "idle": idle,
-            "busy": busy, "done": state["counts"]["done"], "chunks": state["chunks"]["total"]}
+            "busy": busy, "done": state["counts"]["done"], "chunks": state["chunks"]["total"],
+            "landed": state["counts"]["done"] - before["counts"]["done"]}
 
 
 def _pct(ms: list[float]) -> str:
@@ -331,6 +338,12 @@ def main() -> int:
             if time.monotonic() > deadline:
                 raise TimeoutError("the load campaign did not start")
             time.sleep(0.5)
+        deadline = time.monotonic() + 300  # chunks land while the streams are open
+        while httpx.get(f"http://127.0.0.1:{args.port}{API}/campaigns/{cid}", headers=AUTH,
+                        timeout=30).json()["counts"]["done"] < 20:
+            if time.monotonic() > deadline:
+                raise TimeoutError("the load campaign finishes no chunk")
+            time.sleep(0.5)
         t0 = time.perf_counter()
         n, statuses, failures = probe_inputs(args.port, cid)
         fivexx = sum(v for k, v in statuses.items() if k >= 500)
@@ -340,7 +353,8 @@ def main() -> int:
             print("  failure:", f)
         res = asyncio.run(probe_sse(args.port, cid, args.streams, args.health_n))
         print(f"sse: {res['ok']}/{args.streams} streams open on a {res['chunks']}-chunk "
-              f"campaign ({res['done']} realisations done); /health with none open: "
+              f"campaign ({res['done']} realisations done, {res['landed']} while measuring); "
+              f"/health with none open: "
               f"{_pct(res['idle'])}; with {res['ok']} open: {_pct(res['busy'])}")
         log = (folder / "service.log").read_text()
         print(f"service log: {log.count('Traceback')} tracebacks, {len(log) / 1e3:.0f} kB")
