@@ -143,6 +143,10 @@ export function follow(campaignId, onEvent, { pollMs = 1500 } = {}) {
       } catch (err) {
         if (stopped) return;
         failures += 1;
+        if (err instanceof ApiError && err.status === 429) {
+          await poll(); // too many streams open: poll the campaign instead
+          return;
+        }
         if (err instanceof ApiError && err.status < 500) {
           onEvent("error", err);
           return;
