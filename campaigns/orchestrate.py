@@ -400,7 +400,7 @@ def run_campaign(
     except Exception as exc:  # storage refused a write, the cluster went away, ...
         _cancel_quietly(client, [*futures, shared])
         logger.error("campaign %s: the run failed: %s: %s", campaign_id, type(exc).__name__,
-                     str(exc)[:300])
+                     str(exc)[:300], exc_info=not isinstance(exc, StorageError | OSError))
         _record_failure(store, campaign_id, f"run failed: {type(exc).__name__}: "
                                             f"{str(exc)[:FIRST_ERROR_CHARS]}")
         raise

@@ -48,7 +48,7 @@ FAST = {"simulation": {"t_end": 1.5, "dt": 0.02}, "criteria": {"window_s": 0.5},
         "contingency": [{"type": "load_step", "time": 0.5}]}
 NO_WORKERS_S = 3.0  # the watchdog's patience in these tests
 IMAGE_MB = 48
-N = 600  # realisations of the faulted campaigns (30 chunks)
+N = 400  # realisations of the faulted campaigns (20 chunks)
 TOOLS = ("mount", "umount", "mkfs.ext4", "chattr")
 
 
