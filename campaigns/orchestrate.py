@@ -171,9 +171,10 @@ def submit_campaign_once(store: Store, spec: CampaignSpec, *, code_version: str,
                          max_queued: int | None = None,
                          limits: SubmitLimits | None = None) -> tuple[CampaignRecord, bool]:
     """:func:`submit_campaign` with an idempotency ``key``: a key seen before gives the campaign
-    it created and ``False`` (:class:`storage.repository.IdempotencyConflict` if it came with
-    another spec)."""
-    _check_queue(store, max_queued, limits)
+    it created and ``False``, whatever the queue and the limits
+    (:class:`storage.repository.IdempotencyConflict` if it came with another spec)."""
+    if not store.has_idempotency_key(key):  # a retry is answered whatever the limits
+        _check_queue(store, max_queued, limits)
     submitter = limits.submitter if limits is not None else None
     return store.create_campaign_once(idempotency_key=key, request_hash=spec_hash(spec),
                                       **_fields(spec, code_version), submitter=submitter)

@@ -500,6 +500,11 @@ class Store:
             s.flush()
             return _campaign_record(self._campaign(s, campaign_id)), True
 
+    def has_idempotency_key(self, idempotency_key: str) -> bool:
+        """Whether ``idempotency_key`` was used before (a retry, not a new submission)."""
+        with self._reading() as s:
+            return s.get(IdempotencyKey, _key_hash(idempotency_key)) is not None
+
     def get_campaign(self, campaign_id: str) -> CampaignRecord:
         """The campaign ``campaign_id``; :class:`NotFound` if there is none."""
         with self._reading() as s:

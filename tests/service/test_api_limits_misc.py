@@ -174,3 +174,14 @@ def test_an_old_database_gets_the_submitter_column(tmp_path):
         assert store.count_submitted("key:abc") == 1 and rec.state == "queued"
     with sqlite3.connect(db) as conn:
         assert conn.execute("PRAGMA user_version").fetchone()[0] == 2
+
+
+def test_a_retry_with_its_idempotency_key_is_answered_over_the_limits(client):
+    """OTHER has one campaign queued (of its limit of 2): one more with a key fills it."""
+    key = {**OTHER, "Idempotency-Key": "retry-0001"}
+    first = client.post(f"{API}/campaigns", json={**BODY, "seed": 77}, headers=key)
+    assert first.status_code == 202, first.text
+    over = client.post(f"{API}/campaigns", json=BODY, headers=OTHER)
+    assert over.status_code == 429 and "max_queued_per_key" in over.text  # the limit ...
+    again = client.post(f"{API}/campaigns", json={**BODY, "seed": 77}, headers=key)
+    assert again.status_code == 202 and again.json()["id"] == first.json()["id"]  # ... a retry
