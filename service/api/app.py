@@ -33,11 +33,14 @@ from service.api import (
     routes_tunings,
 )
 from service.api.auth import KeyRing
-from service.api.deps import Services
+from service.api.deps import BusyError, ResimPool, Services
+from service.api.event_hub import EventHub
+from service.api.middleware import BodyLimit, ErrorGuard, install_access_log_redaction
 from service.api.schemas import API_PREFIX
 from service.api.settings import ServiceSettings
 from storage import (
     CampaignBusyError,
+    DatabaseUnavailable,
     IdempotencyConflict,
     InvalidCampaignIdError,
     InvalidTransition,
@@ -55,10 +58,16 @@ def _open(settings: ServiceSettings, stack: contextlib.ExitStack) -> Services:
     cluster = ClusterSettings(scheduler=settings.scheduler,
                               workers=None if settings.scheduler else settings.workers)
     client = stack.enter_context(connect(cluster))
-    runner = CampaignRunner(store, client, max_concurrent=settings.max_concurrent)
+    runner = CampaignRunner(store, client, max_concurrent=settings.max_concurrent,
+                            no_workers_s=settings.no_workers_s)
     runner.start()
     stack.callback(runner.stop)  # first out: detach the running campaigns
-    return Services(settings=settings, store=store, client=client, runner=runner)
+    resim = ResimPool(settings.resim_workers, settings.max_resim_per_key)
+    stack.callback(resim.close)
+    hub = EventHub(store, poll_s=settings.events_poll_s, max_streams=settings.max_streams,
+                   max_streams_per_key=settings.max_streams_per_key)
+    return Services(settings=settings, store=store, client=client, runner=runner, events=hub,
+                    resim=resim)
 
 
 @asynccontextmanager
@@ -72,6 +81,8 @@ async def lifespan(app: FastAPI):
                     len(settings.keys()))
         yield
     finally:
+        if app.state.services is not None:
+            await app.state.services.events.close()
         app.state.services = None
         await run_in_threadpool(stack.close)
 
@@ -95,6 +106,14 @@ def _install_handlers(app: FastAPI) -> None:
     async def conflict(request: Request, exc: Exception):
         return _problem(409, str(exc))
 
+    @app.exception_handler(DatabaseUnavailable)
+    async def database_unavailable(request: Request, exc: Exception):
+        return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "30"})
+
+    @app.exception_handler(BusyError)
+    async def busy(request: Request, exc: Exception):
+        return JSONResponse({"detail": str(exc)}, status_code=429, headers={"Retry-After": "5"})
+
     @app.exception_handler(QueueFullError)
     async def queue_full(request: Request, exc: Exception):
         return JSONResponse({"detail": str(exc)}, status_code=429, headers={"Retry-After": "30"})
@@ -103,10 +122,7 @@ def _install_handlers(app: FastAPI) -> None:
     async def results_error(request: Request, exc: Exception):
         return _problem(422, str(exc))
 
-    @app.exception_handler(Exception)
-    async def internal(request: Request, exc: Exception):
-        logger.error("internal error on %s %s", request.method, request.url.path, exc_info=exc)
-        return _problem(500, "internal server error (the service log has the details)")
+    # anything else: middleware.ErrorGuard (500 with Connection: close, logged once, cut short)
 
 
 def _openapi(app: FastAPI):
@@ -122,6 +138,21 @@ def _openapi(app: FastAPI):
         return app.openapi_schema
 
     return build
+
+
+UPLOAD_OVERHEAD_BYTES = 64 * 1024  # multipart boundaries and part headers
+
+
+def body_limits(settings: ServiceSettings):
+    """``(method, path) -> (bytes, setting)`` for the routes whose body is limited."""
+    table = {("POST", f"{API_PREFIX}/campaigns"): (settings.max_spec_bytes, "max_spec_bytes"),
+             ("POST", f"{API_PREFIX}/cases"): (settings.max_upload_bytes + UPLOAD_OVERHEAD_BYTES,
+                                              "max_upload_bytes")}
+
+    def limits(method: str, path: str) -> tuple[int, str] | None:
+        return table.get((method, path.rstrip("/") or "/"))
+
+    return limits
 
 
 def create_app(settings: ServiceSettings | None = None) -> FastAPI:
@@ -140,5 +171,8 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         app.include_router(module.router, prefix=API_PREFIX)
     routes_dashboard.mount_dashboard(app)
     _install_handlers(app)
+    app.add_middleware(BodyLimit, limits=body_limits(settings))
+    app.add_middleware(ErrorGuard)  # added last: the outermost of the two
+    install_access_log_redaction()
     app.openapi = _openapi(app)
     return app

@@ -22,12 +22,13 @@ from campaigns.cases import (
     upload_case,
 )
 from campaigns.spec import preset_spec_names, spec_from_preset
-from service.api.auth import read_access, write_access
+from service.api.auth import has_valid_key, read_access, write_access
 from service.api.deps import Services, services
 from service.api.schemas import (
     API_PREFIX,
     CaseList,
     CaseOut,
+    DatabaseCheck,
     Health,
     PresetList,
     PresetOut,
@@ -75,6 +76,16 @@ def get_case(case_id: str, _: Annotated[object, Depends(read_access)],
     return CaseOut(**asdict(case_info(svc.store, case_id)))
 
 
+@router.delete("/cases/{case_id}", status_code=status.HTTP_204_NO_CONTENT, tags=["cases"],
+               responses={404: {"model": Problem},
+                          409: {"model": Problem, "description": "a campaign uses it"}},
+               summary="delete an uploaded case (refused while a stored campaign uses it)")
+def delete_case(case_id: str, _: Annotated[object, Depends(write_access)],
+                svc: Annotated[Services, Depends(services)]) -> Response:
+    svc.store.delete_case(case_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
 def _too_large(settings, size: int | None = None) -> JSONResponse:
     got = f"{size} bytes" if size is not None else "the upload"
     return JSONResponse({"detail": f"{got} is over this server's limit of "
@@ -120,8 +131,16 @@ async def post_case(request: Request, response: Response,
         files[name] = (item.filename or "", content)
     if "file" not in files:
         return _field_error("file", "field required: the case file")
-    if sum(len(c) for _, c in files.values()) > limit:
+    size = sum(len(c) for _, c in files.values())
+    if size > limit:
         return _too_large(svc.settings)
+    stored = await svc.in_thread(svc.store.total_case_bytes)
+    total_limit = svc.settings.max_uploads_total_bytes
+    if stored + size > total_limit:
+        return JSONResponse({"detail": f"the uploaded cases take {stored} bytes; {size} more "
+                                       f"is over this server's limit of {total_limit} bytes "
+                                       "(max_uploads_total_bytes): delete some (DELETE "
+                                       "/cases/{id})"}, status_code=413)
     try:
         info = await svc.in_thread(upload_case, svc.store, *files["file"], files.get("dyr"))
     except CaseFormatError as exc:
@@ -145,8 +164,9 @@ def _presets() -> PresetList:
                              for n in preset_spec_names()])
 
 
-def _db_check(svc: Services) -> None:
+def _db_check(svc: Services):
     svc.store.list_campaigns(limit=1)
+    return svc.store.write_status()
 
 
 def _scheduler_check(svc: Services) -> int:
@@ -161,20 +181,31 @@ async def health(request: Request):
     svc: Services | None = getattr(request.app.state, "services", None)
     if svc is None:
         raise HTTPException(503, "the service is starting or stopping")
-    db = {"ok": True, "detail": None}
+    problems: list[str] = []
+    db = DatabaseCheck(ok=True)
     try:
-        await asyncio.wait_for(svc.in_thread(_db_check, svc), HEALTH_TIMEOUT_S)
+        writes = await asyncio.wait_for(svc.in_thread(_db_check, svc), HEALTH_TIMEOUT_S)
+        db.writable = writes.ok
+        if not writes.ok:
+            db.detail = writes.detail
+            problems.append(f"the database does not take writes: {writes.detail}")
     except Exception as exc:
-        db = {"ok": False, "detail": f"{type(exc).__name__}: {exc}"[:300]}
-    sched = SchedulerCheck(ok=True, address=svc.client.scheduler.address)
+        db.ok, db.detail = False, f"{type(exc).__name__}: {exc}"[:300]
+    sched = SchedulerCheck(ok=True, address=svc.client.scheduler.address
+                           if has_valid_key(request) else None)
     try:
         sched.workers = await asyncio.wait_for(svc.in_thread(_scheduler_check, svc),
                                                HEALTH_TIMEOUT_S)
         if svc.client.status != "running":
             raise RuntimeError(f"dask client is {svc.client.status}")
+        if not sched.workers:
+            problems.append("the dask cluster has no worker")
     except Exception as exc:
         sched.ok, sched.detail = False, f"{type(exc).__name__}: {exc}"[:300]
-    ok = db["ok"] and sched.ok
-    body = Health(status="ok" if ok else "unavailable", database=db, scheduler=sched,
+    if svc.runner.has_unsettled():
+        problems.append("a failed campaign's state is not stored yet")
+    ok = db.ok and sched.ok
+    status_ = "unavailable" if not ok else "degraded" if problems else "ok"
+    body = Health(status=status_, problems=problems, database=db, scheduler=sched,
                   running=len(svc.runner.running()))
     return JSONResponse(body.model_dump(mode="json"), status_code=200 if ok else 503)
