@@ -4,6 +4,8 @@ initialisation from the power flow. The registry below lists them in initialisat
 
 from simcore.models.classical import ClassicalMachine
 from simcore.models.exciter_dc1 import ExciterDC1Model
+from simcore.models.gfl_params import GFLParams
+from simcore.models.gfl_regca import GFLModel
 from simcore.models.governor_tg1 import GovernorTG1Model
 from simcore.models.gsc import GSCModel
 from simcore.models.infinite_bus import InfiniteBusModel
@@ -23,9 +25,11 @@ MODELS = (
     ("pss2", PSS2Model),
     ("infinite_bus", InfiniteBusModel),
     ("static_gen", StaticGeneratorModel),
+    ("gfl", GFLModel),
     ("zip_load", ZIPLoadModel),
 )
 
-__all__ = ["MODELS", "ClassicalMachine", "ExciterDC1Model", "GSCModel", "GovernorTG1Model",
+__all__ = ["MODELS", "ClassicalMachine", "ExciterDC1Model", "GFLModel",
+           "GFLParams", "GSCModel", "GovernorTG1Model",
            "InfiniteBusModel", "PSS2Model", "SixthOrderMachine", "StaticGeneratorModel",
            "TwoAxisMachine", "ZIPLoadModel"]
