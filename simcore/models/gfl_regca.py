@@ -404,3 +404,14 @@ class GFLModel:
     def currents(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """``ip``, ``iq`` (pu MBASE) of every realisation, ``(B, n)``."""
         return {"ip": x[:, self.col("ip")], "iq": x[:, self.col("iq")]}
+
+    def injection(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray | None = None
+                  ) -> np.ndarray:
+        """``P + jQ`` of every converter into its bus, ``(b, n)`` pu system base, at
+        ``x (b, nx)``, ``y (b, ny)`` (realisations ``sel``, default all in order)."""
+        sel = np.arange(x.shape[0]) if sel is None else np.asarray(sel)
+        full = sel.size == self.B and bool(np.all(sel == np.arange(self.B)))
+        ctx = EvalContext(x=x, y=y, sel=sel, layout=self.layout, full=full)
+        _, pe, qe = self._equations(ctx, derivs=False)
+        st = self.status[sel] * self.scale
+        return st * (pe.v + 1j * qe.v)
