@@ -1,0 +1,170 @@
+"""Grid-following converter (REGC_A + REEC_A, simcore.models.gfl_regca): analytic Jacobian
+against central finite differences in every control mode and on the limits, equilibrium at the
+power flow, parameter and initialisation errors, the builder hook."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from simcore.build import build_system
+from simcore.build_gfl import add_gfl_converters, static_to_gfl
+from simcore.build_machines import MachineSpec
+from simcore.models.gfl_params import GFLParams
+from simcore.smallsignal import analyse
+from tests.helpers import assert_jacobian_matches_fd, perturbed_state
+
+B = 3
+WIDE = dict(q_max=2.0, q_min=-2.0, p_max=2.0, i_max=2.5)  # wscc9's unit 3 is 0.85 pu on 100 MVA
+MODES = {
+    "q": GFLParams(**WIDE),
+    "pf": GFLParams(q_control="pf", **WIDE),
+    "v": GFLParams(q_control="v", kvp=0.5, **WIDE),
+    "q+pll": GFLParams(pll=True, **WIDE),
+    "v+pll+p-priority": GFLParams(q_control="v", pll=True, pq_priority="p", **WIDE),
+    "pf+vdl": GFLParams(q_control="pf", vdl=True, **WIDE),
+    "algebraic lags": GFLParams(trv=0.0, tpord=0.0, tiq=0.0, tp=0.0, tfltr=0.0, **WIDE),
+}
+
+
+def _system(case, pf, params, B=B, load_model="p"):
+    """wscc9 with classical machines at buses 1, 2 and a GFL converter at bus 3."""
+    system = build_system(case, None, B=B, pf=pf, load_model=load_model,
+                          machines=MachineSpec("classical", damping=1.0), static_generators=(2,))
+    return static_to_gfl(system, pf, params)
+
+
+@pytest.mark.parametrize("name", sorted(MODES))
+def test_initial_point_is_an_equilibrium(case, pf, name):
+    system = _system(case, pf, MODES[name], B=2)
+    f, g = system.residual(system.x0, system.y0, np.arange(2))
+    assert np.abs(f).max() < 1e-12
+    assert np.abs(g).max() < 1e-12
+    gfl = system.model("gfl")
+    s = gfl.injection(system.x0, system.y0)
+    np.testing.assert_allclose(s[0], [pf.gen_p[2] + 1j * pf.gen_q[2]], atol=1e-12)
+
+
+@pytest.mark.parametrize("name", sorted(MODES))
+@pytest.mark.parametrize("load_model", ["p", "z"])
+def test_jacobian_matches_finite_differences(case, pf, name, load_model):
+    system = _system(case, pf, MODES[name], load_model=load_model)
+    x, y = perturbed_state(system, np.random.default_rng(len(name)), scale=0.01)
+    assert_jacobian_matches_fd(system, x, y, np.arange(B))
+
+
+def _set(system, x, y, b, **values):
+    """Set GFL states (by name) and the plant's bus voltage ``v`` in realisation ``b``."""
+    gfl = system.model("gfl")
+    for name, val in values.items():
+        if name == "v":
+            y[b, system.layout.n_bus + gfl.bus_pos] = val
+        else:
+            x[b, gfl.col(name)] = val
+
+
+def test_jacobian_on_the_limits(case, pf):
+    """Each realisation sits well inside another branch of the limits: a voltage dip (freeze,
+    Iqinj, LVG, LVPL), a high voltage (HVG, Iolim not reached), the current limit with Q
+    priority; FD matches the analytic Jacobian on every branch."""
+    params = GFLParams(q_control="v", kvp=0.5, **{**WIDE, "i_max": 1.0})
+    system = _system(case, pf, params)
+    x, y = perturbed_state(system, np.random.default_rng(7), scale=1e-3)
+    _set(system, x, y, 0, v=0.6, vt=0.62, vl=0.6, ip=0.9)  # dip; LVG and LVPL slopes
+    _set(system, x, y, 1, v=1.35, vt=1.3, vl=1.3)  # over-voltage: HVG, dip (v > v_up)
+    _set(system, x, y, 2, xv=1.5, pord=0.8)  # Iqcmd on -/+Iqmax, Ipmax from Imax^2 - Iq^2
+    gfl = system.model("gfl")
+    f, _ = system.residual(x, y, np.arange(B))
+    assert f[0, gfl.col("pord")[0]] == 0.0 and f[0, gfl.col("xv")[0]] == 0.0  # frozen
+    assert_jacobian_matches_fd(system, x, y, np.arange(B))
+    limits = analyse(system, np.concatenate([x, y], axis=1)).active_limits
+    assert "gfl_3.v_dip" in limits[0] and "gfl_3.lvg" in limits[0]
+    assert "gfl_3.volim" in limits[1]
+
+
+def test_linearisation_ignores_the_limits(case, pf):
+    """At the operating point no limit binds: the eigenvalues with and without the limits
+    (limits_active) are the same, and the GFL adds its 8 states."""
+    system = _system(case, pf, MODES["q"], B=1)
+    ss = analyse(system)
+    assert ss.active_limits == [[]]
+    gfl = system.model("gfl")
+    gfl.limits_active = False
+    ss_free = analyse(system)
+    np.testing.assert_allclose(np.sort_complex(ss.valid(0)), np.sort_complex(ss_free.valid(0)),
+                               rtol=1e-9, atol=1e-9)
+    assert np.all(ss.valid(0).real < 0)
+
+
+def test_scaled_to_the_rating(case, pf):
+    """The converter's currents are per unit of its MBASE: a 200 MVA unit has half the current
+    of the 100 MVA one for the same power."""
+    gens = list(case.generators)
+
+    def rated(mva):
+        return dataclasses.replace(case, generators=(*gens[:2], dataclasses.replace(
+            gens[2], mbase=mva)))
+
+    s100 = _system(rated(100.0), pf, MODES["q"], B=1)
+    s200 = _system(rated(200.0), pf, MODES["q"], B=1)
+    i100 = s100.model("gfl").currents(s100.x0)["ip"]
+    i200 = s200.model("gfl").currents(s200.x0)["ip"]
+    np.testing.assert_allclose(i200, 0.5 * i100)
+    f, g = s200.residual(s200.x0, s200.y0, np.arange(1))
+    assert max(np.abs(f).max(), np.abs(g).max()) < 1e-12
+
+
+def test_initialisation_names_the_violated_limit(case, pf):
+    """wscc9's unit 3 (0.85 pu P on 100 MVA, -0.109 pu Q) against tight limits."""
+    for params, field in ((GFLParams(p_max=0.5), "p_max"),
+                          (GFLParams(q_min=-0.05, p_max=2.0), "q_min"),
+                          (GFLParams(i_max=0.5, p_max=2.0, q_min=-2.0), "i_max"),
+                          (GFLParams(v_up=1.01, p_max=2.0, q_min=-2.0), "v_dip")):
+        with pytest.raises(ValueError, match=rf"^{field}: converter gfl_3"):
+            _system(case, pf, params, B=1)
+
+
+@pytest.mark.parametrize(("kw", "field"), [
+    ({"q_control": "x"}, "q_control"), ({"pq_priority": "both"}, "pq_priority"),
+    ({"tg": 0.0}, "tg"), ({"trv": -1.0}, "trv"), ({"zerox": 0.95}, "zerox"),
+    ({"dbd1": 0.01}, "dbd1"), ({"iolim": 0.5}, "iolim"), ({"i_max": float("nan")}, "i_max"),
+    ({"pll": 1}, "pll"), ({"vq_points": (0.5, 0.4, 0.8, 1.0)}, "vq_points"),
+    ({"iq_points": (1.0, 2.0)}, "iq_points"), ({"kp_pll": -1.0}, "kp_pll"),
+])
+def test_params_errors_name_the_field(kw, field):
+    with pytest.raises(ValueError, match=rf"^{field}:"):
+        GFLParams(**kw)
+
+
+def test_params_from_dict():
+    assert GFLParams.from_dict({"tg": 0.05, "vq_points": [0.1, 0.5]
+                                , "iq_points": [1.0, 2.0]}).vq_points == (0.1, 0.5)
+    with pytest.raises(ValueError, match=r"^tq: not a GFL parameter"):
+        GFLParams.from_dict({"tq": 1.0})
+
+
+def test_add_gfl_converters_hook(case, pf):
+    """The builder hook on its own: one model, states laid out after the existing ones, labels
+    per bus, positions in case.generators; an empty list adds nothing."""
+    from simcore.dae import Layout
+
+    layout = Layout(n_bus=case.n_bus, bus_numbers=case.bus_numbers)
+    layout.add_states(["other.a"])
+    gens = [(1, case.generators[1]), (2, case.generators[2])]
+    s_gen = pf.gen_p + 1j * pf.gen_q
+    models, xs = add_gfl_converters(layout, case, gens, s_gen, pf, 2, GFLParams(**WIDE))
+    (m,) = models
+    assert m.labels == ["gfl_2", "gfl_3"] and list(m.gen_positions) == [1, 2]
+    assert layout.state_names[1] == "gfl_2.vt" and layout.nx == 1 + 2 * 8
+    assert xs[0].shape == (16,)
+    assert add_gfl_converters(layout, case, [], s_gen, pf, 2) == ([], [])
+    with pytest.raises(TypeError, match="^params:"):
+        add_gfl_converters(layout, case, gens, s_gen, pf, 2, {"tg": 0.1})
+
+
+def test_compiled_kernel_refuses_gfl(case, pf):
+    from simcore import compiled
+
+    assert not compiled.supports(_system(case, pf, MODES["q"], B=1))
