@@ -160,7 +160,7 @@ def test_add_gfl_converters_hook(case, pf):
     assert layout.state_names[1] == "gfl_2.vt" and layout.nx == 1 + 2 * 8
     assert xs[0].shape == (16,)
     assert add_gfl_converters(layout, case, [], s_gen, pf, 2) == ([], [])
-    with pytest.raises(TypeError, match="^params:"):
+    with pytest.raises(TypeError, match=r"^params:"):
         add_gfl_converters(layout, case, gens, s_gen, pf, 2, {"tg": 0.1})
 
 
