@@ -164,7 +164,41 @@ def test_add_gfl_converters_hook(case, pf):
         add_gfl_converters(layout, case, gens, s_gen, pf, 2, {"tg": 0.1})
 
 
-def test_compiled_kernel_refuses_gfl(case, pf):
+def test_with_gsc_converters(case, pf):
+    """GSC converters at buses 1, 2 and a GFL converter at bus 3: equilibrium, FD Jacobian;
+    the compiled kernel (GSC + ZIP loads only) refuses the system."""
     from simcore import compiled
+    from tests.helpers import random_gsc_spec
 
+    rng = np.random.default_rng(11)
+    system = build_system(case, random_gsc_spec(rng, 2, n=2), B=2, pf=pf,
+                          static_generators=(2,))
+    system = static_to_gfl(system, pf, MODES["v"])
+    f, g = system.residual(system.x0, system.y0, np.arange(2))
+    assert max(np.abs(f).max(), np.abs(g).max()) < 1e-12
+    x, y = perturbed_state(system, rng, scale=0.01)
+    assert_jacobian_matches_fd(system, x, y, np.arange(2))
+    assert not compiled.supports(system)
     assert not compiled.supports(_system(case, pf, MODES["q"], B=1))
+
+
+def test_activsg2000_renewables_initialise():
+    """ACTIVSg2000's generators without a machine record (its wind and solar plants) start
+    inside every limit of the default parameters."""
+    from simcore.build_machines import resolve_data
+    from simcore.cases import load_case
+    from simcore.dae import Layout
+    from simcore.powerflow import solve_power_flow
+
+    big = load_case("activsg2000")
+    big_pf = solve_power_flow(big)
+    data = resolve_data(big, MachineSpec("from-data"))
+    gens = [(k, g) for k, g in enumerate(big.generators)
+            if data.find("machines", g.bus, 1 + sum(o.bus == g.bus
+                                                    for o in big.generators[:k])) is None]
+    assert len(gens) == 98
+    layout = Layout(n_bus=big.n_bus, bus_numbers=big.bus_numbers)
+    (m,), (x0,) = add_gfl_converters(layout, big, gens, big_pf.gen_p + 1j * big_pf.gen_q,
+                                     big_pf, 1)
+    ip = x0.reshape(m.n, -1)[:, m.STATES.index("ip")]
+    assert m.n == 98 and np.all(ip > 0) and np.all(ip <= GFLParams().i_max)
