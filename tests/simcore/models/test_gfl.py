@@ -202,3 +202,40 @@ def test_activsg2000_renewables_initialise():
                                      big_pf, 1)
     ip = x0.reshape(m.n, -1)[:, m.STATES.index("ip")]
     assert m.n == 98 and np.all(ip > 0) and np.all(ip <= GFLParams().i_max)
+
+
+def test_pll_angle_in_the_zero_mode(case, pf):
+    """Without an infinite bus a uniform shift of every angle, the PLL's included, is an
+    equilibrium: the structural zero mode is removed and every other mode is stable; the
+    sparse eigenvalue path finds the same rightmost mode."""
+    system = _system(case, pf, MODES["q+pll"], B=1)
+    vec = system.angle_vector()
+    assert vec[system.model("gfl").col("th")].tolist() == [1.0]
+    x = system.x0 + 0.3 * vec[: system.layout.nx]
+    y = system.y0 + 0.3 * vec[system.layout.nx :]
+    f, g = system.residual(x, y, np.arange(1))
+    assert max(np.abs(f).max(), np.abs(g).max()) < 1e-12
+    ss = analyse(system, method="dense")
+    assert ss.zero_mode_removed[0]
+    lam = ss.valid(0)
+    assert np.all(lam.real < 0)
+    sp = analyse(system, method="sparse", vectors=False)
+    right = lam[np.argmax(lam.real)]
+    got = sp.valid(0)
+    assert np.min(np.abs(got - right)) < 1e-6 * max(1.0, abs(right))
+
+
+def test_trip_removes_the_injection(case, pf):
+    """``GeneratorTrip`` finds the converter by its generator position and zeroes its output;
+    the machines take up the loss and the run goes on."""
+    from simcore.events import GeneratorTrip
+    from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
+
+    system = _system(case, pf, MODES["q"], B=2)
+    res = TrapezoidIntegrator(system, IntegratorOptions(t_end=0.5, dt=0.01)).run(
+        events=[GeneratorTrip(0.1, 3)])
+    assert not res.failed.any()
+    gfl = system.model("gfl")
+    nx = system.layout.nx
+    np.testing.assert_array_equal(gfl.injection(res.z[:, :nx], res.z[:, nx:]), 0.0)
+    assert gfl.status.tolist() == [[0.0], [0.0]]
