@@ -134,19 +134,15 @@ def _sqrt_pos(u: _D) -> _D:
     return u.func(r, np.where(pos, 0.5 / np.where(pos, r, 1.0), 0.0))
 
 
-def _piecewise(u: _D, xs: np.ndarray, ys: np.ndarray) -> _D:
-    """Piecewise-linear ``ys(xs)`` at ``u`` (per device tables ``(n, k)``), flat outside."""
-    val = np.empty_like(u.v)
-    slope = np.zeros_like(u.v)
-    for j in range(xs.shape[0]):
-        x, y = xs[j], ys[j]
-        val[:, j] = np.interp(u.v[:, j], x, y)
-        seg = np.clip(np.searchsorted(x, u.v[:, j], side="right") - 1, 0, x.size - 2)
-        inside = (u.v[:, j] > x[0]) & (u.v[:, j] < x[-1])
-        dx = x[seg + 1] - x[seg]
-        slope[:, j] = np.where(inside & (dx > 0), (y[seg + 1] - y[seg]) / np.where(dx > 0, dx, 1),
-                               0.0)
-    return u.func(val, slope)
+def _piecewise(u: _D, xs, ys) -> _D:
+    """Piecewise-linear ``ys(xs)`` (one table ``(k,)`` for every device) at ``u``, flat
+    outside ``[xs[0], xs[-1]]``; the slope is 0 outside and on flat segments."""
+    x, y = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
+    val = np.interp(u.v, x, y)
+    seg = np.clip(np.searchsorted(x, u.v, side="right") - 1, 0, x.size - 2)
+    slopes = np.diff(y) / np.diff(x)
+    inside = (u.v > x[0]) & (u.v < x[-1])
+    return u.func(val, np.where(inside, slopes[seg], 0.0))
 
 
 class GFLModel:
@@ -178,11 +174,6 @@ class GFLModel:
         self.gen_positions: np.ndarray | None = None
         self.setpoints: dict[str, np.ndarray] = {}
         self._builder = BlockBuilder(layout)
-        p = params
-        self._vdl1 = (np.tile(np.asarray(p.vq_points, float), (self.n, 1)),
-                      np.tile(np.asarray(p.iq_points, float), (self.n, 1)))
-        self._vdl2 = (np.tile(np.asarray(p.vp_points, float), (self.n, 1)),
-                      np.tile(np.asarray(p.ip_points, float), (self.n, 1)))
 
     # --- layout helpers -------------------------------------------------------------------
     def col(self, state: str) -> np.ndarray:
@@ -261,8 +252,8 @@ class GFLModel:
         qref = xs["pe"] * sp["tan_phi"] if p.q_control == "pf" else _D(sp["q_ref"])
         qref = _clip_lo_first(qref, p.q_min, p.q_max, lim)
         if p.vdl:
-            iq_lim_v = _piecewise(vt, *self._vdl1)
-            ip_lim_v = _piecewise(vt, *self._vdl2)
+            iq_lim_v = _piecewise(vt, p.vq_points, p.iq_points)
+            ip_lim_v = _piecewise(vt, p.vp_points, p.ip_points)
             iq_lim_v = iq_lim_v.where(iq_lim_v.v < p.i_max, p.i_max)
             ip_lim_v = ip_lim_v.where(ip_lim_v.v < p.i_max, p.i_max)
         else:
@@ -299,8 +290,7 @@ class GFLModel:
         if lim:
             iqout = iqout.where(iqout.v > p.iolim, p.iolim)
         if lim:
-            lvg = _piecewise(v, np.tile([p.lvpnt0, p.lvpnt1], (self.n, 1)),
-                             np.tile([0.0, 1.0], (self.n, 1)))
+            lvg = _piecewise(v, (p.lvpnt0, p.lvpnt1), (0.0, 1.0))
             ipout = ip * lvg
         else:
             ipout = ip
@@ -334,8 +324,7 @@ class GFLModel:
         if lim:
             ip_rate = ip_rate.where(ip_rate.v < p.tg * p.rrpwr, p.tg * p.rrpwr)
             if p.lvplsw:
-                lvpl = _piecewise(xs["vl"], np.tile([p.zerox, p.brkpt], (self.n, 1)),
-                                  np.tile([0.0, p.lvpl1], (self.n, 1)))
+                lvpl = _piecewise(xs["vl"], (p.zerox, p.brkpt), (0.0, p.lvpl1))
                 lvpl = lvpl.where(xs["vl"].v < p.brkpt, 1e4)  # no limit above brkpt
                 over = (ip.v >= lvpl.v) & (ip_rate.v > 0)
                 pull = lvpl - ip

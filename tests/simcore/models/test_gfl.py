@@ -17,7 +17,7 @@ from simcore.smallsignal import analyse
 from tests.helpers import assert_jacobian_matches_fd, perturbed_state
 
 B = 3
-WIDE = dict(q_max=2.0, q_min=-2.0, p_max=2.0, i_max=2.5)  # wscc9's unit 3 is 0.85 pu on 100 MVA
+WIDE = dict(q_max=2.0, q_min=-2.0, p_max=2.0, i_max=2.5)  # room for the perturbed states
 MODES = {
     "q": GFLParams(**WIDE),
     "pf": GFLParams(q_control="pf", **WIDE),
@@ -84,6 +84,28 @@ def test_jacobian_on_the_limits(case, pf):
     assert "gfl_3.volim" in limits[1]
 
 
+@pytest.mark.parametrize("priority", ["q", "p"])
+def test_jacobian_on_the_vdl_limits(case, pf, priority):
+    """The voltage-dependent current limits bind on a sloped segment (filtered voltage 0.6 pu,
+    the terminal voltage normal): Q priority limits Iqcmd by VDL1, P priority Ipcmd by VDL2
+    (unit 3 of wscc9: 0.647 pu active current on its 128 MVA)."""
+    table = dict(vq_points=(0.2, 0.4, 0.8, 1.0), iq_points=(0.2, 0.5, 0.9, 1.2),
+                 vp_points=(0.2, 0.4, 0.8, 1.0), ip_points=(0.2, 0.5, 0.9, 1.2))
+    params = GFLParams(vdl=True, pq_priority=priority, **table, **WIDE)
+    system = _system(case, pf, params)
+    x, y = perturbed_state(system, np.random.default_rng(8), scale=1e-3)
+    for b in range(B):
+        _set(system, x, y, b, vt=0.42 + 0.05 * b, s4=0.9)  # limits 0.52 .. 0.62 pu
+    gfl = system.model("gfl")
+    f, _ = system.residual(x, y, np.arange(B))
+    vt = x[:, gfl.col("vt")[0]]
+    lim = 0.5 + (vt - 0.4) * 1.0  # the tables' slope on [0.4, 0.8]
+    target = x[:, gfl.col("iq" if priority == "q" else "ip")[0]] + f[:, gfl.col(
+        "iq" if priority == "q" else "ip")[0]]
+    np.testing.assert_allclose(target, lim, rtol=1e-12)  # the command sits on the limit
+    assert_jacobian_matches_fd(system, x, y, np.arange(B))
+
+
 def test_linearisation_ignores_the_limits(case, pf):
     """At the operating point no limit binds: the eigenvalues with and without the limits
     (limits_active) are the same, and the GFL adds its 8 states."""
@@ -117,7 +139,7 @@ def test_scaled_to_the_rating(case, pf):
 
 
 def test_initialisation_names_the_violated_limit(case, pf):
-    """wscc9's unit 3 (0.85 pu P on 100 MVA, -0.109 pu Q) against tight limits."""
+    """wscc9's unit 3 (0.66 pu P, -0.085 pu Q on its 128 MVA) against tight limits."""
     for params, field in ((GFLParams(p_max=0.5), "p_max"),
                           (GFLParams(q_min=-0.05, p_max=2.0), "q_min"),
                           (GFLParams(i_max=0.5, p_max=2.0, q_min=-2.0), "i_max"),
