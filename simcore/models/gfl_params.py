@@ -51,6 +51,7 @@ class GFLParams:
     q_min: float = -0.436
     kvp: float = 0.0
     kvi: float = 40.0
+    kc: float = 0.0  # pu voltage / pu Q: reactive droop of the voltage control (REPC_A's Kc)
     tiq: float = 0.02
     p_max: float = 1.0
     p_min: float = 0.0
@@ -86,7 +87,7 @@ class GFLParams:
         for name in LAG_TIMES:
             if getattr(self, name) < 0:
                 raise bad(name, "must be >= 0")
-        for name in ("khv", "kqv", "kvp", "kvi", "v_ref0"):
+        for name in ("khv", "kqv", "kvp", "kvi", "kc", "v_ref0"):
             if getattr(self, name) < 0:
                 raise bad(name, "must be >= 0")
         pairs = (("zerox", "brkpt"), ("lvpnt0", "lvpnt1"), ("v_dip", "v_up"),

@@ -9,7 +9,7 @@ sign). States per device::
     Trv    vt'   = v - vt                                  REEC_A voltage filter
     Tp     pe'   = Pe - pe                                 REEC_A power filter (PF control)
     Tiq    s4'   = Qref / vp - s4                          Q / PF control (frozen in a dip)
-           xv'   = Kvi (v_ref - vt)                        V control PI (frozen in a dip; AW)
+           xv'   = Kvi verr                                V control PI (frozen in a dip; AW)
     Tpord  pord' = p_ref - pord                            on [Pmin, Pmax] (frozen in a dip)
     Tg     ip'   = min(Ipcmd - ip, Tg Rrpwr)               REGC_A, upper limit LVPL(vl)
     Tg     iq'   = clip(Iqcmd - iq, Tg Iqrmin, Tg Iqrmax)  REGC_A
@@ -19,7 +19,8 @@ sign). States per device::
 
 with ``vp = max(v, 0.01)``, ``Qref`` = ``q0`` (``q_control="q"``) or ``pe tan(phi0)``
 (``"pf"``), on ``[Qmin, Qmax]``; ``Qsel = s4`` (``"q"``, ``"pf"``) or
-``clip(Kvp (v_ref - vt) + xv, -Iqmax, Iqmax)`` (``"v"``, ``v_ref`` the power-flow voltage);
+``clip(Kvp verr + xv, -Iqmax, Iqmax)`` (``"v"``, ``verr = v_ref - vt - Kc (Qe - q0)``,
+``v_ref`` the power-flow voltage, ``Kc`` an optional reactive droop);
 ``Iqinj = clip(Kqv db(v_ref0 - vt), Iql1, Iqh1)`` during a voltage dip
 (``v < Vdip`` or ``v > Vup``), zero otherwise; ``Iqcmd = clip(Qsel + Iqinj, -Iqmax, Iqmax)``,
 ``Ipcmd = clip(pord / vp, 0, Ipmax)``. Current limit, Q priority: ``Iqmax = min(VDL1(vt),
@@ -248,6 +249,24 @@ class GFLModel:
         vt, ip, iq = xs["vt"], xs["ip"], xs["iq"]
         dip = ((v.v < p.v_dip) | (v.v > p.v_up)) if lim else np.zeros((b, self.n), bool)
         vp = v.where(v.v > V_FLOOR, V_FLOOR) if lim else v
+        # --- REGC_A output (states and terminal voltage only)
+        dv_hv = (v - p.volim) * p.khv
+        hvg = dv_hv.where(dv_hv.v > 0, 0.0) if lim else _D(np.zeros((b, self.n)))
+        iqout = iq - hvg
+        if lim:
+            iqout = iqout.where(iqout.v > p.iolim, p.iolim)
+        if lim:
+            lvg = _piecewise(v, (p.lvpnt0, p.lvpnt1), (0.0, 1.0))
+            ipout = ip * lvg
+        else:
+            ipout = ip
+        if p.pll:
+            e = theta - xs["th"]
+            c, s = e.func(np.cos(e.v), -np.sin(e.v)), e.func(np.sin(e.v), np.cos(e.v))
+            pe = v * (ipout * c - iqout * s)
+            qe = v * (ipout * s + iqout * c)
+        else:
+            pe, qe = v * ipout, v * iqout
         # --- REEC_A: reactive path
         qref = xs["pe"] * sp["tan_phi"] if p.q_control == "pf" else _D(sp["q_ref"])
         qref = _clip_lo_first(qref, p.q_min, p.q_max, lim)
@@ -259,6 +278,8 @@ class GFLModel:
         else:
             iq_lim_v = ip_lim_v = _D(np.full((b, self.n), p.i_max))
         verr = _D(sp["v_ref"]) - vt
+        if p.kc:  # reactive droop (REPC_A VCmpFlag = 0 style) on the unit's own Q
+            verr = verr - (qe - sp["q_ref"]) * p.kc
         pord_lim = _clip_lo_first(xs["pord"], p.p_min, p.p_max, lim)
         ip_raw = pord_lim / vp
         if p.pq_priority == "p":
@@ -283,24 +304,6 @@ class GFLModel:
         if p.pq_priority == "q":
             ipmax = _sqrt_pos(p.i_max**2 - iqcmd * iqcmd)
             ipcmd = _clip_lo_first(ip_raw, 0.0, ipmax, lim) if lim else ip_raw
-        # --- REGC_A
-        dv_hv = (v - p.volim) * p.khv
-        hvg = dv_hv.where(dv_hv.v > 0, 0.0) if lim else _D(np.zeros((b, self.n)))
-        iqout = iq - hvg
-        if lim:
-            iqout = iqout.where(iqout.v > p.iolim, p.iolim)
-        if lim:
-            lvg = _piecewise(v, (p.lvpnt0, p.lvpnt1), (0.0, 1.0))
-            ipout = ip * lvg
-        else:
-            ipout = ip
-        if p.pll:
-            e = theta - xs["th"]
-            c, s = e.func(np.cos(e.v), -np.sin(e.v)), e.func(np.sin(e.v), np.cos(e.v))
-            pe = v * (ipout * c - iqout * s)
-            qe = v * (ipout * s + iqout * c)
-        else:
-            pe, qe = v * ipout, v * iqout
         # --- right-hand sides
         f: dict[str, _D] = {}
         f["vt"] = v - vt

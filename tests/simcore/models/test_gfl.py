@@ -22,6 +22,7 @@ MODES = {
     "q": GFLParams(**WIDE),
     "pf": GFLParams(q_control="pf", **WIDE),
     "v": GFLParams(q_control="v", kvp=0.5, **WIDE),
+    "v+droop": GFLParams(q_control="v", kvp=0.5, kc=0.05, **WIDE),
     "q+pll": GFLParams(pll=True, **WIDE),
     "v+pll+p-priority": GFLParams(q_control="v", pll=True, pq_priority="p", **WIDE),
     "pf+vdl": GFLParams(q_control="pf", vdl=True, **WIDE),
@@ -261,3 +262,34 @@ def test_trip_removes_the_injection(case, pf):
     nx = system.layout.nx
     np.testing.assert_array_equal(gfl.injection(res.z[:, :nx], res.z[:, nx:]), 0.0)
     assert gfl.status.tolist() == [[0.0], [0.0]]
+
+
+def test_voltage_control_droop_in_steady_state(case, pf):
+    """Local voltage control with droop ``Kc``: after a load step the PI integrates
+    ``v_ref - vt - Kc (Q - Q0)`` to zero, so the plant's Q change is the voltage deviation over
+    ``Kc``; without droop the voltage returns to its reference."""
+    from simcore.events import LoadStep
+    from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
+
+    out = {}
+    for kc in (0.0, 0.1):
+        params = GFLParams(q_control="v", kc=kc, **WIDE)
+        system = build_system(case, None, B=1, pf=pf, machines=MachineSpec(
+            "classical", damping=20.0), static_generators=(2,))
+        system = static_to_gfl(system, pf, params)
+        res = TrapezoidIntegrator(system, IntegratorOptions(t_end=8.0, dt=0.01)).run(
+            events=[LoadStep(0.5, 9, 0.3, 0.2)])
+        assert not res.failed[0]
+        gfl = system.model("gfl")
+        nx = system.layout.nx
+        x, y = res.z[:, :nx], res.z[:, nx:]
+        q = gfl.injection(x, y).imag[0, 0] / gfl.scale[0]  # pu MBASE
+        dq = q - gfl.setpoints["q_ref"][0, 0]
+        dv = gfl.setpoints["v_ref"][0, 0] - x[0, gfl.col("vt")[0]]
+        out[kc] = (dq, dv)
+    dq0, dv0 = out[0.0]  # measured: 0.156 pu, 1.9e-5 pu (still settling at 8 s)
+    dq1, dv1 = out[0.1]  # measured: 0.125 pu, 0.0125 pu
+    assert dv1 > 1e-2 and dq0 > 0.1
+    assert abs(dv0) < 5e-3 * dv1  # without droop the plant holds its voltage, giving Q
+    assert abs(dv1 - 0.1 * dq1) < 5e-3 * dv1  # with droop it sits on the droop line
+    assert dq1 < dq0
