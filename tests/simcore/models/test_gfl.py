@@ -275,9 +275,9 @@ def test_voltage_control_droop_in_steady_state(case, pf):
     for kc in (0.0, 0.1):
         params = GFLParams(q_control="v", kc=kc, **WIDE)
         system = build_system(case, None, B=1, pf=pf, machines=MachineSpec(
-            "classical", damping=20.0), static_generators=(2,))
+            "classical", damping=100.0), static_generators=(2,))
         system = static_to_gfl(system, pf, params)
-        res = TrapezoidIntegrator(system, IntegratorOptions(t_end=8.0, dt=0.01)).run(
+        res = TrapezoidIntegrator(system, IntegratorOptions(t_end=6.0, dt=0.02)).run(
             events=[LoadStep(0.5, 9, 0.3, 0.2)])
         assert not res.failed[0]
         gfl = system.model("gfl")
@@ -287,9 +287,9 @@ def test_voltage_control_droop_in_steady_state(case, pf):
         dq = q - gfl.setpoints["q_ref"][0, 0]
         dv = gfl.setpoints["v_ref"][0, 0] - x[0, gfl.col("vt")[0]]
         out[kc] = (dq, dv)
-    dq0, dv0 = out[0.0]  # measured: 0.156 pu, 1.9e-5 pu (still settling at 8 s)
-    dq1, dv1 = out[0.1]  # measured: 0.125 pu, 0.0125 pu
+    dq0, dv0 = out[0.0]  # measured: 0.156 pu, 5e-11 pu
+    dq1, dv1 = out[0.1]  # measured: 0.125 pu, 0.0125 pu (on the line to 1e-11)
     assert dv1 > 1e-2 and dq0 > 0.1
-    assert abs(dv0) < 5e-3 * dv1  # without droop the plant holds its voltage, giving Q
-    assert abs(dv1 - 0.1 * dq1) < 5e-3 * dv1  # with droop it sits on the droop line
+    assert abs(dv0) < 1e-4 * dv1  # without droop the plant holds its voltage, giving Q
+    assert abs(dv1 - 0.1 * dq1) < 1e-4 * dv1  # with droop it sits on the droop line
     assert dq1 < dq0
