@@ -76,7 +76,7 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
         },
         "qep": [] if gsc is None else [
             {"bus": bus, **_qep(gsc.params.M[b, i], gsc.params.D[b, i], gsc.params.K[b, i])}
-            for i, bus in enumerate(buses)
+            for i, bus in enumerate(buses[:gsc.n])  # mixed fleets: the converters come first
         ],
         "machines": _machines(system, b),
         "integration": {

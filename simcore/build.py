@@ -10,9 +10,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from simcore.build_machines import MachineSpec, add_machines
+from simcore.build_machines import MachineSpec, add_machines, machine_positions
 from simcore.case import Case, CaseError
 from simcore.dae import Layout, NetworkModel
+from simcore.fleet import (
+    GFL,
+    GSC,
+    INFINITE,
+    MACHINE,
+    STATIC,
+    UNIT_KINDS,
+    FleetError,
+    FleetSpec,
+    assign_units,
+)
 from simcore.models.gsc import GSCFilter, GSCModel, GSCParams
 from simcore.models.infinite_bus import InfiniteBusModel
 from simcore.models.loads import ZIPCoefficients, ZIPLoadModel
@@ -57,11 +68,18 @@ def build_system(
     infinite_buses: tuple[int, ...] = (),
     machines: MachineSpec | None = None,
     static_generators: tuple[int, ...] = (),
+    fleet: FleetSpec | None = None,
 ) -> DynamicSystem:
-    """Every generator becomes a GSC converter (``machines`` None, the default) or a
-    synchronous machine with its controls (``machines``), except those at ``infinite_buses``
-    and those listed in ``static_generators`` (0-based positions in ``case.generators``):
-    constant ``P + jQ`` injections without dynamics (:mod:`simcore.models.static_generator`).
+    """The dynamic system of ``case`` at the operating point ``pf``; every generator gets one
+    model (:func:`unit_assignment`): a GSC converter rated as the unit (``mbase``), a
+    synchronous machine with its controls (``machines``), a static ``P + jQ`` injection
+    (:mod:`simcore.models.static_generator`), a grid-following converter, or an infinite bus.
+
+    Without ``fleet`` every generator becomes a GSC converter (``machines`` None, the default)
+    or a synchronous machine (``machines``), except those at ``infinite_buses`` and those
+    listed in ``static_generators`` (0-based positions in ``case.generators``). With ``fleet``
+    (:class:`simcore.fleet.FleetSpec`) its ``replace`` and ``renewables`` decide; the
+    machines then default to the data's own models with the paper's controls.
 
     Every generator model carries ``gen_positions``, the positions in ``case.generators`` of its
     devices (what :class:`simcore.events.GeneratorTrip` looks up)."""
@@ -70,48 +88,41 @@ def build_system(
         raise ValueError(f"B: must be >= 1, got {B}")
     for bus in infinite_buses:
         case.bus_index(bus)
-    static = set(static_generators)
     n_gen = len(case.generators)
-    bad = sorted(k for k in static if not 0 <= k < n_gen)
+    bad = sorted(k for k in set(static_generators) if not 0 <= k < n_gen)
     if bad:
         raise ValueError(f"static_generators: {bad} are not generator positions "
                          f"(0..{n_gen - 1})")
+    if fleet is not None and machines is None:
+        machines = PAPER_FLEET_MACHINES
+    assignment = unit_assignment(case, fleet, machines, static_generators, infinite_buses)
     layout = Layout(n_bus=case.n_bus, bus_numbers=case.bus_numbers)
     network = NetworkModel(build_network(case), layout)
     s_gen = pf.gen_p + 1j * pf.gen_q
     gens = list(enumerate(case.generators))
-    inf = [(k, g) for k, g in gens if g.bus in infinite_buses]
-    fixed = [(k, g) for k, g in gens if k in static and g.bus not in infinite_buses]
-    conv = [(k, g) for k, g in gens if g.bus not in infinite_buses and k not in static]
-    if not conv and not inf:
+    of = {kind: [(k, g) for k, g in gens if assignment[k] == kind] for kind in UNIT_KINDS}
+    conv, mach, inf, fixed = of[GSC], of[MACHINE], of[INFINITE], of[STATIC]
+    if not (conv or mach or inf or of[GFL]):
         raise CaseError(f"case {case.name!r}: no generators with dynamics to model")
     models = []
     x_parts, y_extra = [], []
-    if conv and machines is not None:
-        parts = add_machines(layout, case, conv, s_gen, pf, machines, B,
-                             _labels("sm", [g.bus for _, g in conv]))
+    if conv:
+        if gsc is None:
+            raise ValueError("gsc: a GSCSpec is needed when the generators are GSC converters")
+        model, x = _gsc_model(layout, case, conv, gsc, B, s_gen, pf)
+        x_parts.append(x)
+        models.append(model)
+    if mach:
+        parts = add_machines(layout, case, mach, s_gen, pf, machines, B,
+                             _labels("sm", [g.bus for _, g in mach]))
         models += parts.models
         x_parts += parts.x
         y_extra += parts.y
-    elif conv:
-        if gsc is None:
-            raise ValueError("gsc: a GSCSpec is needed when the generators are GSC converters")
-        bus_pos = np.array([case.bus_index(g.bus) for _, g in conv])
-        s_n = np.array([g.mbase for _, g in conv])
-        v_n = np.array([case.buses[i].base_kv for i in bus_pos])
-        flt = gsc.filter
-        filt = GSCFilter(
-            r=np.broadcast_to(resistance_to_pu(flt.rf_ohm, v_n, s_n), s_n.shape).copy(),
-            x=np.broadcast_to(inductance_to_reactance_pu(flt.lf_mH, v_n, s_n, case.f_hz),
-                              s_n.shape).copy(),
-            b=capacitance_to_susceptance_pu(flt.cf_uF, v_n, s_n, case.f_hz),
-        )
-        params = GSCParams.broadcast(gsc.M, gsc.D, gsc.K, gsc.dual, B, len(conv))
-        model = GSCModel(layout, bus_pos, s_n, case.base_mva, omega_base(case.f_hz), filt,
-                         params, _labels("gsc", [g.bus for _, g in conv]))
-        x_parts.append(model.init(pf.v, pf.theta, s_gen[[k for k, _ in conv]]).reshape(-1))
-        model.gen_positions = np.array([k for k, _ in conv], dtype=int)
-        models.append(model)
+    if of[GFL]:
+        parts = _gfl_parts(layout, case, of[GFL], s_gen, pf, B)
+        models += parts.models
+        x_parts += parts.x
+        y_extra += parts.y
     if inf:
         model = InfiniteBusModel(layout, [case.bus_index(g.bus) for _, g in inf],
                                  _labels("inf", [g.bus for _, g in inf]), B)
@@ -150,6 +161,60 @@ def build_system(
         y0=np.tile(y0, (B, 1)),
         branch_status=np.array([br.in_service for br in case.branches], dtype=bool),
     )
+
+
+PAPER_FLEET_MACHINES = MachineSpec(model="from-data", controls="paper")
+"""Machines of a mixed fleet by default: the data's models, the paper's controls."""
+
+
+def unit_assignment(case: Case, fleet: FleetSpec | None, machines: MachineSpec | None,
+                    static_generators=(), infinite_buses=()) -> tuple[str, ...]:
+    """The model of every generator (case order, one of :data:`simcore.fleet.UNIT_KINDS`).
+
+    Without ``fleet``: GSC converters, or machines where ``machines`` is given."""
+    if fleet is None:
+        every = MACHINE if machines is not None else GSC
+        static = set(static_generators)
+        return tuple(INFINITE if g.bus in infinite_buses else STATIC if k in static else every
+                     for k, g in enumerate(case.generators))
+    has = (machine_positions(case, machines or PAPER_FLEET_MACHINES)
+           if fleet.needs_machines else ())
+    return assign_units(case, fleet, has, static_generators, infinite_buses)
+
+
+def _gsc_model(layout: Layout, case: Case, conv: list, gsc: GSCSpec, B: int,
+               s_gen: np.ndarray, pf: PowerFlowResult) -> tuple[GSCModel, np.ndarray]:
+    """GSC converters for ``conv`` (``(k, Generator)``), each rated ``mbase``; its initial
+    states ``(n_gsc * n_state,)``."""
+    bus_pos = np.array([case.bus_index(g.bus) for _, g in conv])
+    s_n = np.array([g.mbase for _, g in conv])
+    v_n = np.array([case.buses[i].base_kv for i in bus_pos])
+    flt = gsc.filter
+    filt = GSCFilter(
+        r=np.broadcast_to(resistance_to_pu(flt.rf_ohm, v_n, s_n), s_n.shape).copy(),
+        x=np.broadcast_to(inductance_to_reactance_pu(flt.lf_mH, v_n, s_n, case.f_hz),
+                          s_n.shape).copy(),
+        b=capacitance_to_susceptance_pu(flt.cf_uF, v_n, s_n, case.f_hz),
+    )
+    params = GSCParams.broadcast(gsc.M, gsc.D, gsc.K, gsc.dual, B, len(conv))
+    model = GSCModel(layout, bus_pos, s_n, case.base_mva, omega_base(case.f_hz), filt,
+                     params, _labels("gsc", [g.bus for _, g in conv]))
+    x = model.init(pf.v, pf.theta, s_gen[[k for k, _ in conv]]).reshape(-1)
+    model.gen_positions = np.array([k for k, _ in conv], dtype=int)
+    return model, x
+
+
+def _gfl_parts(layout: Layout, case: Case, units: list, s_gen: np.ndarray,
+               pf: PowerFlowResult, B: int):
+    """Grid-following converters (``renewables = "gfl"``), from ``simcore.build_gfl`` where
+    that module exists."""
+    try:
+        from simcore.build_gfl import add_gfl_converters  # type: ignore[import-not-found]
+    except ImportError:
+        raise FleetError("renewables: gfl: the grid-following converter model is not "
+                         "available yet; use constant-power") from None
+    return add_gfl_converters(layout, case, units, s_gen, pf, B,
+                              _labels("gfl", [g.bus for _, g in units]))
 
 
 def _labels(prefix: str, buses: list[int]) -> list[str]:

@@ -4,6 +4,11 @@
 or ``from-data``: each record's own ``kind``), and which controls (exciter ``dc1``, governor
 ``tg1``, PSS ``pss2``; ``from-data``: wherever the data hold a record). The data are typed
 records (:mod:`simcore.machines_data`): the built-in ones of the case, or imported ones.
+
+``controls`` instead gives every machine the paper's set (DC1, PSS2, TG1,
+:mod:`simcore.controls_paper`, scaled by the unit's rating): ``"paper"`` always,
+``"from-data"`` where the data hold no record of that control (the DYR's own ESDC1A/IEEEX1,
+TGOV1, IEEEST records are used where they exist).
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from simcore.case import Case
+from simcore.controls_paper import paper_exciter, paper_governor, paper_pss
 from simcore.dae import Layout
 from simcore.machines_data import (
     MACHINE_KINDS,
@@ -39,6 +45,7 @@ EXCITERS = ("none", "dc1")
 GOVERNORS = ("none", "tg1")
 STABILISERS = ("none", "pss2")
 FROM_DATA = "from-data"
+CONTROL_SETS = ("paper", FROM_DATA)  # MachineSpec.controls
 
 
 @dataclass(frozen=True)
@@ -52,8 +59,17 @@ class MachineSpec:
     damping: float | None = None  # D for every machine (pu power / pu speed); None: the data's
     saturation: bool = False  # d-axis saturation S(e'q) where the data give it
     data: DynamicData | None = None  # None: the built-in data of the case
+    controls: str | None = None  # paper | from-data: the paper's set on every machine
 
     def __post_init__(self) -> None:
+        if self.controls is not None:
+            if self.controls not in CONTROL_SETS:
+                raise DynamicDataError(f"controls: {self.controls!r} is not one of "
+                                       f"{list(CONTROL_SETS)}")
+            given = [n for n in ("exciter", "governor", "pss") if getattr(self, n) != "none"]
+            if given:
+                raise DynamicDataError(f"{given[0]}: not with controls {self.controls!r} "
+                                       "(the control set names every control)")
         for name, allowed in (("model", (*MACHINE_KINDS, FROM_DATA)),
                               ("exciter", (*EXCITERS, FROM_DATA)),
                               ("governor", (*GOVERNORS, FROM_DATA)),
@@ -89,6 +105,20 @@ def resolve_data(case: Case, spec: MachineSpec) -> DynamicData:
     return data
 
 
+def machine_positions(case: Case, spec: MachineSpec) -> set[int]:
+    """Positions in ``case.generators`` of the units that have a machine record."""
+    data = resolve_data(case, spec)
+    return {k for k, g in enumerate(case.generators)
+            if data.find("machines", g.bus, _rank(case, k)) is not None}
+
+
+def _rank(case: Case, k: int) -> int:
+    """1-based rank of generator ``k`` among the case's generators at its bus (the data's
+    ``gen_index``)."""
+    bus = case.generators[k].bus
+    return 1 + sum(other.bus == bus for other in case.generators[:k])
+
+
 def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
                  pf: PowerFlowResult, spec: MachineSpec, B: int, labels: list[str]
                  ) -> MachineParts:
@@ -100,7 +130,7 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
     for (k, g), lab in zip(gens, labels, strict=True):
         # 1-based rank among the case's generators at that bus (the data's gen_index), counting
         # those that are not machines here too (static generators)
-        idx = 1 + sum(other.bus == g.bus for other in case.generators[:k])
+        idx = _rank(case, k)
         rec = data.find("machines", g.bus, idx)
         if rec is None:
             raise DynamicDataError(f"{data.source}: no machine record for the generator at bus "
@@ -125,8 +155,15 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
     # controls: one device per machine that has one, in machine order
     exc, gov, pss = [], [], []
     for model, group in machines:
-        for j, (_, g, idx, lab, kind, _) in enumerate(group):
+        for j, (_, g, idx, lab, kind, rec) in enumerate(group):
             ref = (model, j, g, idx, lab)
+            if spec.controls is not None:
+                e, t, s = _control_set(data, spec.controls, rec, g.mbase)
+                if kind != "classical":  # a classical machine has no field: governor only
+                    exc.append((ref, e))
+                    pss.append((ref, s))
+                gov.append((ref, t))
+                continue
             e = _control(data, "exciters", spec.exciter, g.bus, idx)
             if e is not None:
                 if kind == "classical":
@@ -182,6 +219,50 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
     return MachineParts(models, x_parts, y_parts)
 
 
+def _control_set(data: DynamicData, controls: str, machine: MachineData, rating: float):
+    """Exciter, governor and PSS records of ``machine`` under ``MachineSpec.controls``."""
+    paper = (paper_exciter(machine), paper_governor(machine, rating), paper_pss(machine))
+    if controls == "paper":
+        return paper
+    own = [data.find(group, machine.bus, machine.gen_index)
+           for group in ("exciters", "governors", "pss")]
+    return tuple(p if o is None else o for o, p in zip(own, paper, strict=True))
+
+
+def control_notes(case: Case, spec: MachineSpec, positions) -> list[str]:
+    """What ``spec.controls`` did for the machines at ``positions`` (in ``case.generators``):
+    how many units got the paper's DC1, TG1, PSS2 and which DYR control records (by model,
+    with counts) it replaced or left unused. Sized for large grids: one sentence each."""
+    if spec.controls is None:
+        return []
+    data = resolve_data(case, spec)
+    n = len(list(positions))
+    counts = {"exciters": 0, "governors": 0, "pss": 0}
+    for k in positions:
+        g = case.generators[k]
+        for group in counts:
+            if spec.controls == "paper" or data.find(group, g.bus, _rank(case, k)) is None:
+                counts[group] += 1
+    names = {"exciters": "DC1 exciter", "governors": "TG1 governor", "pss": "PSS2"}
+    notes = [f"controls {spec.controls}: " + ", ".join(
+        f"the paper's {names[g]} on {c} of {n} machines" for g, c in counts.items())]
+    dyn = getattr(case, "dynamics", None)
+    if dyn is not None:
+        unknown: dict[str, int] = {}
+        for rec in dyn.unknown:
+            unknown[rec.model] = unknown.get(rec.model, 0) + 1
+        if spec.controls == "paper":  # the records simcore could map are not used either
+            for rec in dyn.records:
+                if rec.family != "machine":
+                    unknown[rec.model] = unknown.get(rec.model, 0) + 1
+        if unknown:
+            listed = ", ".join(f"{m} ({c})" for m, c in sorted(unknown.items()))
+            why = ("not used (controls paper)" if spec.controls == "paper"
+                   else "replaced with the paper's set (simcore has no such model)")
+            notes.append(f"controls {spec.controls}: DYR records {why}: {listed}")
+    return notes
+
+
 def _control(data: DynamicData, group: str, choice: str, bus: int, idx: int):
     if choice == "none":
         return None
@@ -197,4 +278,5 @@ def machine_models(system) -> list[SynchronousMachine]:
     return [m for m in system.models if isinstance(m, SynchronousMachine)]
 
 
-__all__ = ["GENERATOR_MODELS", "MachineData", "MachineSpec", "add_machines", "machine_models"]
+__all__ = ["CONTROL_SETS", "GENERATOR_MODELS", "MachineData", "MachineSpec", "add_machines",
+           "control_notes", "machine_models", "machine_positions"]

@@ -17,6 +17,7 @@ from simcore.build_machines import MachineSpec, machine_models
 from simcore.case import Case
 from simcore.criteria import CriteriaOptions, SettlingWindow, Verdict, eigen_criteria, judge
 from simcore.events import Event
+from simcore.fleet import FleetSpec
 from simcore.integrate import IntegrationResult, IntegratorOptions, TrapezoidIntegrator
 from simcore.metrics import MetricsAccumulator, MetricWeights
 from simcore.powerflow import PowerFlowResult, solve_power_flow
@@ -44,6 +45,7 @@ class Scenario:
     machines: MachineSpec | None = None
     modes: str = "criteria"  # "criteria": smallsignal method "auto"; "all": "dense"
     static_generators: tuple[int, ...] = ()  # positions in case.generators: constant P + jQ
+    fleet: FleetSpec | None = None  # which units become GSC converters (mixed fleets)
 
     @property
     def t_disturbance(self) -> float:
@@ -106,7 +108,8 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
                           load_model=scenario.load_model,
                           infinite_buses=scenario.infinite_buses,
                           machines=scenario.machines,
-                          static_generators=scenario.static_generators)
+                          static_generators=scenario.static_generators,
+                          fleet=scenario.fleet)
     walls["setup"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     ss = analyse(system, method="dense" if scenario.modes == "all" else "auto")
@@ -142,6 +145,8 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
     rho_dev, omega_dev = window.deviations()
     if gen.rho_cols is None:  # machines: criterion 1 on the rotor speed alone
         rho_dev = np.zeros_like(omega_dev)
+    elif gen.has_rho is not None:  # mixed fleet: rho of the converters only
+        rho_dev = np.where(gen.has_rho, rho_dev, 0.0)
     z = integ.z
     omega_final = z[:, gen.omega_cols]
     verdict = judge(scenario.criteria, rho_dev, omega_dev, in_service, ss.eigenvalues,
@@ -182,6 +187,7 @@ class Generators:
     units: tuple = ()  # the models, in order; their ``status`` is read live (events change it)
     gsc: object | None = None
     inertia: np.ndarray | None = None  # (B, n) H S_n / S_b of machines
+    has_rho: np.ndarray | None = None  # (n,) bool, mixed fleets: True for the converters
 
     @property
     def status(self) -> np.ndarray:
@@ -192,10 +198,20 @@ class Generators:
 
     @staticmethod
     def of(system: DynamicSystem) -> Generators:
+        ms = machine_models(system)
+        if system.has_model("gsc") and ms:  # mixed fleet: the converters first
+            g = system.model("gsc")
+            omega = np.concatenate([g.x_idx[:, 3], *[m.col("omega") for m in ms]])
+            return Generators(
+                np.concatenate([g.bus_pos, *[m.bus_pos for m in ms]]), omega,
+                np.concatenate([g.x_idx[:, 2], *[m.col("omega") for m in ms]]),
+                (g, *ms), gsc=g,
+                inertia=np.concatenate([g.params.M[:, :, 1, 1] / 2 * g.scale,
+                                        *[m.p["H"] * m.scale for m in ms]], axis=1),
+                has_rho=np.arange(omega.size) < g.n)
         if system.has_model("gsc"):
             g = system.model("gsc")
             return Generators(g.bus_pos, g.x_idx[:, 3], g.x_idx[:, 2], (g,), gsc=g)
-        ms = machine_models(system)
         if not ms:
             raise ValueError("system: neither GSC converters nor synchronous machines")
         return Generators(
@@ -207,7 +223,7 @@ class Generators:
         )
 
     def coi_frequency(self, omega: np.ndarray) -> np.ndarray:
-        if self.gsc is not None:
+        if self.gsc is not None and self.inertia is None:
             return _coi_frequency(self.gsc, omega)
         weight = self.inertia * self.status
         return np.sum(weight * omega, axis=1) / np.sum(weight, axis=1)

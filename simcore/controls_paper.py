@@ -1,0 +1,60 @@
+"""The paper's control set of a synchronous machine: IEEE DC1 (simplified) exciter, PSS2 and
+TG1 governor on every unit, typical parameters scaled by the unit's rating.
+
+The paper (Sec. IV, Irish system) names the models but gives no values; these are the textbook
+ones its tool chain (Dome, PSAT) starts from (sources in docs/models.md, "Controls"):
+
+- DC1: Sauer-Pai, *Power System Dynamics and Stability*, Example 7.1 (the WSCC 9-bus
+  exciters; ``Ka = 20, Ta = 0.2 s, Kf = 0.063, Tf = 0.35 s, Ke = 1, Te = 0.314 s``,
+  ``Efd`` saturation ``0.0039 exp(1.555 Efd)``, ``vr`` in ``[-5, 5]`` pu);
+- PSS2: PSAT's type II stabiliser defaults (``Kw = 5, Tw = 10 s``, lead-lags ``0.5 / 0.02 s``
+  twice, output within ``+-0.1`` pu);
+- TG1: PSAT's type I governor defaults (droop ``R = 0.05``, ``Ts = 0.1 s``, ``Tc = 0.45 s``,
+  ``T3 = 0``, ``T4 = 12 s``, ``T5 = 50 s``), mechanical power within ``[0, 1.1]`` pu of the
+  unit's rating.
+
+Scaled by rating: every value is per unit on the unit's own rating ``S_r`` (the generator's
+``MBASE``, MVA); a machine record on another base ``S_n`` (the built-in WSCC data are on
+100 MVA) gets ``R S_n / S_r`` and the power limits times ``S_r / S_n``, so a unit's governor
+answers ``S_r / R`` MW per pu speed and its power is limited to ``1.1 S_r`` MW whatever the
+base of its record. The exciter and the PSS act on voltages (pu of the bus's nominal): their
+values do not depend on the rating.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from simcore.machines_data import ExciterDC1Data, GovernorTG1Data, MachineData, PSS2Data
+
+PAPER_EXCITER = ExciterDC1Data(bus=0, Ka=20.0, Ta=0.2, Kf=0.063, Tf=0.35, Ke=1.0, Te=0.314,
+                               Tr=0.0, vr_min=-5.0, vr_max=5.0, Ae=0.0039, Be=1.555)
+PAPER_PSS = PSS2Data(bus=0, Kw=5.0, Tw=10.0, T1=0.5, T2=0.02, T3=0.5, T4=0.02, vs_min=-0.1,
+                     vs_max=0.1)
+PAPER_GOVERNOR = GovernorTG1Data(bus=0, R=0.05, Ts=0.1, Tc=0.45, T3=0.0, T4=12.0, T5=50.0,
+                                 t_min=0.0, t_max=1.1)  # R, limits pu on the unit's rating
+
+
+def paper_exciter(machine: MachineData) -> ExciterDC1Data:
+    """The paper's DC1 for ``machine`` (same bus and ``gen_index``)."""
+    return replace(PAPER_EXCITER, bus=machine.bus, gen_index=machine.gen_index)
+
+
+def paper_pss(machine: MachineData) -> PSS2Data:
+    """The paper's PSS2 for ``machine``."""
+    return replace(PAPER_PSS, bus=machine.bus, gen_index=machine.gen_index)
+
+
+def paper_governor(machine: MachineData, rating_mva: float) -> GovernorTG1Data:
+    """The paper's TG1 for ``machine`` rated ``rating_mva``, on the base of its record
+    (``machine.s_n_mva``): droop ``R S_n / S_r``, limits times ``S_r / S_n``."""
+    if not rating_mva > 0:
+        raise ValueError(f"rating_mva: must be > 0, got {rating_mva}")
+    ratio = rating_mva / machine.s_n_mva
+    g = PAPER_GOVERNOR
+    return replace(g, bus=machine.bus, gen_index=machine.gen_index, R=g.R / ratio,
+                   t_min=g.t_min * ratio, t_max=g.t_max * ratio)
+
+
+__all__ = ["PAPER_EXCITER", "PAPER_GOVERNOR", "PAPER_PSS", "paper_exciter", "paper_governor",
+           "paper_pss"]
