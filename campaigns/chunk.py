@@ -23,14 +23,27 @@ from campaigns.spec import (
     CampaignSpec,
     DeviceTripSpec,
     GeneratorTripSpec,
+    ImportTripSpec,
+    LargestInfeedTripSpec,
     LoadStepSpec,
     grid_case,
     resolve_base,
 )
-from simcore.build import GSCSpec
+from simcore.build import PAPER_FLEET_MACHINES, GSCSpec, unit_assignment
 from simcore.case import Case
 from simcore.criteria import CriteriaOptions
-from simcore.events import BranchOutage, DeviceTrip, Event, GeneratorTrip, LoadStep
+from simcore.events import (
+    BranchOutage,
+    DeviceTrip,
+    Event,
+    GeneratorTrip,
+    ImportTrip,
+    LoadStep,
+    add_import,
+    largest_infeeds,
+    trip_of,
+)
+from simcore.fleet import GSC, FleetSpec
 from simcore.integrate import IntegratorOptions
 from simcore.metrics import MetricWeights
 from simcore.powerflow import PowerFlowResult, solve_power_flow
@@ -88,6 +101,9 @@ class GridContext:
     K: np.ndarray
     dual: np.ndarray  # (n_gsc,) bool
     key: str  # canonical JSON of the spec's grid and gsc sections it was built for
+    fleet: FleetSpec | None = None  # grid.replace other than "all"
+    imports: tuple[int, ...] = ()  # positions in case.generators of the import_trip units
+    largest: tuple[tuple[int, ...], ...] = ()  # per largest_infeed_trip: the units it trips
 
     @property
     def n_gsc(self) -> int:
@@ -98,19 +114,35 @@ class GridContext:
         return self.M, self.D, self.K, self.dual
 
 
+_CASE_EVENTS = (ImportTripSpec, LargestInfeedTripSpec)  # they shape the context
+
+
 def _key(spec: CampaignSpec) -> str:
-    return json.dumps(
-        {"grid": spec.grid.model_dump(mode="json"), "gsc": spec.gsc.model_dump(mode="json")},
-        sort_keys=True,
-    )
+    key = {"grid": spec.grid.model_dump(mode="json"), "gsc": spec.gsc.model_dump(mode="json")}
+    shaping = [ev.model_dump(mode="json") for ev in spec.contingency
+               if isinstance(ev, _CASE_EVENTS)]
+    if shaping:
+        key["contingency"] = shaping
+    return json.dumps(key, sort_keys=True)
 
 
 def prepare(spec: CampaignSpec, resolver: BaseResolver | None = None) -> GridContext:
     """Grid, operating point and base matrices of ``spec`` (``resolver``: for
     ``gsc.base_from``, see :func:`campaigns.spec.resolve_base`)."""
     case = grid_case(spec)
+    imports = []
+    for ev in spec.contingency:  # imports are part of the operating point
+        if isinstance(ev, ImportTripSpec):
+            case, k = add_import(case, ev.bus, ev.mw)
+            imports.append(k)
     pf = solve_power_flow(case)
-    buses = tuple(g.bus for g in case.generators)  # replace_generators: all become GSCs
+    fleet = spec.grid.fleet()
+    machines = PAPER_FLEET_MACHINES if fleet is not None else None
+    assignment = unit_assignment(case, fleet, machines, tuple(imports)) if (
+        fleet is not None or imports) else (GSC,) * len(case.generators)
+    buses = tuple(g.bus for g, a in zip(case.generators, assignment, strict=True) if a == GSC)
+    largest = tuple(tuple(largest_infeeds(case, pf.gen_p, ev.n, imports))
+                    for ev in spec.contingency if isinstance(ev, LargestInfeedTripSpec))
     n = len(buses)
     M, D, K, dual = resolve_base(spec, resolver)
 
@@ -134,6 +166,9 @@ def prepare(spec: CampaignSpec, resolver: BaseResolver | None = None) -> GridCon
         K=per_device("K", K, (n, 2, 2), float),
         dual=per_device("dual", dual, (n,), bool),
         key=_key(spec),
+        fleet=fleet,
+        imports=tuple(imports),
+        largest=largest,
     )
 
 
@@ -146,6 +181,7 @@ def build_events(spec: CampaignSpec, context: GridContext, draws: pd.DataFrame) 
     """simcore events of ``spec.contingency`` for the rows of ``draws`` (signs per row)."""
     events: list[Event] = []
     step_cols = iter(spec.sign_columns)
+    imports, big = iter(range(len(context.imports))), iter(range(len(context.largest)))
     for ev in spec.contingency:
         if isinstance(ev, LoadStepSpec):
             sign = draws[next(step_cols)].to_numpy(dtype=float)
@@ -156,6 +192,12 @@ def build_events(spec: CampaignSpec, context: GridContext, draws: pd.DataFrame) 
             events.append(DeviceTrip(ev.time, context.gsc_buses.index(ev.device)))
         elif isinstance(ev, GeneratorTripSpec):
             events.append(GeneratorTrip(ev.time, ev.bus, ev.id))
+        elif isinstance(ev, ImportTripSpec):
+            k = context.imports[next(imports)]
+            g = context.case.generators[k]
+            events.append(ImportTrip(ev.time, g.bus, g.machine_id, mw=ev.mw))
+        elif isinstance(ev, LargestInfeedTripSpec):
+            events += [trip_of(context.case, k, ev.time) for k in context.largest[next(big)]]
     return tuple(events)
 
 
@@ -209,6 +251,8 @@ def run_chunk(spec: CampaignSpec, context: GridContext, indices) -> pd.DataFrame
         GSCSpec(M, D, K, dual),
         B=idx.size,
         events=build_events(spec, context, draws),
+        static_generators=context.imports,
+        fleet=context.fleet,
         **scenario_options(spec),
     )
     table = simulate(scenario, record=False, pf=context.pf).table()

@@ -18,7 +18,15 @@ Semantics worth knowing:
 - ``contingency``: ``load_step`` (bus number, ``p``/``q`` pu system base, ``sign`` random or
   fixed), ``branch_outage`` (0-based position in the case's branch list), ``device_trip``
   (terminal bus number of the converter, like ``parameters.devices``), ``generator_trip``
-  (``bus`` and PSS/E machine ``id``, the ID optional where the bus has one generator).
+  (``bus`` and PSS/E machine ``id``, the ID optional where the bus has one generator),
+  ``import_trip`` (an import of ``mw`` MW at ``bus``, a constant-power injection added to the
+  case before the power flow, that disconnects), ``largest_infeed_trip`` (the ``n`` units with
+  the largest power-flow output, imports left out).
+- ``grid.replace``: which generators become GSC converters (``all``, the default;
+  ``synchronous``: the units with a machine record; or a list of ``"BUS[:ID]"``); the others
+  are synchronous machines (the data's models, the paper's controls) or, without a machine
+  record, renewables per ``grid.renewables`` (``constant-power``). ``none`` is refused: a
+  campaign samples converter parameters.
 - ``simulation.adaptive``: the adaptive step is shared by the batch, so results then depend
   on the chunk composition; campaigns that need determinism keep the fixed step (default).
 """
@@ -48,7 +56,8 @@ from campaigns.presets import PARAMETER_NAMES, PresetError, get_preset
 from simcore.buslist import bus_choices
 from simcore.case import Case, CaseError
 from simcore.cases import builtin_cases, load_case
-from simcore.events import EventError, find_generator
+from simcore.events import EventError, add_import, find_generator
+from simcore.fleet import FleetError, FleetSpec, parse_replace, unit_positions
 
 __all__ = [
     "BaseFrom",
@@ -60,6 +69,8 @@ __all__ = [
     "GSCConfig",
     "GeneratorTripSpec",
     "GridSpec",
+    "ImportTripSpec",
+    "LargestInfeedTripSpec",
     "LoadStepSpec",
     "ParameterSpec",
     "SamplingSpec",
@@ -74,6 +85,9 @@ __all__ = [
     "spec_from_preset",
     "spec_hash",
 ]
+
+
+GRID_DEFAULTS_UNHASHED = {"replace": "all", "renewables": "constant-power"}
 
 
 class SpecError(ValueError):
@@ -99,6 +113,45 @@ Matrix2 = list[list[float]]  # 2x2, rows first
 class GridSpec(_Model):
     case: str = "wscc9"  # built-in case name or case file path
     replace_generators: bool = True
+    replace: Literal["all", "synchronous", "none"] | list[str] = "all"  # or ["BUS[:ID]", ...]
+    renewables: Literal["constant-power", "gfl"] = "constant-power"
+
+    @field_validator("replace", mode="before")
+    @classmethod
+    def _replace(cls, v):
+        if isinstance(v, list):
+            out = [str(x) if isinstance(x, int) and not isinstance(x, bool) else x for x in v]
+            if not all(isinstance(x, str) for x in out):
+                raise ValueError("expected all, synchronous or a list of \"BUS[:ID]\"")
+            if not out:
+                raise ValueError("the list of units is empty")
+            try:
+                parse_replace(",".join(out))
+            except FleetError as exc:
+                raise ValueError(str(exc).removeprefix("replace: ")) from None
+            return out
+        if v == "none":
+            raise ValueError("none leaves no GSC converter whose parameters a campaign samples")
+        return v
+
+    @field_validator("renewables")
+    @classmethod
+    def _gfl(cls, v: str) -> str:
+        if v == "gfl":
+            try:
+                import simcore.build_gfl  # noqa: F401
+            except ImportError:
+                raise ValueError("gfl: the grid-following converter model is not available "
+                                 "yet; use constant-power") from None
+        return v
+
+    def fleet(self) -> FleetSpec | None:
+        """The simcore fleet; None for ``replace = "all"`` (every generator a converter)."""
+        if self.replace == "all":
+            return None
+        value = self.replace if isinstance(self.replace, str) else parse_replace(
+            ",".join(self.replace))
+        return FleetSpec(value, self.renewables)
 
     @field_validator("replace_generators")
     @classmethod
@@ -286,8 +339,29 @@ class GeneratorTripSpec(_Model):
         return str(v) if isinstance(v, int | float) else v
 
 
+class ImportTripSpec(_Model):
+    type: Literal["import_trip"]
+    bus: int  # bus number of the import
+    mw: float = Field(gt=0)  # MW
+    time: float = 1.0
+
+    @field_validator("mw")
+    @classmethod
+    def _finite(cls, v: float) -> float:
+        if not np.isfinite(v):
+            raise ValueError("must be finite")
+        return v
+
+
+class LargestInfeedTripSpec(_Model):
+    type: Literal["largest_infeed_trip"]
+    n: int = Field(1, ge=1)  # the n largest units by power-flow output
+    time: float = 1.0
+
+
 ContingencySpec = Annotated[
-    LoadStepSpec | BranchOutageSpec | DeviceTripSpec | GeneratorTripSpec,
+    LoadStepSpec | BranchOutageSpec | DeviceTripSpec | GeneratorTripSpec | ImportTripSpec
+    | LargestInfeedTripSpec,
     Field(discriminator="type"),
 ]
 
@@ -405,6 +479,12 @@ class CampaignSpec(_Model):
             raise ValueError(f"grid.case: {exc}") from None
         buses = set(case.bus_numbers)
         gen_buses = [g.bus for g in case.generators]
+        if isinstance(self.grid.replace, list):
+            try:
+                ks = unit_positions(case, parse_replace(",".join(self.grid.replace)))
+            except FleetError as exc:
+                raise ValueError(f"grid.{exc}") from None
+            gen_buses = [case.generators[k].bus for k in ks]  # the converters
         for i, p in enumerate(self.parameters):
             for b in p.devices or ():
                 if b not in gen_buses:
@@ -437,6 +517,11 @@ class CampaignSpec(_Model):
                     find_generator(case, ev.bus, ev.id)
                 except EventError as exc:
                     raise ValueError(f"contingency[{i}].{exc}") from None
+            if isinstance(ev, ImportTripSpec):
+                try:
+                    add_import(case, ev.bus, ev.mw)
+                except EventError as exc:
+                    raise ValueError(f"contingency[{i}].{exc}") from None
 
     # ------------------------------------------------------------------ derived views
     @property
@@ -467,9 +552,11 @@ class CampaignSpec(_Model):
 
     def to_json(self) -> str:
         """Canonical JSON: every field (defaults included), keys sorted, no spaces."""
-        return json.dumps(
-            self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"), allow_nan=False
-        )
+        data = self.model_dump(mode="json")
+        for key, default in GRID_DEFAULTS_UNHASHED.items():  # specs from before these fields
+            if data["grid"].get(key) == default:  # keep their hashes
+                data["grid"].pop(key)
+        return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 @functools.lru_cache(maxsize=16)

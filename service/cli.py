@@ -134,6 +134,7 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     m.add_argument("--pss", default=None, choices=sc.PSS_CHOICES,
                    help="power system stabiliser: none or pss2 (PSAT type 2, needs an "
                    "exciter); default none (from-dyr: as the DYR file)")
+    sc.add_fleet_arguments(m)
     m.add_argument("--damping", type=sc.non_negative_number, default=None, metavar="D",
                    help="damping D of every machine, pu power per pu speed on the machine "
                    "base (default: the case's dynamic data, 0 for wscc9)")

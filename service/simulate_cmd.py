@@ -24,12 +24,36 @@ import numpy as np
 from campaigns.presets import PresetError, get_preset, parse_parameter, set_parameter
 from service.errors import CLIError
 from service.summary import render_text, summarise, to_json
-from simcore.build import GSCSpec
-from simcore.build_machines import EXCITERS, GOVERNORS, STABILISERS, MachineSpec
+from simcore.build import PAPER_FLEET_MACHINES, GSCSpec, unit_assignment
+from simcore.build_machines import (
+    EXCITERS,
+    GOVERNORS,
+    STABILISERS,
+    MachineSpec,
+    control_notes,
+)
 from simcore.buslist import bus_choices
 from simcore.case import Case, CaseError
 from simcore.cases import load_case
-from simcore.events import EventError, GeneratorTrip, LoadStep, parse_generator
+from simcore.events import (
+    EventError,
+    GeneratorTrip,
+    ImportTrip,
+    LoadStep,
+    add_import,
+    largest_infeeds,
+    parse_generator,
+    trip_of,
+)
+from simcore.fleet import (
+    MACHINE,
+    RENEWABLE_CHOICES,
+    FleetError,
+    FleetSpec,
+    describe,
+    parse_replace,
+    unit_positions,
+)
 from simcore.integrate import IntegratorOptions
 from simcore.machines_data import MACHINE_KINDS, DynamicDataError
 from simcore.models.gsc import GSCParams, ModelError
@@ -48,6 +72,8 @@ GENERATOR_CHOICES = ("gsc", *MACHINE_KINDS, FROM_DYR)
 EXCITER_CHOICES, GOVERNOR_CHOICES, PSS_CHOICES = EXCITERS, GOVERNORS, STABILISERS
 MACHINE_OPTIONS = {"exciter": "--exciter", "governor": "--governor", "pss": "--pss"}
 MODES_CHOICES = ("criteria", "all")  # --modes: what criteria 2 and 3 need (sized), or every mode
+CONTROLS_CHOICES = ("paper", FROM_DYR)  # --controls
+TRIP_OPTIONS = ("--trip-generator", "--trip-largest", "--trip-import")
 
 
 @dataclass(frozen=True)
@@ -69,20 +95,46 @@ class SimulateRequest:
     generators: str = "gsc"  # the --generators choice
     q_limits: bool = True  # --no-q-limits: False
     modes: str = "criteria"  # --modes
-    trips: tuple[GeneratorTrip, ...] = ()  # --trip-generator, at --trip-time
+    trips: tuple[GeneratorTrip, ...] = ()  # --trip-generator and --trip-import, at --trip-time
+    fleet: FleetSpec | None = None  # --replace / --renewables; None: not given (as before)
+    controls: str | None = None  # --controls, as given
+    imports: tuple[int, ...] = ()  # positions in case.generators of the --trip-import units
+    trip_largest: int = 0  # --trip-largest N: the N largest infeeds, chosen at the power flow
+    trip_time: float = DEFAULT_TRIP_TIME  # --trip-time, s
 
-    def scenario(self) -> Scenario:
+    def scenario(self, extra_trips: tuple[GeneratorTrip, ...] = ()) -> Scenario:
         gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual)
-        events = ((self.event,) if self.event else ()) + self.trips
+        events = ((self.event,) if self.event else ()) + self.trips + extra_trips
         return Scenario(
             case=self.case,
-            gsc=None if self.machines is not None else gsc,
+            gsc=None if self.machines is not None and self.fleet is None else gsc,
             events=events,
             integrator=self.integrator,
             load_model=self.load_model,
             machines=self.machines,
             modes=self.modes,
+            static_generators=self.imports,
+            fleet=self.fleet,
         )
+
+    def assignment(self) -> tuple[str, ...]:
+        """The model of every generator (case order), as the run builds it."""
+        machines = self.machines
+        if self.fleet is not None and machines is None:
+            machines = PAPER_FLEET_MACHINES
+        return unit_assignment(self.case, self.fleet, machines, self.imports)
+
+    def largest(self, gen_p: np.ndarray) -> tuple[GeneratorTrip, ...]:
+        """The trips of ``--trip-largest``: the largest infeeds of the power flow ``gen_p``
+        (pu), the imports and the units of ``--trip-generator`` left out."""
+        if not self.trip_largest:
+            return ()
+        named = {t.position(self.case) for t in self.trips} | set(self.imports)
+        try:
+            ks = largest_infeeds(self.case, gen_p, self.trip_largest, named)
+            return tuple(trip_of(self.case, k, self.trip_time) for k in ks)
+        except EventError as exc:
+            raise CLIError("--trip-largest", str(exc)) from None
 
     def settings(self) -> dict:
         """The effective settings, as reported under ``settings`` in the JSON summary."""
@@ -102,7 +154,11 @@ class SimulateRequest:
             "K": self.K.tolist(),
             "dual": self.dual,
             "event": event,
-            "trips": [{"bus": t.bus, "id": t.id, "time": t.time} for t in self.trips],
+            "trips": [{"bus": t.bus, "id": t.id, "time": t.time} for t in self.trips
+                      if not isinstance(t, ImportTrip)],
+            "imports": [{"bus": t.bus, "id": t.id, "mw": t.mw, "time": t.time}
+                        for t in self.trips if isinstance(t, ImportTrip)],
+            "trip_largest": self.trip_largest,
             "t_end": self.integrator.t_end,
             "dt": self.integrator.dt,
             "adaptive": self.integrator.adaptive,
@@ -116,7 +172,17 @@ class SimulateRequest:
             "damping": self.machines.damping if self.machines else None,
             "q_limits": self.q_limits,
             "modes": self.modes,
+            "replace": _replace_text(self.fleet),
+            "renewables": self.fleet.renewables if self.fleet else None,
+            "controls": self.controls,
+            "fleet": describe(self.case, self.assignment()),
         }
+
+
+def _replace_text(fleet: FleetSpec | None) -> str:
+    if fleet is None or isinstance(fleet.replace, str):
+        return "all" if fleet is None else fleet.replace
+    return ",".join(f"{b}" if i is None else f"{b}:{i}" for b, i in fleet.replace)
 
 
 def parameter_assignment(text: str) -> tuple[str, float]:
@@ -189,7 +255,13 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         raise CLIError("--dt", f"{args.dt} s is longer than --t-end {args.t_end} s")
     integrator = IntegratorOptions(t_end=args.t_end, dt=args.dt, adaptive=args.adaptive,
                                    linear_solver=getattr(args, "linear_solver", "auto"))
-    machines = _machines(args, case)
+    case, imports = _imports(args, case)
+    fleet = _fleet(args, case, imports)
+    machines = _machines(args, case, fleet)
+    controls = None
+    if machines is not None and machines.controls is not None:
+        controls = FROM_DYR if machines.controls == "from-data" else machines.controls
+    trip_t = DEFAULT_TRIP_TIME if getattr(args, "trip_time", None) is None else args.trip_time
     return SimulateRequest(
         case,
         args.case,
@@ -206,15 +278,80 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         args.generators,
         getattr(args, "q_limits", True),
         getattr(args, "modes", "criteria"),
-        _trips(args, case),
+        _trips(args, case, imports),
+        fleet,
+        controls,
+        tuple(imports),
+        getattr(args, "trip_largest", None) or 0,
+        float(trip_t),
     )
 
 
-def _machines(args: argparse.Namespace, case: Case) -> MachineSpec | None:
+def _imports(args: argparse.Namespace, case: Case) -> tuple[Case, list[int]]:
+    """``case`` with the injections of ``--trip-import BUS:MW`` added (before the power flow,
+    so the operating point includes them), and their positions in ``case.generators``."""
+    positions = []
+    for bus, mw in getattr(args, "trip_import", None) or []:
+        try:
+            case, k = add_import(case, bus, mw)
+        except EventError as exc:
+            raise CLIError("--trip-import", f"{bus}:{mw:g}: {exc}") from None
+        positions.append(k)
+    return case, positions
+
+
+def _fleet(args: argparse.Namespace, case: Case, imports: list[int]) -> FleetSpec | None:
+    """``--replace`` and ``--renewables``, validated against the case; None where neither is
+    given (every generator as ``--generators`` says, as before)."""
+    replace = getattr(args, "replace", None)
+    renewables = getattr(args, "renewables", None)
+    if renewables == "gfl":
+        try:
+            import simcore.build_gfl  # noqa: F401
+        except ImportError:
+            raise CLIError("--renewables", "gfl: the grid-following converter model is not "
+                           "available yet; use constant-power") from None
+    if replace is None and renewables is None:
+        return None
+    generators = getattr(args, "generators", "gsc")
+    if replace is None:
+        replace = "all" if generators == "gsc" else "none"
+    if replace == "all" and generators != "gsc":
+        raise CLIError("--replace", f"all makes every generator a GSC converter; --generators "
+                       f"{generators} would model none")
+    if not isinstance(replace, str):
+        try:
+            positions = unit_positions(case, replace)
+        except FleetError as exc:
+            raise CLIError("--replace", str(exc).removeprefix("replace: ")) from None
+        clash = sorted(set(positions) & set(imports))
+        if clash:
+            raise CLIError("--replace", f"{case.generators[clash[0]].bus}: names an import "
+                           "of --trip-import, which stays a constant injection")
+    fleet = FleetSpec(replace, renewables or "constant-power")
+    if fleet.needs_machines:
+        from simcore.build_machines import machine_positions
+
+        try:
+            machine_positions(case, PAPER_FLEET_MACHINES)
+        except DynamicDataError as exc:
+            raise CLIError("--replace", f"{_replace_text(fleet)} keeps synchronous machines, "
+                           f"which need machine records: {exc}") from None
+    return fleet
+
+
+def _machines(args: argparse.Namespace, case: Case,
+              fleet: FleetSpec | None = None) -> MachineSpec | None:
     """The synchronous-machine choice of ``--generators`` and its companions, validated."""
     generators = getattr(args, "generators", "gsc")
     chosen = {key: getattr(args, key, None) for key in MACHINE_OPTIONS}
     damping = getattr(args, "damping", None)
+    controls = getattr(args, "controls", None)
+    if fleet is not None and fleet.needs_machines:
+        return _fleet_machines(generators, chosen, damping, controls)
+    if controls is not None and generators == "gsc":
+        raise CLIError("--controls", "applies to synchronous machines only (--replace "
+                       "synchronous|none|BUS[:ID],... or --generators two-axis|sixth|from-dyr)")
     if generators == "gsc":
         clash = [MACHINE_OPTIONS[k] for k, value in chosen.items() if value is not None]
         clash += ["--damping"] if damping is not None else []
@@ -243,9 +380,35 @@ def _machines(args: argparse.Namespace, case: Case) -> MachineSpec | None:
     if generators == "classical" and exciter == "dc1":
         raise CLIError("--exciter", "the classical machine has no field dynamics; use "
                        "--generators two-axis or sixth")
+    if controls is not None:
+        return _fleet_machines(generators, chosen, damping, controls)
     try:
         return MachineSpec(model=model, exciter=exciter, governor=governor, pss=pss,
                            damping=damping)
+    except DynamicDataError as exc:
+        raise CLIError("--generators", str(exc)) from None
+
+
+def _fleet_machines(generators: str, chosen: dict, damping: float | None,
+                    controls: str | None) -> MachineSpec:
+    """The machines of a mixed fleet: the data's models (or ``--generators``'s) with the
+    control set of ``--controls`` (default the paper's), or ``--exciter/--governor/--pss``."""
+    model = generators if generators in MACHINE_KINDS else "from-data"
+    given = [MACHINE_OPTIONS[k] for k, v in chosen.items() if v is not None]
+    if given and controls is not None:
+        raise CLIError("--controls", f"not with {given[0]} (the control set names every "
+                       "control)")
+    if model == "classical" and (controls is not None or not given):
+        raise CLIError("--controls", "the paper's set has an exciter; the classical machine "
+                       "has no field dynamics (use --generators sixth or from-dyr)")
+    try:
+        if given:
+            exciter, governor, pss = ("none" if chosen[k] is None else chosen[k]
+                                      for k in ("exciter", "governor", "pss"))
+            return MachineSpec(model=model, exciter=exciter, governor=governor, pss=pss,
+                               damping=damping)
+        ctl = "from-data" if controls == FROM_DYR else "paper"
+        return MachineSpec(model=model, damping=damping, controls=ctl)
     except DynamicDataError as exc:
         raise CLIError("--generators", str(exc)) from None
 
@@ -276,6 +439,23 @@ def _dynamics_notes(request: SimulateRequest) -> list[str]:
     return notes
 
 
+def fleet_notes(request: SimulateRequest) -> list[str]:
+    """One sentence per model of the fleet (count, MVA) and what the control set did
+    (``--controls``); empty without ``--replace``/``--renewables``/``--controls``."""
+    if request.fleet is None and request.controls is None:
+        return []
+    assignment = request.assignment()
+    out = [f"fleet: {kind} {d['count']} units, {d['mva']:.0f} MVA ({d['buses']})"
+           for kind, d in describe(request.case, assignment).items()]
+    if request.machines is not None:
+        try:
+            out += control_notes(request.case, request.machines,
+                                 [k for k, a in enumerate(assignment) if a == MACHINE])
+        except DynamicDataError as exc:
+            raise CLIError("--replace", str(exc)) from None
+    return out
+
+
 def generator_ref(text: str) -> tuple[int, str | None]:
     """argparse type of ``--trip-generator``: ``"3"`` -> ``(3, None)``, ``"3:1"`` ->
     ``(3, "1")``."""
@@ -294,19 +474,33 @@ def add_trip_arguments(group) -> None:
         "omitted where the bus has one generator), whatever its model; repeatable; may be "
         "combined with a load step")
     group.add_argument(
+        "--trip-largest", nargs="?", const=1, default=None, type=positive_count, metavar="N",
+        help="trip the largest infeed (the N largest units by power-flow output, imports and "
+        "--trip-generator units left out); may be combined with the other trips")
+    group.add_argument(
+        "--trip-import", action="append", type=import_ref, default=None, metavar="BUS:MW",
+        help="an import of MW at bus BUS, a constant-power injection added to the case before "
+        "the power flow (the operating point includes it), that disconnects at --trip-time; "
+        "repeatable")
+    group.add_argument(
         "--trip-time", type=finite_number, default=None, metavar="S",
         help=f"time of the trips in s, in (0, t_end) (default {DEFAULT_TRIP_TIME})")
 
 
-def _trips(args: argparse.Namespace, case: Case) -> tuple[GeneratorTrip, ...]:
+def _trips(args: argparse.Namespace, case: Case, imports: list[int] = ()
+           ) -> tuple[GeneratorTrip, ...]:
+    """``--trip-generator`` and ``--trip-import`` trips at ``--trip-time``, validated
+    (``--trip-largest`` is resolved at the power flow, :meth:`SimulateRequest.largest`)."""
     refs = getattr(args, "trip_generator", None) or []
+    largest = getattr(args, "trip_largest", None)
     t = getattr(args, "trip_time", None)
-    if not refs:
+    if not (refs or imports or largest):
         if t is not None:
-            raise CLIError("--trip-time", "needs --trip-generator BUS[:ID]")
+            raise CLIError("--trip-time", f"needs {' or '.join(TRIP_OPTIONS)}")
         return ()
     if args.no_event:
-        raise CLIError("--no-event", "not allowed with --trip-generator")
+        given = [o for o, v in zip(TRIP_OPTIONS, (refs, largest, imports), strict=True) if v]
+        raise CLIError("--no-event", f"not allowed with {given[0]}")
     t = DEFAULT_TRIP_TIME if t is None else t
     if not 0.0 < t < args.t_end:
         raise CLIError("--trip-time", f"{t} s must lie in (0, t_end = {args.t_end} s)")
@@ -322,7 +516,66 @@ def _trips(args: argparse.Namespace, case: Case) -> tuple[GeneratorTrip, ...]:
                            f"{seen[k]}")
         seen[k] = trip.label()
         trips.append(trip)
+    for k in imports:
+        g = case.generators[k]
+        trips.append(ImportTrip(time=float(t), bus=g.bus, id=g.machine_id, mw=g.mbase))
     return tuple(trips)
+
+
+def import_ref(text: str) -> tuple[int, float]:
+    """argparse type of ``--trip-import``: ``"5:500"`` -> ``(5, 500.0)`` (bus, MW)."""
+    bus_text, sep, mw_text = str(text).strip().partition(":")
+    try:
+        bus = int(bus_text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected BUS:MW with an integer bus number, got "
+                                          f"{text!r}") from None
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected BUS:MW (e.g. 5:500), got {text!r}")
+    mw = finite_number(mw_text)
+    if not mw > 0:
+        raise argparse.ArgumentTypeError(f"MW must be > 0, got {text!r}")
+    return bus, mw
+
+
+def positive_count(text: str) -> int:
+    """argparse type of ``--trip-largest``: an integer >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a number of units >= 1, got {text!r}")
+    return n
+
+
+def replace_choice(text: str):
+    """argparse type of ``--replace``: all, synchronous, none or ``BUS[:ID],...``."""
+    try:
+        return parse_replace(text)
+    except FleetError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("replace: ")) from None
+
+
+def add_fleet_arguments(group) -> None:
+    """``--replace``, ``--renewables`` and ``--controls`` (in the machines group)."""
+    group.add_argument(
+        "--replace", type=replace_choice, default=None, metavar="all|synchronous|none|BUS[:ID],...",
+        help="which generators become GSC converters, each rated as the unit it replaces: "
+        "all (default), synchronous (the units with a machine record; the others stay as they "
+        "are modelled), none, or a comma-separated list of units; the units not replaced are "
+        "synchronous machines where they have a machine record (DYR), else renewables "
+        "(--renewables)")
+    group.add_argument(
+        "--renewables", default=None, choices=RENEWABLE_CHOICES,
+        help="units without a machine record that are not replaced: constant-power (a static "
+        "P + jQ injection, default) or gfl (grid-following converter)")
+    group.add_argument(
+        "--controls", default=None, choices=CONTROLS_CHOICES,
+        help="controls of the synchronous machines: paper (DC1 exciter, PSS2, TG1 governor on "
+        "every unit, typical values scaled by rating; the default with --replace) or from-dyr "
+        "(the DYR's own ESDC1A/IEEEX1, TGOV1, IEEEST records where they exist, the paper's set "
+        "elsewhere)")
 
 
 def _event(args: argparse.Namespace, case: Case) -> LoadStep | None:
@@ -333,7 +586,8 @@ def _event(args: argparse.Namespace, case: Case) -> LoadStep | None:
             raise CLIError("--no-event", f"not allowed with {', '.join(clash)}")
         return None
     if all(v is None for v in given.values()):
-        if getattr(args, "trip_generator", None):
+        if (getattr(args, "trip_generator", None) or getattr(args, "trip_import", None)
+                or getattr(args, "trip_largest", None)):
             return None  # the trip is the event
         if args.case != DEFAULT_CASE:
             raise CLIError("--case", f"case {case.name!r} needs an event: the default load "
@@ -363,18 +617,35 @@ def run(args: argparse.Namespace, stdout: TextIO | None = None) -> int:
     if args.format is not None and args.out is None:
         raise CLIError("--format", "only applies with --out DIR")
     request = build_request(args)
-    for note in _dynamics_notes(request):
-        sys.stderr.write(f"gsc: warning: {note}\n")
+    notes = fleet_notes(request)
+    if request.fleet is None:
+        for note in _dynamics_notes(request):
+            sys.stderr.write(f"gsc: warning: {note}\n")
+    else:  # a mixed fleet on a large grid: the summary of the mapping, not a line per record
+        mapped = len(_dynamics_notes(request))
+        for note in notes:
+            sys.stderr.write(f"gsc: note: {note}\n")
+        if mapped:
+            sys.stderr.write(f"gsc: note: {mapped} DYR mapping notes and warnings (see "
+                             "--generators from-dyr without --replace for the list)\n")
     t0 = time.perf_counter()
     try:
         pf = solve_power_flow(request.case, PowerFlowOptions(q_limits=request.q_limits))
-        result: RunResult = simulate(request.scenario(), pf=pf)
+        largest = request.largest(pf.gen_p)
+        result: RunResult = simulate(request.scenario(largest), pf=pf)
     except (CaseError, PowerFlowError) as exc:  # the case cannot be modelled or solved
         raise CLIError("--case", str(exc)) from None
+    except FleetError as exc:  # e.g. --renewables gfl without the model
+        option = str(exc).split(":", 1)[0]
+        raise CLIError(f"--{option}", str(exc).split(":", 1)[1].strip()) from None
     except DynamicDataError as exc:  # the machine data do not fit the case or the options
         raise CLIError("--generators", str(exc)) from None
     total = time.perf_counter() - t0
-    summary = summarise(result, request.settings(), total)
+    settings = request.settings()
+    settings["trips"] += [{"bus": t.bus, "id": t.id, "time": t.time, "largest": True}
+                          for t in largest]
+    settings["notes"] = notes
+    summary = summarise(result, settings, total)
     files: list[Path] = []
     if args.out is not None:
         from service.outputs import write_outputs  # matplotlib only when files are wanted

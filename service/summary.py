@@ -11,7 +11,7 @@ import numpy as np
 
 from simcore.build_machines import machine_models
 from simcore.criteria import CRITERIA
-from simcore.events import GeneratorTrip, LoadStep
+from simcore.events import GeneratorTrip, ImportTrip, LoadStep
 from simcore.metrics import MU_KEYS
 from simcore.qep import device_qep, qep_coefficients
 from simcore.run import Generators, RunResult
@@ -100,10 +100,11 @@ def contingencies(result: RunResult) -> list[dict[str, Any]]:
     load_mw *= case.base_mva
     out = []
     for ev in sorted(result.scenario.events, key=lambda e: e.time):
-        if isinstance(ev, GeneratorTrip):
+        if isinstance(ev, GeneratorTrip):  # an import trip too (kind "import_trip")
             k = ev.position(case)
             mw = float(pf.gen_p[k]) * case.base_mva
-            out.append({"kind": "generator_trip", "bus": ev.bus,
+            kind = "import_trip" if isinstance(ev, ImportTrip) else "generator_trip"
+            out.append({"kind": kind, "bus": ev.bus,
                         "id": case.generators[k].machine_id.strip() or None,
                         "time_s": ev.time, "mw_lost": mw,
                         "share_of_load": 100.0 * mw / load_mw if load_mw else None})
@@ -117,10 +118,20 @@ def contingencies(result: RunResult) -> list[dict[str, Any]]:
     return out
 
 
+TRIP_KINDS = ("generator_trip", "import_trip")
+
+
 def _main_event(events: list[dict]) -> dict | None:
-    """The first generator trip, else the first event, else None (``event`` in the JSON)."""
-    trips = [ev for ev in events if ev["kind"] == "generator_trip"]
-    return (trips or events or [None])[0]
+    """The first generator or import trip, else the first event, else None (``event`` in the
+    JSON). With trips it adds ``mw_lost_total`` and ``share_of_load_total``: the infeed lost
+    by all the run's trips together (MW, % of the load)."""
+    trips = [ev for ev in events if ev["kind"] in TRIP_KINDS]
+    main = (trips or events or [None])[0]
+    if trips:
+        shares = [ev["share_of_load"] for ev in trips]
+        main = {**main, "mw_lost_total": sum(ev["mw_lost"] for ev in trips),
+                "share_of_load_total": None if None in shares else sum(shares)}
+    return main
 
 
 def _machines(system, b: int) -> list[dict[str, Any]]:
@@ -188,7 +199,8 @@ def _event_text(ev: dict | None) -> str:
 def _trip_text(ev: dict) -> str:
     unit = f"bus {ev['bus']}" + (f" (ID {ev['id']!r})" if ev["id"] is not None else "")
     share = "" if ev["share_of_load"] is None else f", {ev['share_of_load']:.2f} % of the load"
-    return (f"event: generator trip at {unit}, t = {ev['time_s']} s: {ev['mw_lost']:.2f} MW "
+    what = "import trip" if ev["kind"] == "import_trip" else "generator trip"
+    return (f"event: {what} at {unit}, t = {ev['time_s']} s: {ev['mw_lost']:.2f} MW "
             f"lost{share}")
 
 
@@ -198,7 +210,7 @@ def _event_lines(s: dict) -> list[str]:
         return [_event_text(s["settings"]["event"])]
     lines = []
     for ev in s["events"]:
-        if ev["kind"] == "generator_trip":
+        if ev["kind"] in TRIP_KINDS:
             lines.append(_trip_text(ev))
         elif ev["kind"] == "load_step":
             lines.append(_event_text({**ev, "time": ev["time_s"]}))

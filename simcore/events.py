@@ -6,12 +6,13 @@ algebraic variables (and the state components that a singular ``M`` makes algebr
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from simcore.buslist import bus_choices
-from simcore.case import Case
+from simcore.case import Case, Generator
 from simcore.system import DynamicSystem
 
 
@@ -114,6 +115,70 @@ class GeneratorTrip:
         return f"{self.bus}" if self.id is None else f"{self.bus}:{self.id}"
 
 
+IMPORT_ID = "IMP"  # machine ID of an import's injection (IMP2, IMP3, ... when taken)
+
+
+@dataclass(frozen=True)
+class ImportTrip(GeneratorTrip):
+    """Loss of an import: the constant ``P`` injection of ``mw`` MW that :func:`add_import`
+    put at ``bus`` (machine ID ``id``) disconnects. The import is part of the operating point
+    (the power flow sees it); once tripped the other units make up for it."""
+
+    mw: float = 0.0
+
+
+def add_import(case: Case, bus: int, mw: float) -> tuple[Case, int]:
+    """``case`` with an import of ``mw`` MW at ``bus``: a generator with ``p = mw`` (no
+    reactive power, no reactive range, so the power flow keeps it at ``mw + j0`` at any bus
+    type) and machine ID :data:`IMPORT_ID`; returns the new case and its position in
+    ``case.generators`` (the last). Raises :class:`EventError` naming ``bus`` or ``mw``."""
+    numbers = case.bus_numbers
+    if bus not in set(numbers):
+        raise EventError(f"bus: {bus} is not a bus of case {case.name!r} "
+                         f"({bus_choices(numbers, bus)})")
+    if not (math.isfinite(mw) and mw > 0):
+        raise EventError(f"mw: must be a finite number > 0 (MW), got {mw}")
+    b = case.buses[case.bus_index(bus)]
+    if b.kind == "slack":
+        raise EventError(f"bus: {bus} is the slack bus of case {case.name!r}, which would "
+                         "take up the import; choose another bus")
+    at = [g for g in case.generators if g.bus == bus]
+    ids = {g.machine_id.strip() for g in at}
+    gen_id = next(f"{IMPORT_ID}{k if k > 1 else ''}" for k in range(1, len(ids) + 2)
+                  if f"{IMPORT_ID}{k if k > 1 else ''}" not in ids)
+    # at a PV bus it keeps the bus's set-point (the last unit of a regulated bus sets it)
+    v_set, reg = (at[-1].v_set, at[-1].reg_bus) if at else (b.vm, 0)
+    imp = Generator(bus=bus, p=mw / case.base_mva, v_set=v_set, mbase=mw, q_min=0.0,
+                    q_max=0.0, name=f"import {mw:g} MW", machine_id=gen_id, reg_bus=reg)
+    new = replace(case, generators=(*case.generators, imp))
+    return new, len(new.generators) - 1
+
+
+def largest_infeeds(case: Case, gen_p, n: int = 1, exclude=()) -> list[int]:
+    """Positions in ``case.generators`` of the ``n`` units with the largest power-flow
+    output ``gen_p`` (pu, case order), largest first; ``exclude``: positions left out (e.g.
+    imports). Raises :class:`EventError` naming ``n``."""
+    skip = set(exclude)
+    cand = [k for k in range(len(case.generators)) if k not in skip]
+    if not 1 <= n <= len(cand):
+        raise EventError(f"n: {n} units asked for, case {case.name!r} has {len(cand)} "
+                         "that can trip")
+    p = np.asarray(gen_p, dtype=float)
+    return sorted(cand, key=lambda k: (-p[k], k))[:n]
+
+
+def trip_of(case: Case, k: int, time: float) -> GeneratorTrip:
+    """The :class:`GeneratorTrip` of the generator at position ``k`` (its ID only where the
+    bus has several)."""
+    g = case.generators[k]
+    several = sum(o.bus == g.bus for o in case.generators) > 1
+    trip = GeneratorTrip(time=time, bus=g.bus, id=g.machine_id.strip() if several else None)
+    if trip.position(case) != k:
+        raise EventError(f"bus: the generators at bus {g.bus} share the ID "
+                         f"{g.machine_id.strip()!r}; the unit cannot be named")
+    return trip
+
+
 def find_generator(case: Case, bus: int, machine_id: str | None = None) -> int:
     """Position in ``case.generators`` of the generator at ``bus`` with PSS/E ID
     ``machine_id`` (``Generator.machine_id``, compared without surrounding blanks); ``None``
@@ -158,7 +223,7 @@ def parse_generator(text: str) -> tuple[int, str | None]:
     return bus, (gen_id if sep else None)
 
 
-Event = LoadStep | BranchOutage | DeviceTrip | GeneratorTrip
+Event = LoadStep | BranchOutage | DeviceTrip | GeneratorTrip | ImportTrip
 
 
 def validate_events(events: list[Event], t_end: float) -> list[Event]:
