@@ -447,7 +447,7 @@ def fleet_notes(request: SimulateRequest) -> list[str]:
     assignment = request.assignment()
     out = [f"fleet: {kind} {d['count']} units, {d['mva']:.0f} MVA ({d['buses']})"
            for kind, d in describe(request.case, assignment).items()]
-    if request.machines is not None:
+    if request.machines is not None and MACHINE in assignment:
         try:
             out += control_notes(request.case, request.machines,
                                  [k for k, a in enumerate(assignment) if a == MACHINE])
