@@ -1,0 +1,95 @@
+"""Campaign specs with a mixed fleet (``grid.replace``) and the study's events
+(``import_trip``, ``largest_infeed_trip``): validation, hashing, and a chunk that runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from campaigns.chunk import build_events, prepare, run_chunk
+from campaigns.spec import CampaignSpec, format_validation_error, spec_hash
+from simcore.events import GeneratorTrip, ImportTrip
+
+
+def spec(grid: dict | None = None, events: list | None = None, **over) -> CampaignSpec:
+    return CampaignSpec.model_validate({
+        "name": "fleet",
+        "grid": {"case": "wscc9", **(grid or {})},
+        "gsc": {"preset": "vsm"},
+        "parameters": [{"name": "D22", "distribution": "values", "values": [20.0, 30.0]}],
+        "contingency": events if events is not None else [{"type": "load_step", "p": 0.1,
+                                                           "q": 0.05}],
+        "simulation": {"t_end": 3.0, "dt": 0.02},
+        "n_realisations": 2,
+        "seed": 0,
+        **over,
+    })
+
+
+def rejected(**kw) -> str:
+    with pytest.raises(ValidationError) as exc:
+        spec(**kw)
+    return format_validation_error(exc.value)
+
+
+def test_replace_fields_and_hash():
+    s = spec({"replace": ["2", 3]})
+    assert s.grid.replace == ["2", "3"]
+    assert s.grid.fleet().replace == ((2, None), (3, None))
+    assert spec().grid.fleet() is None
+    # the defaults are left out of the canonical JSON: specs from before keep their hash
+    assert '"replace"' not in spec().to_json()
+    assert spec_hash(spec()) == spec_hash(spec({"replace": "all"}))
+    assert spec_hash(spec()) != spec_hash(spec({"replace": "synchronous"}))
+
+
+@pytest.mark.parametrize(("grid", "events", "needle"), [
+    ({"replace": "none"}, None, "none leaves no GSC converter"),
+    ({"replace": ["4"]}, None, "grid.replace: 4: bus: bus 4 has no generator"),
+    ({"replace": ["2:"]}, None, "empty ID"),
+    ({"replace": []}, None, "the list of units is empty"),
+    ({"replace": "some"}, None, "grid.replace"),
+    ({}, [{"type": "import_trip", "bus": 1, "mw": 50}], "contingency[0].bus: 1 is the slack"),
+    ({}, [{"type": "import_trip", "bus": 7, "mw": -5}], "contingency.0.import_trip.mw"),
+    ({}, [{"type": "largest_infeed_trip", "n": 0}], "contingency.0.largest_infeed_trip.n"),
+])
+def test_rejected(grid, events, needle):
+    assert needle in rejected(grid=grid, events=events)
+
+
+def test_gfl_renewables_refused_until_the_model_exists():
+    try:
+        import simcore.build_gfl  # noqa: F401
+        pytest.skip("the grid-following model exists")
+    except ImportError:
+        assert "gfl: the grid-following converter model is not available yet" in rejected(
+            grid={"replace": "synchronous", "renewables": "gfl"})
+
+
+def test_a_mixed_fleet_chunk_with_the_study_events_runs():
+    """G2 and G3 converters, G1 a machine with the paper's controls; an import of 40 MW at
+    bus 7 trips at 1 s with the largest infeed (G2)."""
+    s = spec({"replace": ["2", "3"]},
+             [{"type": "import_trip", "bus": 7, "mw": 40.0, "time": 1.0},
+              {"type": "largest_infeed_trip", "time": 1.5}])
+    ctx = prepare(s)
+    assert ctx.gsc_buses == (2, 3) and ctx.n_gsc == 2
+    assert ctx.imports == (3,) and ctx.largest == ((1,),)
+    assert ctx.pf.gen_p[3] * ctx.case.base_mva == pytest.approx(40.0)  # in the operating point
+    events = build_events(s, ctx, None)
+    assert isinstance(events[0], ImportTrip) and (events[0].bus, events[0].mw) == (7, 40.0)
+    assert type(events[1]) is GeneratorTrip and events[1].bus == 2
+    table = run_chunk(s, ctx, [0, 1])
+    assert list(table["index"]) == [0, 1]
+    assert set(table["D22"]) <= {20.0, 30.0}
+    assert table["sim_ok"].all()
+    assert np.isfinite(table["final_frequency"]).all()
+    # the lost infeed (40 MW import + 163 MW) pulls the frequency down
+    assert (table["final_frequency"] < 1.0 - 1e-3).all()
+
+
+def test_spec_with_replace_all_runs_as_before():
+    s = spec()
+    ctx = prepare(s)
+    assert ctx.gsc_buses == (1, 2, 3) and ctx.fleet is None and ctx.imports == ()
