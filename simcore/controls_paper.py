@@ -1,17 +1,17 @@
 """The paper's control set of a synchronous machine: IEEE DC1 (simplified) exciter, PSS2 and
 TG1 governor on every unit, typical parameters scaled by the unit's rating.
 
-The paper (Sec. IV, Irish system) names the models but gives no values; these are the textbook
-ones its tool chain (Dome, PSAT) starts from (sources in docs/models.md, "Controls"):
+The paper (Sec. IV, Irish system) names the models but gives no values; these are the values
+of simcore's WSCC 9-bus data, which docs/models.md tabulates with their sources ("The paper's
+control set"):
 
 - DC1: Sauer-Pai, *Power System Dynamics and Stability*, Example 7.1 (the WSCC 9-bus
   exciters; ``Ka = 20, Ta = 0.2 s, Kf = 0.063, Tf = 0.35 s, Ke = 1, Te = 0.314 s``,
   ``Efd`` saturation ``0.0039 exp(1.555 Efd)``, ``vr`` in ``[-5, 5]`` pu);
-- PSS2: PSAT's type II stabiliser defaults (``Kw = 5, Tw = 10 s``, lead-lags ``0.5 / 0.02 s``
-  twice, output within ``+-0.1`` pu);
-- TG1: PSAT's type I governor defaults (droop ``R = 0.05``, ``Ts = 0.1 s``, ``Tc = 0.45 s``,
-  ``T3 = 0``, ``T4 = 12 s``, ``T5 = 50 s``), mechanical power within ``[0, 1.1]`` pu of the
-  unit's rating.
+- PSS2: ``Kw = 5, Tw = 10 s`` (typical), lead-lags ``0.5 / 0.02 s`` twice (a coarse search
+  for the best minimum damping of the WSCC 9 two-axis + DC1 case), output within ``+-0.1``;
+- TG1: typical values (droop ``R = 0.05``, ``Ts = 0.1 s``, ``Tc = 0.45 s``, ``T3 = 0``,
+  ``T4 = 12 s``, ``T5 = 50 s``), mechanical power within ``[0, 1.1]`` pu of the unit's rating.
 
 Scaled by rating: every value is per unit on the unit's own rating ``S_r`` (the generator's
 ``MBASE``, MVA); a machine record on another base ``S_n`` (the built-in WSCC data are on

@@ -92,7 +92,7 @@ def test_gfl_is_refused_until_the_model_exists(wscc9, gsc):
     try:
         import simcore.build_gfl  # noqa: F401
     except ImportError:
-        with pytest.raises(FleetError, match="renewables: gfl: .*not available yet"):
+        with pytest.raises(FleetError, match=r"renewables: gfl: .*not available yet"):
             build_system(wscc9, gsc, fleet=FleetSpec(((1, None),), "gfl"),
                          machines=MachineSpec(model="two-axis", controls="paper",
                                               data=_data_without(wscc9, bus=3)))
