@@ -94,7 +94,9 @@ def contingencies(result: RunResult) -> list[dict[str, Any]]:
     """The run's events in time order, each ``{"kind", "time_s", ...}``: a load step
     ``{bus, p, q}`` (pu system base, realisation 0's sign applied); a generator trip
     ``{bus, id, mw_lost, share_of_load}``: the unit's electrical P at the operating point (MW)
-    and its share of the total load P there (%)."""
+    and its share of the total load P there (%), and ``mw_lost_total``,
+    ``share_of_load_total``: the same for all the run's trips together; an import trip is
+    ``kind = "import_trip"``."""
     case, pf = result.system.case, result.power_flow
     load_mw = sum(ld.demand(pf.v[case.bus_index(ld.bus)]).real for ld in case.loads)
     load_mw *= case.base_mva
@@ -115,6 +117,7 @@ def contingencies(result: RunResult) -> list[dict[str, Any]]:
                         "q": sign * float(np.ravel(ev.q)[0])})
         else:
             out.append({"kind": type(ev).__name__, "time_s": ev.time})
+    _trip_totals(out)
     return out
 
 
@@ -123,15 +126,19 @@ TRIP_KINDS = ("generator_trip", "import_trip")
 
 def _main_event(events: list[dict]) -> dict | None:
     """The first generator or import trip, else the first event, else None (``event`` in the
-    JSON). With trips it adds ``mw_lost_total`` and ``share_of_load_total``: the infeed lost
-    by all the run's trips together (MW, % of the load)."""
+    JSON)."""
     trips = [ev for ev in events if ev["kind"] in TRIP_KINDS]
-    main = (trips or events or [None])[0]
-    if trips:
-        shares = [ev["share_of_load"] for ev in trips]
-        main = {**main, "mw_lost_total": sum(ev["mw_lost"] for ev in trips),
-                "share_of_load_total": None if None in shares else sum(shares)}
-    return main
+    return (trips or events or [None])[0]
+
+
+def _trip_totals(events: list[dict]) -> None:
+    """Add the run's totals to every trip entry (so ``event`` stays an entry of ``events``)."""
+    trips = [ev for ev in events if ev["kind"] in TRIP_KINDS]
+    shares = [ev["share_of_load"] for ev in trips]
+    total = {"mw_lost_total": sum(ev["mw_lost"] for ev in trips),
+             "share_of_load_total": None if None in shares else sum(shares)}
+    for ev in trips:
+        ev.update(total)
 
 
 def _machines(system, b: int) -> list[dict[str, Any]]:
