@@ -2,9 +2,12 @@
 
 Every generator of the case becomes a GSC converter with the same ``M, D, K`` (pu on its own
 rating), or with ``--generators`` a synchronous machine (classical, two-axis, sixth order) with
-the exciter, governor and PSS chosen. The contingency is a sustained load step
-(``--step-*``), the trip of one or more generators (``--trip-generator BUS[:ID]``, at
-``--trip-time``), both, or none (``--no-event``). With the built-in ``wscc9`` and no event option
+the exciter, governor and PSS chosen. ``--replace`` makes a mixed fleet (simcore.fleet): the
+units it names become GSC converters, the others stay machines (with ``--controls``) or
+renewables (``--renewables``). The contingency is a sustained load step (``--step-*``), the
+trip of one or more generators (``--trip-generator BUS[:ID]``, ``--trip-largest [N]``) or of
+an import (``--trip-import BUS:MW``, part of the operating point), at ``--trip-time``, a step
+and trips together, or none (``--no-event``). With the built-in ``wscc9`` and no event option
 it is the paper's load step of +0.5 pu P + 0.5 pu Q (system base) at bus 5, t = 1 s; any other
 case must name its event (that step is the 9-bus study's, not a default for other grids).
 """
