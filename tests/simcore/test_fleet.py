@@ -5,6 +5,7 @@ mixed run (one machine, one GSC converter, one static injection) that settles.""
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from campaigns.presets import get_preset
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec, control_notes, machine_positions
 from simcore.cases import load_case
-from simcore.controls_paper import PAPER_GOVERNOR, paper_governor
+from simcore.controls_paper import PAPER_EXCITER, PAPER_GOVERNOR, paper_governor
 from simcore.events import (
     EventError,
     ImportTrip,
@@ -27,6 +28,8 @@ from simcore.integrate import IntegratorOptions
 from simcore.machines_data import DynamicDataError, MachineData
 from simcore.powerflow import solve_power_flow
 from simcore.run import Scenario, simulate
+
+DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 @pytest.fixture(scope="module")
@@ -219,3 +222,23 @@ def test_mixed_fleet_run_settles(wscc9, gsc):
         assert abs(w[-1] - w[np.searchsorted(t, 1.0)]) > 1e-4, name  # the step moved it
     # the two units agree on the final frequency (one grid)
     assert abs(traj.column("gsc_2.omega")[0, -1] - traj.column("sm_1.omega")[0, -1]) < 1e-5
+
+
+def test_from_dyr_controls_use_the_records_simcore_has_and_the_paper_set_elsewhere(gsc):
+    """tests/data/wscc9.dyr: G1 GENCLS (+ IEEEX1, TGOV1) becomes a converter; G2 GENROU with
+    ESDC1A; G3 GENSAL with IEEEST and HYGOV (not a simcore model). from-dyr: G2 keeps its
+    exciter, G3 its stabiliser; everything else is the paper's set."""
+    case = load_case(DATA / "wscc9_v33.raw", dyr=DATA / "wscc9.dyr")
+    spec = MachineSpec(model="from-data", controls="from-data")
+    system = build_system(case, gsc, fleet=FleetSpec(((1, None),)), machines=spec)
+    assert _kinds(system)["gsc"] == [0] and _kinds(system)["sixth_order"] == [1, 2]
+    exc, pss, gov = (system.model(n) for n in ("exciter_dc1", "pss2", "governor_tg1"))
+    assert exc.labels == ["exc_2", "exc_3"] and pss.labels == ["pss_2", "pss_3"]
+    assert exc.p["Ae"][0, 0] != PAPER_EXCITER.Ae  # G2: its own ESDC1A (saturation refitted)
+    assert exc.p["Ae"][0, 1] == PAPER_EXCITER.Ae  # G3: the paper's DC1
+    assert pss.p["T1"][0, 0] == 0.5 and pss.p["T1"][0, 1] == 0.3  # paper / own IEEEST
+    assert np.allclose(gov.p["R"][0], PAPER_GOVERNOR.R)  # records on their own MBASE
+    notes = control_notes(case, spec, [1, 2])
+    assert "the paper's DC1 exciter on 1 of 2" in notes[0]
+    assert "the paper's TG1 governor on 2 of 2" in notes[0]
+    assert "HYGOV (1)" in notes[1]
