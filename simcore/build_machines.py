@@ -155,10 +155,11 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
     # controls: one device per machine that has one, in machine order
     exc, gov, pss = [], [], []
     for model, group in machines:
-        for j, (_, g, idx, lab, kind, rec) in enumerate(group):
+        for j, (r_k, g, idx, lab, kind, rec) in enumerate(group):
             ref = (model, j, g, idx, lab)
             if spec.controls is not None:
-                e, t, s = _control_set(data, spec.controls, rec, g.mbase)
+                output = float(s_gen[r_k].real) * case.base_mva
+                e, t, s = _control_set(data, spec.controls, rec, g.mbase, output)
                 if kind != "classical":  # a classical machine has no field: governor only
                     exc.append((ref, e))
                     pss.append((ref, s))
@@ -219,9 +220,12 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
     return MachineParts(models, x_parts, y_parts)
 
 
-def _control_set(data: DynamicData, controls: str, machine: MachineData, rating: float):
-    """Exciter, governor and PSS records of ``machine`` under ``MachineSpec.controls``."""
-    paper = (paper_exciter(machine), paper_governor(machine, rating), paper_pss(machine))
+def _control_set(data: DynamicData, controls: str, machine: MachineData, rating: float,
+                 output_mw: float):
+    """Exciter, governor and PSS records of ``machine`` (rated ``rating`` MVA, producing
+    ``output_mw`` at the operating point) under ``MachineSpec.controls``."""
+    paper = (paper_exciter(machine), paper_governor(machine, rating, output_mw),
+             paper_pss(machine))
     if controls == "paper":
         return paper
     own = [data.find(group, machine.bus, machine.gen_index)

@@ -11,7 +11,8 @@ control set"):
 - PSS2: ``Kw = 5, Tw = 10 s`` (typical), lead-lags ``0.5 / 0.02 s`` twice (a coarse search
   for the best minimum damping of the WSCC 9 two-axis + DC1 case), output within ``+-0.1``;
 - TG1: typical values (droop ``R = 0.05``, ``Ts = 0.1 s``, ``Tc = 0.45 s``, ``T3 = 0``,
-  ``T4 = 12 s``, ``T5 = 50 s``), mechanical power within ``[0, 1.1]`` pu of the unit's rating.
+  ``T4 = 12 s``, ``T5 = 50 s``), mechanical power within ``[0, 1.1]`` pu of the unit's rating
+  (of its power-flow output where that is larger: ACTIVSg2000 has 16 units above 1.1 MBASE).
 
 Scaled by rating: every value is per unit on the unit's own rating ``S_r`` (the generator's
 ``MBASE``, MVA); a machine record on another base ``S_n`` (the built-in WSCC data are on
@@ -45,15 +46,19 @@ def paper_pss(machine: MachineData) -> PSS2Data:
     return replace(PAPER_PSS, bus=machine.bus, gen_index=machine.gen_index)
 
 
-def paper_governor(machine: MachineData, rating_mva: float) -> GovernorTG1Data:
+def paper_governor(machine: MachineData, rating_mva: float,
+                   output_mw: float = 0.0) -> GovernorTG1Data:
     """The paper's TG1 for ``machine`` rated ``rating_mva``, on the base of its record
-    (``machine.s_n_mva``): droop ``R S_n / S_r``, limits times ``S_r / S_n``."""
+    (``machine.s_n_mva``): droop ``R S_n / S_r``, limits times ``S_r / S_n``. A unit whose
+    power-flow output ``output_mw`` exceeds its rating (data where ``P > MBASE``) gets its upper
+    limit on that output instead (``1.1 P``), so that its operating point is an equilibrium."""
     if not rating_mva > 0:
         raise ValueError(f"rating_mva: must be > 0, got {rating_mva}")
     ratio = rating_mva / machine.s_n_mva
     g = PAPER_GOVERNOR
+    t_max = g.t_max * max(rating_mva, output_mw) / machine.s_n_mva
     return replace(g, bus=machine.bus, gen_index=machine.gen_index, R=g.R / ratio,
-                   t_min=g.t_min * ratio, t_max=g.t_max * ratio)
+                   t_min=g.t_min * ratio, t_max=t_max)
 
 
 __all__ = ["PAPER_EXCITER", "PAPER_GOVERNOR", "PAPER_PSS", "paper_exciter", "paper_governor",

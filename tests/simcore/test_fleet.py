@@ -141,6 +141,9 @@ def test_paper_controls_scaled_by_rating(wscc9, gsc):
     rec = MachineData(bus=7, s_n_mva=500.0, H=3.0)
     g = paper_governor(rec, 500.0)
     assert (g.R, g.t_max, g.bus) == (PAPER_GOVERNOR.R, PAPER_GOVERNOR.t_max, 7)
+    # a unit above its rating (ACTIVSg2000 has some) keeps headroom over its output
+    assert paper_governor(rec, 200.0, output_mw=400.0).t_max == pytest.approx(1.1 * 400 / 500)
+    assert paper_governor(rec, 200.0, output_mw=100.0).t_max == pytest.approx(1.1 * 200 / 500)
     with pytest.raises(DynamicDataError, match="exciter: not with controls 'paper'"):
         MachineSpec(controls="paper", exciter="dc1")
     with pytest.raises(DynamicDataError, match="controls: 'dyr'"):
