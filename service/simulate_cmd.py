@@ -169,9 +169,9 @@ class SimulateRequest:
             "load_model": self.load_model,
             "generators": self.generators,
             "dyr": self.case.dynamics.file if self.case.dynamics is not None else None,
-            "exciter": self.machines.exciter if self.machines else None,
-            "governor": self.machines.governor if self.machines else None,
-            "pss": self.machines.pss if self.machines else None,
+            "exciter": self.machines.exciter if self.machines and not self.controls else None,
+            "governor": self.machines.governor if self.machines and not self.controls else None,
+            "pss": self.machines.pss if self.machines and not self.controls else None,
             "damping": self.machines.damping if self.machines else None,
             "q_limits": self.q_limits,
             "modes": self.modes,
@@ -452,8 +452,9 @@ def fleet_notes(request: SimulateRequest) -> list[str]:
            for kind, d in describe(request.case, assignment).items()]
     if request.machines is not None and MACHINE in assignment:
         try:
-            out += control_notes(request.case, request.machines,
-                                 [k for k, a in enumerate(assignment) if a == MACHINE])
+            out += [note.replace("controls from-data", f"controls {FROM_DYR}") for note in
+                    control_notes(request.case, request.machines,
+                                  [k for k, a in enumerate(assignment) if a == MACHINE])]
         except DynamicDataError as exc:
             raise CLIError("--replace", str(exc)) from None
     return out
