@@ -97,3 +97,16 @@ def test_replace_errors_are_sized_for_large_grids(capsys):
                   "--trip-largest")
     assert "--replace: 123456: bus: 123456 is not a bus of case" in text
     assert "2000 buses" in text and len(text) < 300
+
+
+def test_controls_from_dyr_on_the_builtin_data(capsys):
+    """wscc9's built-in data hold a DC1, TG1 and PSS2 record per machine: from-dyr uses them
+    all, and says so; the per-control options are then not reported."""
+    s = run_json(capsys, *SHORT, "--replace", "none", "--controls", "from-dyr")
+    st = s["settings"]
+    assert st["controls"] == "from-dyr" and st["exciter"] is None and st["pss"] is None
+    assert st["fleet"] == {"machine": {"count": 3, "mva": 567.5, "buses": "buses 1, 2, 3"}}
+    assert st["notes"][-1] == ("controls from-dyr: the paper's DC1 exciter on 0 of 3 machines, "
+                               "the paper's TG1 governor on 0 of 3 machines, the paper's PSS2 "
+                               "on 0 of 3 machines")
+    assert s["integration"]["fail_time"] is None and len(s["machines"]) == 3
