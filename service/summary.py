@@ -11,7 +11,7 @@ import numpy as np
 
 from simcore.build_machines import machine_models
 from simcore.criteria import CRITERIA
-from simcore.events import GeneratorTrip, LoadStep
+from simcore.events import GeneratorTrip, ImportTrip, LoadStep
 from simcore.metrics import MU_KEYS
 from simcore.qep import device_qep, qep_coefficients
 from simcore.run import Generators, RunResult
@@ -76,7 +76,7 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
         },
         "qep": [] if gsc is None else [
             {"bus": bus, **_qep(gsc.params.M[b, i], gsc.params.D[b, i], gsc.params.K[b, i])}
-            for i, bus in enumerate(buses)
+            for i, bus in enumerate(buses[:gsc.n])  # mixed fleets: the converters come first
         ],
         "machines": _machines(system, b),
         "integration": {
@@ -94,16 +94,19 @@ def contingencies(result: RunResult) -> list[dict[str, Any]]:
     """The run's events in time order, each ``{"kind", "time_s", ...}``: a load step
     ``{bus, p, q}`` (pu system base, realisation 0's sign applied); a generator trip
     ``{bus, id, mw_lost, share_of_load}``: the unit's electrical P at the operating point (MW)
-    and its share of the total load P there (%)."""
+    and its share of the total load P there (%), and ``mw_lost_total``,
+    ``share_of_load_total``: the same for all the run's trips together; an import trip is
+    ``kind = "import_trip"``."""
     case, pf = result.system.case, result.power_flow
     load_mw = sum(ld.demand(pf.v[case.bus_index(ld.bus)]).real for ld in case.loads)
     load_mw *= case.base_mva
     out = []
     for ev in sorted(result.scenario.events, key=lambda e: e.time):
-        if isinstance(ev, GeneratorTrip):
+        if isinstance(ev, GeneratorTrip):  # an import trip too (kind "import_trip")
             k = ev.position(case)
             mw = float(pf.gen_p[k]) * case.base_mva
-            out.append({"kind": "generator_trip", "bus": ev.bus,
+            kind = "import_trip" if isinstance(ev, ImportTrip) else "generator_trip"
+            out.append({"kind": kind, "bus": ev.bus,
                         "id": case.generators[k].machine_id.strip() or None,
                         "time_s": ev.time, "mw_lost": mw,
                         "share_of_load": 100.0 * mw / load_mw if load_mw else None})
@@ -114,13 +117,28 @@ def contingencies(result: RunResult) -> list[dict[str, Any]]:
                         "q": sign * float(np.ravel(ev.q)[0])})
         else:
             out.append({"kind": type(ev).__name__, "time_s": ev.time})
+    _trip_totals(out)
     return out
 
 
+TRIP_KINDS = ("generator_trip", "import_trip")
+
+
 def _main_event(events: list[dict]) -> dict | None:
-    """The first generator trip, else the first event, else None (``event`` in the JSON)."""
-    trips = [ev for ev in events if ev["kind"] == "generator_trip"]
+    """The first generator or import trip, else the first event, else None (``event`` in the
+    JSON)."""
+    trips = [ev for ev in events if ev["kind"] in TRIP_KINDS]
     return (trips or events or [None])[0]
+
+
+def _trip_totals(events: list[dict]) -> None:
+    """Add the run's totals to every trip entry (so ``event`` stays an entry of ``events``)."""
+    trips = [ev for ev in events if ev["kind"] in TRIP_KINDS]
+    shares = [ev["share_of_load"] for ev in trips]
+    total = {"mw_lost_total": sum(ev["mw_lost"] for ev in trips),
+             "share_of_load_total": None if None in shares else sum(shares)}
+    for ev in trips:
+        ev.update(total)
 
 
 def _machines(system, b: int) -> list[dict[str, Any]]:
@@ -188,7 +206,8 @@ def _event_text(ev: dict | None) -> str:
 def _trip_text(ev: dict) -> str:
     unit = f"bus {ev['bus']}" + (f" (ID {ev['id']!r})" if ev["id"] is not None else "")
     share = "" if ev["share_of_load"] is None else f", {ev['share_of_load']:.2f} % of the load"
-    return (f"event: generator trip at {unit}, t = {ev['time_s']} s: {ev['mw_lost']:.2f} MW "
+    what = "import trip" if ev["kind"] == "import_trip" else "generator trip"
+    return (f"event: {what} at {unit}, t = {ev['time_s']} s: {ev['mw_lost']:.2f} MW "
             f"lost{share}")
 
 
@@ -198,7 +217,7 @@ def _event_lines(s: dict) -> list[str]:
         return [_event_text(s["settings"]["event"])]
     lines = []
     for ev in s["events"]:
-        if ev["kind"] == "generator_trip":
+        if ev["kind"] in TRIP_KINDS:
             lines.append(_trip_text(ev))
         elif ev["kind"] == "load_step":
             lines.append(_event_text({**ev, "time": ev["time_s"]}))
