@@ -28,6 +28,7 @@ class Bus:
     vm: float = 1.0
     va_deg: float = 0.0
     name: str = ""
+    area: int = 0  # the control area number of the case file (0: none given)
 
 
 @dataclass(frozen=True)
@@ -185,6 +186,9 @@ class Case:
                 raise CaseError(f"buses[{i}] (bus {bus.number}): base_kv must be > 0")
             if not bus.vm > 0:
                 raise CaseError(f"buses[{i}] (bus {bus.number}): vm must be > 0")
+            if isinstance(bus.area, bool) or not isinstance(bus.area, int) or bus.area < 0:
+                raise CaseError(f"buses[{i}] (bus {bus.number}): area must be an integer >= 0, "
+                                f"got {bus.area!r}")
         if sum(b.kind == "slack" for b in self.buses) < 1:
             raise CaseError(f"case {self.name!r}: needs at least one slack bus")
         for group, items in (

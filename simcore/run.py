@@ -15,10 +15,14 @@ import pandas as pd
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec, machine_models
 from simcore.case import Case
+from simcore.coi import CoiRecorder, coi_summary, coi_weights
 from simcore.criteria import CriteriaOptions, SettlingWindow, Verdict, eigen_criteria, judge
 from simcore.events import Event
+from simcore.gridcode import GridCode, VoltageExtremes, grid_code_results
 from simcore.integrate import IntegrationResult, IntegratorOptions, TrapezoidIntegrator
 from simcore.metrics import MetricsAccumulator, MetricWeights
+from simcore.monitor import PowerRecorder, representative_buses
+from simcore.powerbalance import PowerBalance
 from simcore.powerflow import PowerFlowResult, solve_power_flow
 from simcore.smallsignal import SmallSignalResult, analyse
 from simcore.system import DynamicSystem
@@ -44,10 +48,16 @@ class Scenario:
     machines: MachineSpec | None = None
     modes: str = "criteria"  # "criteria": smallsignal method "auto"; "all": "dense"
     static_generators: tuple[int, ...] = ()  # positions in case.generators: constant P + jQ
+    grid_code: GridCode = field(default_factory=GridCode)  # bands of the grid-code checks
+    monitor_buses: tuple[int, ...] | None = None  # bus numbers; None: one per area
+    monitor_units: tuple[int, ...] | None = None  # generator bus numbers; None: all if <= 10
 
     @property
     def t_disturbance(self) -> float:
         return min((ev.time for ev in self.events), default=0.0)
+
+
+COI_COLUMNS = ("nadir_hz", "final_hz", "rocof_hz_s")  # as coi_<key> in RunResult.table()
 
 
 @dataclass(frozen=True)
@@ -64,6 +74,12 @@ class RunResult:
     trajectory: Trajectory | None
     wall_s: dict[str, float]
     simulated: np.ndarray  # (B,) bool: False where eigen screening skipped the time domain
+    coi: dict = field(default_factory=dict)  # (B,) arrays, see simcore.coi.coi_summary
+    grid_code: dict = field(default_factory=dict)  # {check: {key: (B,)}}, simcore.gridcode
+    power_balance: dict = field(default_factory=dict)  # (B,) arrays, simcore.powerbalance
+    series: dict = field(default_factory=dict)  # "t" (T,), "omega_coi" (B, T); with a
+    # trajectory also "p_gsc", "q_gsc" (B, T), "p_gen", "q_gen" (B, T, k) at "unit_buses"
+    monitored: dict = field(default_factory=dict)  # "buses", "unit_buses": bus numbers
 
     def table(self) -> pd.DataFrame:
         """One row per realisation: criteria, verdict, eigen summary, mu and metrics."""
@@ -88,7 +104,21 @@ class RunResult:
         })
         cols.update({f"mu_{k}": val for k, val in self.mu["total"].items()})
         cols.update(self.metrics)
+        cols.update(self.extra_columns())
         return pd.DataFrame(cols)
+
+    def extra_columns(self) -> dict[str, np.ndarray]:
+        """CoI, grid-code and power-balance columns of :meth:`table` (NaN/NA where the time
+        domain has no value)."""
+        if not self.coi:
+            return {}
+        cols = {f"coi_{k}": self.coi[k] for k in COI_COLUMNS}
+        for check in ("frequency", "voltage", "rocof"):
+            ok = pd.array(self.grid_code[check]["ok"], dtype="boolean")
+            ok[self.integration.failed] = pd.NA
+            cols[f"gc_{check}_ok"] = ok
+        cols["power_balance_pct"] = self.power_balance["residual_pct"]
+        return cols
 
 
 def simulate(scenario: Scenario, record: bool | list[str] = True,
@@ -118,9 +148,16 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
     opt = scenario.integrator
     window = SettlingWindow(gen.omega_cols if gen.rho_cols is None else gen.rho_cols,
                             gen.omega_cols, opt.t_end - scenario.criteria.window_s)
-    observers = [acc, window]
-    recorder = None
+    coi = coi_weights(system)
+    coi_rec, volts = CoiRecorder(coi), VoltageExtremes(lay, t_d)
+    balance = PowerBalance(system, pf.gen_p)
+    observers = [acc, window, coi_rec, volts, balance]
+    recorder = powers = None
+    monitored = _monitored(scenario, pf)
     if record:
+        powers = PowerRecorder(system, np.array([scenario.case.bus_index(b) for b in
+                                                 monitored["unit_buses"]], dtype=int))
+        observers.append(powers)
         all_names = lay.state_names + lay.algeb_names
         names = all_names if record is True else list(record)
         unknown = [n for n in names if n not in all_names]
@@ -154,18 +191,61 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
                       mu["per_bus"].items()},
           "total": {k: nan_if_failed(v) for k, v in mu["total"].items()}}
     metrics = {
-        "final_frequency": nan_if_failed(gen.coi_frequency(omega_final)),
+        "final_frequency": nan_if_failed(coi.frequency(z[:, coi.omega_cols])),
         "frequency_nadir": nan_if_failed(acc.nadir),
         "frequency_zenith": nan_if_failed(acc.zenith),
         "max_rocof_hz_s": nan_if_failed(acc.rocof),
         "min_voltage": nan_if_failed(acc.v_min),
         "max_voltage": nan_if_failed(acc.v_max),
     }
+    case = scenario.case
+    t_series, omega_coi = coi_rec.series()
+    coi_out = coi_summary(t_series, omega_coi, case.f_hz, t_d,
+                          scenario.grid_code.rocof_window_s)
+    coi_out = {k: nan_if_failed(v) for k, v in coi_out.items()}
+    grid = grid_code_results(scenario.grid_code, case.f_hz, coi_out, volts,
+                             np.array([b.base_kv for b in case.buses]),
+                             np.array(case.bus_numbers))
+    grid = {c: {k: _nan_if(no_value, v) for k, v in d.items()} for c, d in grid.items()}
+    bal = {k: _nan_if(no_value, v) for k, v in balance.result(z, case.base_mva).items()}
+    series = {"t": t_series, "omega_coi": omega_coi}
+    if powers is not None:
+        series.update(powers.series())
     return RunResult(
         scenario, pf, system, ss, integ, verdict, mu, metrics,
         [scenario.case.buses[k].number for k in gen.bus_pos],
         recorder.result() if recorder else None, walls, simulated,
+        coi_out, grid, bal, series, monitored,
     )
+
+
+def _nan_if(no_value: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """NaN where ``no_value`` for float arrays; boolean and integer arrays unchanged."""
+    return a if a.dtype.kind in "bi" else np.where(no_value, np.nan, a)
+
+
+MONITORED_UNITS_MAX = 10  # without monitor_units, every generator bus up to this many
+
+
+def _monitored(scenario: Scenario, pf: PowerFlowResult) -> dict[str, list[int]]:
+    """The representative buses and the generator buses whose P, Q are recorded."""
+    case = scenario.case
+    numbers = set(case.bus_numbers)
+    for name in ("monitor_buses", "monitor_units"):
+        unknown = [b for b in getattr(scenario, name) or () if b not in numbers]
+        if unknown:
+            raise ValueError(f"{name}: buses {unknown} are not in case {case.name!r}")
+    buses = (list(scenario.monitor_buses) if scenario.monitor_buses is not None
+             else representative_buses(case, pf.gen_p))
+    gen_buses = list(dict.fromkeys(g.bus for g in case.generators))
+    if scenario.monitor_units is not None:
+        missing = [b for b in scenario.monitor_units if b not in gen_buses]
+        if missing:
+            raise ValueError(f"monitor_units: buses {missing} have no generator")
+        units = list(scenario.monitor_units)
+    else:
+        units = gen_buses if len(gen_buses) <= MONITORED_UNITS_MAX else []
+    return {"buses": buses, "unit_buses": units}
 
 
 @dataclass(frozen=True)
@@ -174,14 +254,13 @@ class Generators:
     (internal ``rho, omega``) or synchronous machines (rotor speed ``omega``, no ``rho``).
     Static generators (constant ``P + jQ``) have no frequency and are not among them; a
     tripped unit (``status`` 0, :class:`simcore.events.GeneratorTrip`) stays listed but
-    leaves the criteria, ``mu`` and the centre-of-inertia weights."""
+    leaves the criteria and ``mu``. The centre-of-inertia weights are simcore.coi's."""
 
     bus_pos: np.ndarray  # (n,)
     omega_cols: np.ndarray  # (n,) global columns of the frequency (pu)
     rho_cols: np.ndarray | None  # (n,) or None (machines)
     units: tuple = ()  # the models, in order; their ``status`` is read live (events change it)
     gsc: object | None = None
-    inertia: np.ndarray | None = None  # (B, n) H S_n / S_b of machines
 
     @property
     def status(self) -> np.ndarray:
@@ -203,20 +282,4 @@ class Generators:
             np.concatenate([m.col("omega") for m in ms]),
             None,
             tuple(ms),
-            inertia=np.concatenate([m.p["H"] * m.scale for m in ms], axis=1),
         )
-
-    def coi_frequency(self, omega: np.ndarray) -> np.ndarray:
-        if self.gsc is not None:
-            return _coi_frequency(self.gsc, omega)
-        weight = self.inertia * self.status
-        return np.sum(weight * omega, axis=1) / np.sum(weight, axis=1)
-
-
-def _coi_frequency(gsc, omega: np.ndarray) -> np.ndarray:
-    """Centre-of-inertia frequency ``sum(H S omega) / sum(H S)`` with ``H = M22 / 2`` (rating
-    weights where no converter has inertia); tripped converters excluded."""
-    weight = gsc.params.M[:, :, 1, 1] / 2 * gsc.scale * gsc.status
-    fallback = gsc.scale * gsc.status * np.ones_like(weight)
-    use = np.where(weight.sum(axis=1, keepdims=True) > 0, weight, fallback)
-    return np.sum(use * omega, axis=1) / np.sum(use, axis=1)

@@ -8,7 +8,7 @@ error). Each format words the notes and errors in its own terms (:class:`BusKind
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from simcore.case import Bus, Generator
 from simcore.cases.errors import CaseFileError
@@ -37,6 +37,6 @@ def reconcile_bus_kinds(buses: list[Bus], generators: list[Generator],
             raise wording.slack_without_generator(bus)
         if bus.kind == "pv" and bus.number not in gen_buses:
             notes.append(wording.pv_without_generator(bus))
-            buses[k] = Bus(bus.number, "pq", bus.base_kv, bus.vm, bus.va_deg, bus.name)
+            buses[k] = replace(bus, kind="pq")
     if not any(b.kind == "slack" for b in buses):
         raise wording.no_slack()

@@ -253,7 +253,10 @@ def _buses(path, parsed, base, names, notes):
             base_kv = 1.0
         if not vm > 0:
             raise rd.error(7, f"voltage magnitude must be > 0, got {vm}")
-        buses.append(Bus(number, _KINDS[kind], base_kv, vm, va, names.get(r - 1, "")))
+        area = rd.int(6)
+        if area < 0:
+            raise rd.error(6, f"area number must be >= 0, got {area}")
+        buses.append(Bus(number, _KINDS[kind], base_kv, vm, va, names.get(r - 1, ""), area))
         pd, qd, gs, bs = rd.num(2), rd.num(3), rd.num(4), rd.num(5)
         if pd or qd:
             loads.append(Load(number, pd / base, qd / base))

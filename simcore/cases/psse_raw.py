@@ -443,8 +443,11 @@ def _buses(path: Path, records: list[RawRecord], notes: list[str]):
         vm = fd.num(7, 1.0)
         if not vm > 0:
             raise fd.error(7, f"must be > 0, got {vm}")
+        area = fd.int(4, 0)
+        if area < 0:
+            raise fd.error(4, f"area number must be >= 0, got {area}")
         bus_line[number] = rec.line
-        buses.append(Bus(number, _KINDS[ide], base_kv, vm, fd.num(8, 0.0), fd.text(1)))
+        buses.append(Bus(number, _KINDS[ide], base_kv, vm, fd.num(8, 0.0), fd.text(1), area))
     return buses, bus_line, isolated
 
 
@@ -671,7 +674,8 @@ def _three_winding(path: Path, header: _Header, rec: _MultiLine, attached, buses
                                name=f"{label} {ckt} winding {k + 1}"))
     notes.append(f"{path.name}: line {rec.line}: three-winding transformer {label} circuit "
                  f"{ckt!r} modelled as a star around new bus {star_number}")
+    area = next(b.area for b in buses if b.number == ends[0])
     star = Bus(star_number, "pq", kv[ends[0]], f2.num(9, 1.0) or 1.0, f2.num(10, 0.0),
-               f"star {label} {ckt}")
+               f"star {label} {ckt}", area)
     return branches, star
 

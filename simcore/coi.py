@@ -1,0 +1,179 @@
+"""Centre-of-inertia (CoI) frequency: the one home of its weights, and its time series.
+
+The CoI frequency of realisation ``b`` is ``sum_i w_i omega_i / sum_i w_i`` over the units with
+a frequency (GSC converters: internal ``omega``; synchronous machines: rotor speed), with the
+paper's weights ``w_i = H_i * S_n,i / S_b * status_i``:
+
+- a synchronous machine: its physical inertia constant ``H`` (s, on its rating ``S_n``);
+- a GSC converter: its virtual inertia ``H = M22 / 2`` (s, ``M`` on the converter's base);
+- a unit without inertia (``H = 0``, e.g. a converter with ``M22 = 0``) weighs 0; a static
+  generator (constant ``P + jQ``) has no frequency and is not a unit here;
+- a tripped unit (``status`` 0) leaves the sum from its trip on.
+
+Where no unit in service has inertia, the ratings ``S_n / S_b * status`` weigh instead (so the
+CoI stays defined). ``omega`` in pu of the nominal frequency ``f_n``; Hz = ``f_n * omega``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CoiWeights:
+    """The units of a system that have a frequency, in order: converters, then machines."""
+
+    omega_cols: np.ndarray  # (n,) global columns of z holding each unit's omega (pu)
+    inertia: np.ndarray  # (B, n) H * S_n / S_b (s, system base)
+    rating: np.ndarray  # (n,) S_n / S_b
+    units: tuple = ()  # the models, in order; their ``status`` is read live (events change it)
+
+    @property
+    def n(self) -> int:
+        return self.omega_cols.size
+
+    def status(self) -> np.ndarray:
+        """``(B, n)``: 1 in service, 0 once tripped, as the models hold it now."""
+        if len(self.units) == 1:
+            return self.units[0].status
+        return np.concatenate([m.status for m in self.units], axis=1)
+
+    def weights(self, status: np.ndarray | None = None) -> np.ndarray:
+        """``(B, n)`` CoI weights ``H S_n / S_b * status`` (ratings where none has inertia)."""
+        st = self.status() if status is None else status
+        weight = self.inertia * st
+        fallback = self.rating * st * np.ones_like(weight)
+        return np.where(weight.sum(axis=1, keepdims=True) > 0, weight, fallback)
+
+    def frequency(self, omega: np.ndarray, status: np.ndarray | None = None) -> np.ndarray:
+        """CoI frequency ``(B,)`` (pu) of the unit frequencies ``omega (B, n)`` (pu)."""
+        use = self.weights(status)
+        return np.sum(use * omega, axis=1) / np.sum(use, axis=1)
+
+
+def coi_weights(system) -> CoiWeights:
+    """The CoI units of ``system`` (a :class:`simcore.system.DynamicSystem`)."""
+    from simcore.build_machines import machine_models
+
+    cols, inertia, rating, units = [], [], [], []
+    if system.has_model("gsc"):
+        g = system.model("gsc")
+        cols.append(g.x_idx[:, 3])
+        inertia.append(g.params.M[:, :, 1, 1] / 2 * g.scale)
+        rating.append(g.scale)
+        units.append(g)
+    for m in machine_models(system):
+        cols.append(m.col("omega"))
+        inertia.append(m.p["H"] * m.scale)
+        rating.append(m.scale)
+        units.append(m)
+    if not units:
+        raise ValueError("system: neither GSC converters nor synchronous machines")
+    B = system.B
+    return CoiWeights(
+        np.concatenate(cols),
+        np.concatenate([np.broadcast_to(h, (B, h.shape[-1])) for h in inertia], axis=1),
+        np.concatenate(rating),
+        tuple(units),
+    )
+
+
+class CoiRecorder:
+    """Integrator observer keeping the CoI frequency ``(B,)`` at every accepted step (NaN in a
+    realisation once it failed). An event gives two points at the same time."""
+
+    def __init__(self, weights: CoiWeights):
+        self.w = weights
+        self.t: list[float] = []
+        self.values: list[np.ndarray] = []
+
+    def _coi(self, z: np.ndarray) -> np.ndarray:
+        return self.w.frequency(z[:, self.w.omega_cols])
+
+    def start(self, t, z, offset) -> None:
+        self.t, self.values = [t], [self._coi(z)]
+
+    def step(self, t0, t1, z0, z1, offset, alive) -> None:
+        self.t.append(t1)
+        with np.errstate(all="ignore"):
+            value = self._coi(z1)
+        self.values.append(value if np.all(alive) else np.where(alive, value, np.nan))
+
+    def series(self) -> tuple[np.ndarray, np.ndarray]:
+        """``t (T,)`` (s) and the CoI frequency ``(B, T)`` (pu)."""
+        return np.array(self.t), np.stack(self.values, axis=1)
+
+
+def right_continuous(t: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Strictly increasing times: of the points that share a time (an event), the last one."""
+    t = np.asarray(t, dtype=float)
+    keep = np.append(t[1:] > t[:-1], True)
+    return t[keep], values[:, keep]
+
+
+def windowed_rocof(t: np.ndarray, f: np.ndarray, window_s: float,
+                   t_from: float = -np.inf) -> tuple[np.ndarray, np.ndarray]:
+    """Largest ``|f(t) - f(t - W)| / W`` over the windows ending at ``t >= t_from`` that lie
+    inside the series (``f`` linear between points, right-continuous at events).
+
+    ``t (T,)``, ``f (B, T)`` (any unit; Hz gives Hz/s). Returns ``(B,)`` values and the ends
+    ``(B,)`` (s) of the steepest windows; 0 and NaN where no window fits."""
+    tt, ff = right_continuous(t, f)
+    B = ff.shape[0]
+    ends = np.nonzero((tt - window_s >= tt[0] - 1e-12) & (tt >= t_from - 1e-12))[0]
+    if ends.size == 0:
+        return np.zeros(B), np.full(B, np.nan)
+    tq = tt[ends] - window_s
+    j = np.clip(np.searchsorted(tt, tq, side="right") - 1, 0, tt.size - 2)
+    frac = np.clip((tq - tt[j]) / (tt[j + 1] - tt[j]), 0.0, 1.0)
+    start = ff[:, j] + (ff[:, j + 1] - ff[:, j]) * frac
+    with np.errstate(invalid="ignore"):
+        rate = np.abs(ff[:, ends] - start) / window_s
+    rate = np.where(np.isfinite(rate), rate, -np.inf)
+    k = np.argmax(rate, axis=1)
+    best = rate[np.arange(B), k]
+    return np.where(np.isfinite(best), best, np.nan), np.where(np.isfinite(best),
+                                                              tt[ends][k], np.nan)
+
+
+def instant_rocof(t: np.ndarray, f: np.ndarray, t_from: float = -np.inf) -> np.ndarray:
+    """Largest ``|df/dt|`` between consecutive points after ``t_from``, ``(B,)``."""
+    tt, ff = right_continuous(t, f)
+    post = tt[:-1] >= t_from - 1e-12
+    if not np.any(post):
+        return np.zeros(ff.shape[0])
+    with np.errstate(invalid="ignore"):
+        rate = np.abs(np.diff(ff, axis=1)[:, post]) / np.diff(tt)[post]
+    return np.nanmax(np.where(np.isfinite(rate), rate, np.nan), axis=1, initial=0.0)
+
+
+def coi_summary(t: np.ndarray, omega: np.ndarray, f_n: float, t_d: float,
+                window_s: float) -> dict[str, np.ndarray]:
+    """CoI metrics ``(B,)`` from its series ``omega (B, T)`` (pu) at ``t (T,)``:
+    ``nadir_hz`` / ``zenith_hz`` (lowest / highest after ``t_d``) with their times
+    ``nadir_time_s`` / ``zenith_time_s``, ``final_hz`` (at the last point), ``rocof_hz_s`` (the
+    steepest ``window_s`` window ending after ``t_d``) with ``rocof_time_s`` (its end), and
+    ``rocof_instant_hz_s`` (the steepest step)."""
+    f = f_n * omega
+    tt, ff = right_continuous(t, f)
+    post = tt >= t_d - 1e-12
+    fp = np.where(post[None, :], ff, np.nan)
+    valid = np.isfinite(fp).any(axis=1)
+    lo = np.where(np.isfinite(fp), fp, np.inf)
+    hi = np.where(np.isfinite(fp), fp, -np.inf)
+    i_lo, i_hi = np.argmin(lo, axis=1), np.argmax(hi, axis=1)
+    rows = np.arange(f.shape[0])
+    rocof, rocof_t = windowed_rocof(t, f, window_s, t_d)
+    nan = np.nan
+    return {
+        "nadir_hz": np.where(valid, lo[rows, i_lo], nan),
+        "nadir_time_s": np.where(valid, tt[i_lo], nan),
+        "zenith_hz": np.where(valid, hi[rows, i_hi], nan),
+        "zenith_time_s": np.where(valid, tt[i_hi], nan),
+        "final_hz": ff[:, -1],
+        "rocof_hz_s": rocof,
+        "rocof_time_s": rocof_t,
+        "rocof_instant_hz_s": instant_rocof(t, f, t_d),
+    }
