@@ -194,6 +194,7 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     i.add_argument("--modes", default="criteria", choices=sc.MODES_CHOICES,
                    help="small-signal modes: 'criteria' (the rightmost and fastest, sparse on "
                    "large grids) or 'all' (dense, every mode); default %(default)s")
+    sc.add_grid_code_arguments(p.add_argument_group("grid-code checks and monitored outputs"))
     o = p.add_argument_group("output")
     o.add_argument(
         "--out",

@@ -42,7 +42,28 @@ def timeseries_frame(result: RunResult, b: int = 0) -> pd.DataFrame:
             cols[f"rho_{name}"] = traj.column(f"gsc_{name}.rho")[b]
         else:  # synchronous machines: rotor speed, no internal rho
             cols[f"omega_{name}"] = traj.column(f"sm_{name}.omega")[b]
+    cols.update(monitor_columns(result, b))
     return pd.DataFrame(cols)
+
+
+def monitor_columns(result: RunResult, b: int = 0) -> dict[str, np.ndarray]:
+    """``omega_coi`` (pu, simcore.coi), ``v_kv_<bus>`` of the monitored buses (kV),
+    ``p_gsc``, ``q_gsc`` (all converters) and ``p_gen_<bus>``, ``q_gen_<bus>`` of the
+    monitored generator buses (pu system base)."""
+    series, case = result.series, result.system.case
+    if "omega_coi" not in series:
+        return {}
+    cols = {"omega_coi": series["omega_coi"][b]}
+    traj = result.trajectory
+    for bus in result.monitored.get("buses", []):
+        kv = case.buses[case.bus_index(bus)].base_kv
+        cols[f"v_kv_{bus}"] = traj.column(f"v_{bus}")[b] * kv
+    if "p_gsc" in series:
+        cols["p_gsc"], cols["q_gsc"] = series["p_gsc"][b], series["q_gsc"][b]
+        for k, bus in enumerate(result.monitored.get("unit_buses", [])):
+            cols[f"p_gen_{bus}"] = series["p_gen"][b, :, k]
+            cols[f"q_gen_{bus}"] = series["q_gen"][b, :, k]
+    return cols
 
 
 def write_outputs(result: RunResult, summary: dict, out: Path, fmt: str = "csv") -> list[Path]:

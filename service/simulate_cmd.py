@@ -15,7 +15,7 @@ import argparse
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
@@ -30,6 +30,7 @@ from simcore.buslist import bus_choices
 from simcore.case import Case, CaseError
 from simcore.cases import load_case
 from simcore.events import EventError, GeneratorTrip, LoadStep, parse_generator
+from simcore.gridcode import PAPER_NOMINAL_KV, PAPER_V_KV, GridCode, GridCodeError
 from simcore.integrate import IntegratorOptions
 from simcore.machines_data import MACHINE_KINDS, DynamicDataError
 from simcore.models.gsc import GSCParams, ModelError
@@ -70,6 +71,9 @@ class SimulateRequest:
     q_limits: bool = True  # --no-q-limits: False
     modes: str = "criteria"  # --modes
     trips: tuple[GeneratorTrip, ...] = ()  # --trip-generator, at --trip-time
+    grid_code: GridCode = field(default_factory=GridCode)  # --gc-*
+    monitor_buses: tuple[int, ...] | None = None  # --monitor-buses
+    monitor_units: tuple[int, ...] | None = None  # --monitor-units
 
     def scenario(self) -> Scenario:
         gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual)
@@ -82,6 +86,9 @@ class SimulateRequest:
             load_model=self.load_model,
             machines=self.machines,
             modes=self.modes,
+            grid_code=self.grid_code,
+            monitor_buses=self.monitor_buses,
+            monitor_units=self.monitor_units,
         )
 
     def settings(self) -> dict:
@@ -116,6 +123,15 @@ class SimulateRequest:
             "damping": self.machines.damping if self.machines else None,
             "q_limits": self.q_limits,
             "modes": self.modes,
+            "grid_code": {
+                "frequency_hz": self.grid_code.frequency_band(self.case.f_hz),
+                "voltage_kv": self.grid_code.voltage_kv,
+                "voltage_nominal_kv": self.grid_code.voltage_nominal_kv,
+                "rocof_hz_s": self.grid_code.rocof_hz_s,
+                "rocof_window_s": self.grid_code.rocof_window_s,
+            },
+            "monitor_buses": self.monitor_buses,
+            "monitor_units": self.monitor_units,
         }
 
 
@@ -207,6 +223,9 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         getattr(args, "q_limits", True),
         getattr(args, "modes", "criteria"),
         _trips(args, case),
+        _grid_code(args),
+        _bus_list(args, case, "monitor_buses"),
+        _bus_list(args, case, "monitor_units"),
     )
 
 
@@ -323,6 +342,95 @@ def _trips(args: argparse.Namespace, case: Case) -> tuple[GeneratorTrip, ...]:
         seen[k] = trip.label()
         trips.append(trip)
     return tuple(trips)
+
+
+def number_pair(text: str) -> tuple[float, float]:
+    """argparse type of the ``--gc-*`` bands: ``"48,52"`` -> ``(48.0, 52.0)``, finite,
+    positive, increasing."""
+    parts = [p.strip() for p in str(text).split(",")]
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected LOW,HIGH (e.g. 48,52), got {text!r}")
+    lo, hi = (finite_number(p) for p in parts)
+    if not 0 < lo < hi:
+        raise argparse.ArgumentTypeError(f"expected 0 < LOW < HIGH, got {text!r}")
+    return lo, hi
+
+
+def bus_numbers(text: str) -> tuple[int, ...]:
+    """argparse type of ``--monitor-buses`` / ``--monitor-units``: ``"1,5,9"``."""
+    try:
+        out = tuple(int(p) for p in str(text).split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected bus numbers separated by commas, got "
+                                         f"{text!r}") from None
+    if len(set(out)) != len(out):
+        raise argparse.ArgumentTypeError(f"a bus is named twice in {text!r}")
+    return out
+
+
+def positive_number(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    value = finite_number(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return value
+
+
+def add_grid_code_arguments(group) -> None:
+    """The grid-code bands (reported, not part of the verdict) and the monitored outputs."""
+    group.add_argument("--gc-frequency-hz", type=number_pair, default=None, metavar="LO,HI",
+                       help="frequency band of the centre-of-inertia frequency in Hz (default "
+                       "the paper's 48,52 on 50 Hz scaled to the case's nominal frequency)")
+    group.add_argument("--gc-voltage-kv", type=number_pair, default=PAPER_V_KV,
+                       metavar="LO,HI", help="bus-voltage band in kV on --gc-voltage-nominal-kv"
+                       ", applied to every bus in proportion to its nominal (default "
+                       f"{PAPER_V_KV[0]:g},{PAPER_V_KV[1]:g})")
+    group.add_argument("--gc-voltage-nominal-kv", type=positive_number,
+                       default=PAPER_NOMINAL_KV, metavar="KV",
+                       help=f"nominal of the --gc-voltage-kv band (default {PAPER_NOMINAL_KV:g})")
+    group.add_argument("--gc-rocof-hz-s", type=positive_number, default=1.0, metavar="HZ_S",
+                       help="RoCoF limit of the CoI frequency in Hz/s (default 1)")
+    group.add_argument("--gc-rocof-window-s", type=positive_number, default=0.5, metavar="S",
+                       help="RoCoF measurement window in s (default 0.5)")
+    group.add_argument("--monitor-buses", type=bus_numbers, default=None, metavar="BUS,...",
+                       help="buses whose voltage (kV) goes into the time series as v_kv_<bus> "
+                       "(default one per area: its highest-kV bus, ties by generation)")
+    group.add_argument("--monitor-units", type=bus_numbers, default=None, metavar="BUS,...",
+                       help="generator buses whose P and Q go into the time series as "
+                       "p_gen_<bus>, q_gen_<bus> (default every one up to "
+                       "10 generator buses, else none)")
+
+
+def _grid_code(args: argparse.Namespace) -> GridCode:
+    try:
+        return GridCode(
+            frequency_hz=getattr(args, "gc_frequency_hz", None),
+            voltage_kv=getattr(args, "gc_voltage_kv", PAPER_V_KV),
+            voltage_nominal_kv=getattr(args, "gc_voltage_nominal_kv", PAPER_NOMINAL_KV),
+            rocof_hz_s=getattr(args, "gc_rocof_hz_s", 1.0),
+            rocof_window_s=getattr(args, "gc_rocof_window_s", 0.5),
+        )
+    except GridCodeError as exc:
+        raise CLIError("--gc-" + str(exc).split(":")[0].replace("_", "-"), str(exc)) from None
+
+
+def _bus_list(args: argparse.Namespace, case: Case, name: str) -> tuple[int, ...] | None:
+    """``--monitor-buses`` / ``--monitor-units`` checked against the case."""
+    buses = getattr(args, name, None)
+    if buses is None:
+        return None
+    option = "--" + name.replace("_", "-")
+    for bus in buses:
+        if bus not in case.bus_numbers:
+            raise CLIError(option, f"bus {bus} is not in case {case.name!r} "
+                           f"({bus_choices(case.bus_numbers, bus)})")
+    if name == "monitor_units":
+        gen_buses = [g.bus for g in case.generators]
+        for bus in buses:
+            if bus not in gen_buses:
+                raise CLIError(option, f"bus {bus} has no generator in case {case.name!r} "
+                               f"({bus_choices(gen_buses, bus, 'generator buses')})")
+    return buses
 
 
 def _event(args: argparse.Namespace, case: Case) -> LoadStep | None:

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from simcore.build_machines import machine_models
+from simcore.coi import coi_weights
 from simcore.criteria import CRITERIA
 from simcore.events import GeneratorTrip, LoadStep
 from simcore.metrics import MU_KEYS
@@ -69,6 +70,10 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
             for i, bus in enumerate(buses)
         ],
         "metrics": {k: v[b] for k, v in result.metrics.items()},
+        "coi": coi_section(result, b),
+        "grid_code": grid_code_section(result, b),
+        "power_balance": {k: v[b] for k, v in result.power_balance.items()},
+        "monitored": monitored_section(result),
         "final": {
             "buses": list(buses),
             "omega": z[gen.omega_cols].tolist(),
@@ -88,6 +93,53 @@ def summarise(result: RunResult, settings: dict, total_s: float) -> dict[str, An
         "settings": settings,
         "wall_s": {**result.wall_s, "total": total_s},
     }
+
+
+def coi_section(result: RunResult, b: int = 0) -> dict[str, Any]:
+    """CoI frequency metrics (Hz, Hz/s, s) and the weight of every unit (simcore.coi)."""
+    system = result.system
+    w = coi_weights(system)
+    weights = w.weights()[b]
+    units = []
+    for m in w.units:
+        for i, pos in enumerate(m.bus_pos):
+            units.append({"bus": system.case.buses[pos].number, "model": m.name,
+                          "status": float(m.status[b, i])})
+    for k, unit in enumerate(units):
+        unit.update({"h_s": float(w.inertia[b, k] / w.rating[k]),
+                     "rating_mva": float(w.rating[k] * system.case.base_mva),
+                     "weight": float(weights[k])})
+    out = {k: v[b] for k, v in result.coi.items()}
+    out["rocof_window_s"] = result.scenario.grid_code.rocof_window_s
+    out["units"] = units
+    return out
+
+
+def grid_code_section(result: RunResult, b: int = 0) -> dict[str, Any]:
+    """The grid-code checks with their bands: reported, not part of the verdict."""
+    code, f_n = result.scenario.grid_code, result.system.case.f_hz
+    gc = {c: {k: v[b] for k, v in d.items()} for c, d in result.grid_code.items()}
+    gc["frequency"]["band_hz"] = list(code.frequency_band(f_n))
+    gc["voltage"]["band_kv"] = list(code.voltage_kv)
+    gc["voltage"]["band_nominal_kv"] = code.voltage_nominal_kv
+    gc["voltage"]["band_pu"] = list(code.voltage_band_pu())
+    gc["rocof"]["limit_hz_s"] = code.rocof_hz_s
+    gc["rocof"]["window_s"] = code.rocof_window_s
+    gc["ok"] = all(bool(gc[c]["ok"]) for c in ("frequency", "voltage", "rocof"))
+    gc["part_of_verdict"] = False
+    return gc
+
+
+def monitored_section(result: RunResult) -> dict[str, Any]:
+    """The representative buses (area, nominal kV) and the generator buses recorded."""
+    case = result.system.case
+    buses = []
+    for number in result.monitored.get("buses", []):
+        bus = case.buses[case.bus_index(number)]
+        buses.append({"bus": number, "area": bus.area, "base_kv": bus.base_kv})
+    return {"buses": buses, "unit_buses": list(result.monitored.get("unit_buses", [])),
+            "choice": ("given" if result.scenario.monitor_buses is not None
+                       else "per area: highest nominal kV, then largest generation")}
 
 
 def contingencies(result: RunResult) -> list[dict[str, Any]]:
@@ -227,6 +279,34 @@ def _table(rows: list[dict], full: list[str], summary: list[str], what: str) -> 
             "in --json)", *summary]
 
 
+def _coi_lines(s: dict) -> list[str]:
+    """CoI frequency, grid-code checks and power balance (absent in older summaries)."""
+    if "coi" not in s:
+        return []
+    c, gc, pb = s["coi"], s["grid_code"], s["power_balance"]
+    fr, vo, ro = gc["frequency"], gc["voltage"], gc["rocof"]
+    ok = lambda x: "pass" if x else "FAIL"  # noqa: E731
+    return [
+        "", "centre-of-inertia frequency (H-weighted):",
+        f"  nadir {_num(c['nadir_hz'], '.4f')} Hz at {_num(c['nadir_time_s'], '.3f')} s, "
+        f"zenith {_num(c['zenith_hz'], '.4f')} Hz, final {_num(c['final_hz'], '.4f')} Hz",
+        f"  RoCoF {_num(c['rocof_hz_s'], '.4g')} Hz/s over {c['rocof_window_s']:g} s "
+        f"(steepest step {_num(c['rocof_instant_hz_s'], '.4g')} Hz/s)",
+        "grid code (reported, not part of the verdict):",
+        f"  {ok(fr['ok'])}  frequency in [{fr['band_hz'][0]:g}, {fr['band_hz'][1]:g}] Hz: "
+        f"worst {_num(fr['worst_hz'], '.4f')} Hz at {_num(fr['time_s'], '.3f')} s",
+        f"  {ok(vo['ok'])}  voltage in [{vo['band_kv'][0]:g}, {vo['band_kv'][1]:g}] kV on "
+        f"{vo['band_nominal_kv']:g} kV: worst {_num(vo['worst_kv'], '.2f')} kV "
+        f"({_num(vo['worst_pu'], '.4f')} pu) at bus {vo['bus']}, {_num(vo['time_s'], '.3f')} s",
+        f"  {ok(ro['ok'])}  RoCoF <= {ro['limit_hz_s']:g} Hz/s over {ro['window_s']:g} s: "
+        f"worst {_num(ro['worst_hz_s'], '.4g')} Hz/s at {_num(ro['time_s'], '.3f')} s",
+        f"power balance: generation change {_num(pb['generation_change_mw'], '.3f')} MW = "
+        f"lost infeed {_num(pb['lost_infeed_mw'], '.3f')} + load change "
+        f"{_num(pb['load_change_mw'], '.3f')} + loss change {_num(pb['loss_change_mw'], '.3f')}"
+        f" MW; residual {_num(pb['residual_pct'], '.2g')} % ({ok(pb['ok'])})",
+    ]
+
+
 def render_text(s: dict) -> str:
     """The default (human) output of ``gsc simulate``."""
     st = s["settings"]
@@ -317,6 +397,7 @@ def render_text(s: dict) -> str:
         [_extremes(per_bus, "ts", "mu ts per bus", ".4e", "")], "generator buses")
     lines += ["", "metrics:"]
     lines += [f"  {k:<17} {_num(v)}" for k, v in s["metrics"].items()]
+    lines += _coi_lines(s)
     what = "internal omega" if not s["machines"] else "rotor speed omega"
     lines += ["", f"final state ({what}, terminal v):"]
     final = [{"bus": bus, "omega": w, "v": v} for bus, w, v in
