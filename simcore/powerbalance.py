@@ -10,8 +10,11 @@ absorbs, ``sum_k Re(V_k conj(I_k))`` (series and shunt). The check is
                                                             + loss change   (within 1 %)
 
 with the lost infeed the pre-disturbance output of the units tripped during the run (their
-power-flow ``P``, where the run starts). It holds when the network equations are met at both
-ends and every trip removed exactly its unit's injection. All powers pu system base.
+power-flow ``P``, where the run starts) and the generation change taken over the survivors
+(their start output: the start state evaluated with the end's statuses). Load and loss changes
+are between the start and the end. It holds when the network equations are met at both ends
+and every trip removed exactly its unit's injection (the power-flow output of the unit the
+event names). All powers pu system base.
 """
 
 from __future__ import annotations
@@ -69,6 +72,7 @@ class PowerBalance:
 
     def start(self, t, z, offset) -> None:
         self.start_powers = active_powers(self.system, z)
+        self.z_start = z.copy()
 
     def step(self, t0, t1, z0, z1, offset, alive) -> None:
         pass
@@ -79,7 +83,9 @@ class PowerBalance:
         ``residual_pct`` (of the larger side) and ``ok`` (within :data:`TOLERANCE_PCT`)."""
         a, b = self.start_powers, active_powers(self.system, z_end)
         lost = lost_infeed(self.system, self.pf_gen_p)
-        gen_change = b["generation"] - (a["generation"] - lost)
+        # the survivors' start output: the start state seen with the statuses of the end
+        survivors = active_powers(self.system, self.z_start)["generation"]
+        gen_change = b["generation"] - survivors
         load_change = b["load"] - a["load"]
         loss_change = b["losses"] - a["losses"]
         expected = lost + load_change + loss_change
