@@ -165,6 +165,9 @@ def test_out_writes_csv_summary_and_plot(capsys, tmp_path):
         expected += [f"v_{bus}", f"theta_{bus}"]
     for bus in IBR_BUSES:
         expected += [f"omega_{bus}", f"rho_{bus}"]
+    expected += ["omega_coi", "v_kv_4", "p_gsc", "q_gsc"]  # CoI, monitored bus and units
+    for bus in IBR_BUSES:
+        expected += [f"p_gen_{bus}", f"q_gen_{bus}"]
     assert list(frame.columns) == expected
     first = frame.iloc[0]
     assert first["t"] == 0.0
