@@ -219,3 +219,21 @@ def test_raw_negative_area_is_an_error(tmp_path):
     path.write_text("\n".join(text) + "\n")
     with pytest.raises(CaseError, match="AREA"):
         load_case(str(path))
+
+
+def test_static_generators_are_not_units_and_no_inertia_weighs_zero():
+    from simcore.build import build_system
+    from simcore.powerflow import solve_power_flow
+
+    case = load_case("wscc9")
+    m = get_preset("vsm").matrices()
+    mats = {k: np.tile(v, (1, 2, 1, 1)) for k, v in m.items()}
+    mats["M"][0, 1, 1, 1] = 0.0  # the second converter has no inertia
+    system = build_system(case, GSCSpec(mats["M"], mats["D"], mats["K"]), B=1,
+                          pf=solve_power_flow(case), static_generators=(2,))
+    w = coi_weights(system)
+    assert w.n == 2  # the static generator at bus 3 has no frequency
+    weights = w.weights()[0]
+    assert weights[1] == 0.0 and weights[0] == pytest.approx(10.0 / 2 * w.rating[0])
+    omega = np.array([[1.01, 0.5]])
+    assert w.frequency(omega)[0] == pytest.approx(1.01, abs=1e-15)
