@@ -74,10 +74,6 @@ RESULT_COLUMNS = (
     "coi_nadir_hz",
     "coi_final_hz",
     "coi_rocof_hz_s",
-    "gc_frequency_ok",
-    "gc_voltage_ok",
-    "gc_rocof_ok",
-    "power_balance_pct",
 )
 # failure_reason of draws the simulator cannot take (M not positive semi-definite)
 INVALID_PARAMETERS = "invalid_parameters"

@@ -108,17 +108,12 @@ class RunResult:
         return pd.DataFrame(cols)
 
     def extra_columns(self) -> dict[str, np.ndarray]:
-        """CoI, grid-code and power-balance columns of :meth:`table` (NaN/NA where the time
-        domain has no value)."""
+        """The CoI columns of :meth:`table`: ``coi_nadir_hz``, ``coi_final_hz``,
+        ``coi_rocof_hz_s`` (NaN where the time domain has no value). The grid-code checks and
+        the power balance stay in :attr:`grid_code` and :attr:`power_balance`."""
         if not self.coi:
             return {}
-        cols = {f"coi_{k}": self.coi[k] for k in COI_COLUMNS}
-        for check in ("frequency", "voltage", "rocof"):
-            ok = pd.array(self.grid_code[check]["ok"], dtype="boolean")
-            ok[self.integration.failed] = pd.NA
-            cols[f"gc_{check}_ok"] = ok
-        cols["power_balance_pct"] = self.power_balance["residual_pct"]
-        return cols
+        return {f"coi_{k}": self.coi[k] for k in COI_COLUMNS}
 
 
 def simulate(scenario: Scenario, record: bool | list[str] = True,

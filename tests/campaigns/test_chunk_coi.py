@@ -9,8 +9,7 @@ from campaigns.chunk import RESULT_COLUMNS, prepare, run_chunk
 from campaigns.spec import spec_from_preset
 from storage import parquet
 
-NEW = ("coi_nadir_hz", "coi_final_hz", "coi_rocof_hz_s", "gc_frequency_ok", "gc_voltage_ok",
-       "gc_rocof_ok", "power_balance_pct")
+NEW = ("coi_nadir_hz", "coi_final_hz", "coi_rocof_hz_s")
 
 
 def test_new_columns_are_consistent_and_survive_parquet(tmp_path):
@@ -22,10 +21,8 @@ def test_new_columns_are_consistent_and_survive_parquet(tmp_path):
     sim = table[done]
     np.testing.assert_allclose(sim["coi_final_hz"], 60.0 * sim["final_frequency"], rtol=1e-14)
     assert (sim["coi_nadir_hz"] <= sim["coi_final_hz"] + 1e-9).all()
-    assert (sim["gc_rocof_ok"].astype(bool) == (sim["coi_rocof_hz_s"] <= 1.0)).all()
-    assert (sim["power_balance_pct"] < 1.0).all()
-    assert table.loc[~done, "coi_nadir_hz"].isna().all()
-    assert table.loc[~done, "gc_rocof_ok"].isna().all()
+    assert (sim["coi_rocof_hz_s"] > 0).all()
+    assert table.loc[~done, list(NEW)].isna().all().all()
     parquet.write_chunk(tmp_path, "c1", 0, table)
     back = parquet.read_results(tmp_path, "c1", columns=list(NEW))
     pd.testing.assert_frame_equal(back.reset_index(drop=True),

@@ -151,8 +151,7 @@ def test_run_grid_code_keys_rocof_over_the_window():
     assert v["worst_pu"][0] == pytest.approx(run.metrics["min_voltage"][0], abs=1e-15)
     table = run.table()
     assert table["coi_rocof_hz_s"][0] == run.coi["rocof_hz_s"][0]
-    assert {"gc_frequency_ok", "gc_voltage_ok", "gc_rocof_ok", "power_balance_pct"} <= set(
-        table.columns)
+    assert table["coi_nadir_hz"][0] == run.coi["nadir_hz"][0]
 
 
 def test_power_balance_load_step():
