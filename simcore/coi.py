@@ -82,24 +82,35 @@ def coi_weights(system) -> CoiWeights:
 
 class CoiRecorder:
     """Integrator observer keeping the CoI frequency ``(B,)`` at every accepted step (NaN in a
-    realisation once it failed). An event gives two points at the same time."""
+    realisation once it failed). An event gives two points at the same time.
+
+    The normalised weights are computed at the start and again after each event (the only
+    place a status changes), so a step costs one gather and one weighted sum."""
 
     def __init__(self, weights: CoiWeights):
         self.w = weights
         self.t: list[float] = []
         self.values: list[np.ndarray] = []
 
+    def _normalise(self) -> None:
+        w = self.w.weights()
+        with np.errstate(all="ignore"):
+            self._norm = w / w.sum(axis=1, keepdims=True)
+
     def _coi(self, z: np.ndarray) -> np.ndarray:
-        return self.w.frequency(z[:, self.w.omega_cols])
+        return np.einsum("ij,ij->i", z[:, self.w.omega_cols], self._norm)
 
     def start(self, t, z, offset) -> None:
+        self._normalise()
         self.t, self.values = [t], [self._coi(z)]
 
     def step(self, t0, t1, z0, z1, offset, alive) -> None:
+        if t1 == t0:  # an event was applied: statuses may have changed
+            self._normalise()
         self.t.append(t1)
         with np.errstate(all="ignore"):
             value = self._coi(z1)
-        self.values.append(value if np.all(alive) else np.where(alive, value, np.nan))
+        self.values.append(value if alive.all() else np.where(alive, value, np.nan))
 
     def series(self) -> tuple[np.ndarray, np.ndarray]:
         """``t (T,)`` (s) and the CoI frequency ``(B, T)`` (pu)."""

@@ -66,41 +66,6 @@ class GridCode:
         return (lo / self.voltage_nominal_kv, hi / self.voltage_nominal_kv)
 
 
-class VoltageExtremes:
-    """Integrator observer: the lowest and highest bus voltage (pu) after ``t_d``, with its
-    bus position and time, per realisation (failed realisations stop updating)."""
-
-    def __init__(self, layout, t_d: float):
-        self.cols = layout.v_col(np.arange(layout.n_bus))
-        self.t_d = t_d
-
-    def start(self, t, z, offset) -> None:
-        B = z.shape[0]
-        self.lo, self.hi = np.full(B, np.inf), np.full(B, -np.inf)
-        self.lo_bus, self.hi_bus = np.zeros(B, dtype=int), np.zeros(B, dtype=int)
-        self.lo_t, self.hi_t = np.full(B, np.nan), np.full(B, np.nan)
-        if t >= self.t_d - 1e-12 * max(1.0, self.t_d):
-            self._update(t, z, True)
-
-    def step(self, t0, t1, z0, z1, offset, alive) -> None:
-        if t1 >= self.t_d - 1e-12 * max(1.0, self.t_d):
-            with np.errstate(invalid="ignore"):
-                self._update(t1, z1, alive)
-
-    def _update(self, t, z, alive) -> None:
-        v = z[:, self.cols]
-        k_lo, k_hi = np.argmin(v, axis=1), np.argmax(v, axis=1)
-        rows = np.arange(v.shape[0])
-        v_lo, v_hi = v[rows, k_lo], v[rows, k_hi]
-        lower = (v_lo < self.lo) & alive
-        higher = (v_hi > self.hi) & alive
-        if lower.any():
-            self.lo[lower], self.lo_bus[lower], self.lo_t[lower] = v_lo[lower], k_lo[lower], t
-        if higher.any():
-            self.hi[higher], self.hi_bus[higher], self.hi_t[higher] = (v_hi[higher],
-                                                                      k_hi[higher], t)
-
-
 def band_check(lo_value, lo_time, hi_value, hi_time, band) -> dict[str, np.ndarray]:
     """Per realisation: ``ok`` (both extremes inside ``band``), ``worst`` (the extreme with the
     smaller margin to its bound, negative margin = violation) and its ``time``."""
@@ -117,17 +82,21 @@ def band_check(lo_value, lo_time, hi_value, hi_time, band) -> dict[str, np.ndarr
     }
 
 
-def grid_code_results(code: GridCode, f_n: float, coi: dict[str, np.ndarray],
-                      volts: VoltageExtremes, base_kv: np.ndarray,
+def grid_code_results(code: GridCode, f_n: float, coi: dict[str, np.ndarray], volts,
+                      base_kv: np.ndarray,
                       bus_numbers: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
     """``{"frequency", "voltage", "rocof"}``, each a dict of ``(B,)`` arrays (see
-    :func:`band_check`; voltages in kV of the worst bus's nominal, with its number)."""
+    :func:`band_check`; voltages in kV of the worst bus's nominal, with its number).
+
+    ``volts``: the bus-voltage extremes after the disturbance, as
+    :class:`simcore.metrics.MetricsAccumulator` keeps them (``v_min``, ``v_min_t``,
+    ``v_min_bus``, and the same for ``v_max``; pu, s, bus positions)."""
     band_f = code.frequency_band(f_n)
     fr = band_check(coi["nadir_hz"], coi["nadir_time_s"], coi["zenith_hz"],
                     coi["zenith_time_s"], band_f)
     band_v = code.voltage_band_pu()
-    vr = band_check(volts.lo, volts.lo_t, volts.hi, volts.hi_t, band_v)
-    bus = np.where(vr["low_worse"], volts.lo_bus, volts.hi_bus)
+    vr = band_check(volts.v_min, volts.v_min_t, volts.v_max, volts.v_max_t, band_v)
+    bus = np.where(vr["low_worse"], volts.v_min_bus, volts.v_max_bus)
     kv = base_kv[bus]
     with np.errstate(invalid="ignore"):
         rocof_ok = coi["rocof_hz_s"] <= code.rocof_hz_s
@@ -136,7 +105,7 @@ def grid_code_results(code: GridCode, f_n: float, coi: dict[str, np.ndarray],
                       "min_hz": coi["nadir_hz"], "max_hz": coi["zenith_hz"]},
         "voltage": {"ok": vr["ok"], "worst_pu": vr["worst"], "worst_kv": vr["worst"] * kv,
                     "nominal_kv": kv, "bus": bus_numbers[bus], "time_s": vr["time"],
-                    "min_pu": volts.lo, "max_pu": volts.hi},
+                    "min_pu": volts.v_min, "max_pu": volts.v_max},
         "rocof": {"ok": rocof_ok, "worst_hz_s": coi["rocof_hz_s"],
                   "time_s": coi["rocof_time_s"]},
     }

@@ -108,7 +108,9 @@ class MetricsAccumulator:
 
     Frequencies are those of the generator (converter terminal) buses; RoCoF is the largest
     ``|d omega / dt|`` between consecutive intervals in Hz/s; nadir/zenith are the min/max bus
-    frequency after ``t_d`` (pu); min/max voltage over every bus after ``t_d`` (pu).
+    frequency after ``t_d`` (pu); min/max voltage over every bus after ``t_d`` (pu), with the
+    time (``v_min_t``, ``v_max_t``, s) and bus position (``v_min_bus``, ``v_max_bus``) where
+    each was reached first.
 
     The per-bus sums are kept transposed, ``(k, B)``: each step gathers the few columns it
     needs once, as contiguous rows, and works on them with whole-array operations."""
@@ -145,6 +147,12 @@ class MetricsAccumulator:
         if self.t_d > t:
             self.v_min[:] = np.inf
             self.v_max[:] = -np.inf
+        # where and when the extremes occurred (bus positions, s; NaN time: none yet)
+        started = self.t_d <= t
+        self.v_min_t = np.full(B, t if started else np.nan)
+        self.v_max_t = self.v_min_t.copy()
+        self.v_min_bus = vall.argmin(axis=1) if started else np.zeros(B, dtype=int)
+        self.v_max_bus = vall.argmax(axis=1) if started else np.zeros(B, dtype=int)
 
     def step(self, t0, t1, z0, z1, offset, alive) -> None:
         h = t1 - t0
@@ -197,8 +205,16 @@ class MetricsAccumulator:
     def _extremes(self, t1, z1, m) -> None:
         if t1 >= self.t_d - 1e-12 * max(1.0, self.t_d):
             vall = z1.T[self.all_v_cols]
-            np.minimum(self.v_min, vall.min(axis=0), out=self.v_min, where=m)
-            np.maximum(self.v_max, vall.max(axis=0), out=self.v_max, where=m)
+            lo, hi = vall.min(axis=0), vall.max(axis=0)
+            lower, higher = (lo < self.v_min) & m, (hi > self.v_max) & m
+            np.minimum(self.v_min, lo, out=self.v_min, where=m)
+            np.maximum(self.v_max, hi, out=self.v_max, where=m)
+            if lower.any():
+                self.v_min_t[lower] = t1
+                self.v_min_bus[lower] = vall[:, lower].argmin(axis=0)
+            if higher.any():
+                self.v_max_t[higher] = t1
+                self.v_max_bus[higher] = vall[:, higher].argmax(axis=0)
 
     def mu(self, include: np.ndarray, weights: MetricWeights | None = None) -> dict:
         """``mu`` per bus and summed; ``include (B, k)`` drops buses (tripped converters)."""

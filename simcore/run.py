@@ -18,7 +18,7 @@ from simcore.case import Case
 from simcore.coi import CoiRecorder, coi_summary, coi_weights
 from simcore.criteria import CriteriaOptions, SettlingWindow, Verdict, eigen_criteria, judge
 from simcore.events import Event
-from simcore.gridcode import GridCode, VoltageExtremes, grid_code_results
+from simcore.gridcode import GridCode, grid_code_results
 from simcore.integrate import IntegrationResult, IntegratorOptions, TrapezoidIntegrator
 from simcore.metrics import MetricsAccumulator, MetricWeights
 from simcore.monitor import PowerRecorder, representative_buses
@@ -144,9 +144,9 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
     window = SettlingWindow(gen.omega_cols if gen.rho_cols is None else gen.rho_cols,
                             gen.omega_cols, opt.t_end - scenario.criteria.window_s)
     coi = coi_weights(system)
-    coi_rec, volts = CoiRecorder(coi), VoltageExtremes(lay, t_d)
+    coi_rec = CoiRecorder(coi)
     balance = PowerBalance(system, pf.gen_p)
-    observers = [acc, window, coi_rec, volts, balance]
+    observers = [acc, window, coi_rec, balance]
     recorder = powers = None
     monitored = _monitored(scenario, pf)
     if record:
@@ -198,7 +198,7 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
     coi_out = coi_summary(t_series, omega_coi, case.f_hz, t_d,
                           scenario.grid_code.rocof_window_s)
     coi_out = {k: nan_if_failed(v) for k, v in coi_out.items()}
-    grid = grid_code_results(scenario.grid_code, case.f_hz, coi_out, volts,
+    grid = grid_code_results(scenario.grid_code, case.f_hz, coi_out, acc,
                              np.array([b.base_kv for b in case.buses]),
                              np.array(case.bus_numbers))
     grid = {c: {k: _nan_if(no_value, v) for k, v in d.items()} for c, d in grid.items()}

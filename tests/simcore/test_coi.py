@@ -17,8 +17,9 @@ from simcore.case import Bus, Case, CaseError
 from simcore.cases import load_case
 from simcore.coi import CoiWeights, coi_summary, coi_weights, instant_rocof, windowed_rocof
 from simcore.events import GeneratorTrip, LoadStep
-from simcore.gridcode import GridCode, GridCodeError, VoltageExtremes, band_check
+from simcore.gridcode import GridCode, GridCodeError, band_check, grid_code_results
 from simcore.integrate import IntegratorOptions
+from simcore.metrics import MetricsAccumulator
 from simcore.monitor import representative_buses
 from simcore.powerbalance import PowerBalance
 from simcore.run import Scenario, simulate
@@ -123,9 +124,10 @@ def test_voltage_extremes_worst_value_time_and_bus():
     case = load_case("wscc9")
     run = simulate(Scenario(case, _gsc(), integrator=SHORT), record=False)  # no event: t_d 0
     lay = run.system.layout
-    obs = VoltageExtremes(lay, t_d=1.0)
+    gen_pos = np.array([case.bus_index(b) for b in (1, 2, 3)])
+    obs = MetricsAccumulator(lay, gen_pos, run.system.omega_b, case.f_hz, t_d=1.0)
     z = np.tile(run.integration.z, (2, 1))
-    obs.start(0.0, z, None)
+    obs.start(0.0, z, np.zeros(2))
     alive = np.ones(2, dtype=bool)
     for t in np.arange(0.5, 3.01, 0.5):
         z1 = z.copy()
@@ -133,9 +135,20 @@ def test_voltage_extremes_worst_value_time_and_bus():
             z1[1, lay.v_col(np.array([case.bus_index(5)]))] = 0.85
         if t == 0.5:
             z1[:, lay.v_col(np.array([case.bus_index(7)]))] = 0.5
-        obs.step(t - 0.5, t, z, z1, None, alive)
-    assert obs.lo[1] == 0.85 and obs.lo_t[1] == 2.0 and case.buses[obs.lo_bus[1]].number == 5
-    assert obs.lo[0] > 0.9 and np.isnan(obs.lo_t).sum() == 0
+        if t == 2.5:  # a swell at bus 8 in realisation 0
+            z1[0, lay.v_col(np.array([case.bus_index(8)]))] = 1.2
+        obs.step(t - 0.5, t, z, z1, np.zeros(2), alive)
+    assert obs.v_min[1] == 0.85 and obs.v_min_t[1] == 2.0
+    assert case.buses[obs.v_min_bus[1]].number == 5
+    assert obs.v_max[0] == 1.2 and obs.v_max_t[0] == 2.5
+    assert case.buses[obs.v_max_bus[0]].number == 8
+    assert obs.v_min[0] > 0.9 and obs.v_min_t[0] == 1.0  # first post-t_d point
+    gc = grid_code_results(GridCode(), case.f_hz, run.coi, obs,
+                           np.array([b.base_kv for b in case.buses]), np.array(case.bus_numbers))
+    v = gc["voltage"]
+    assert v["ok"].tolist() == [False, False]
+    assert v["bus"].tolist() == [8, 5] and v["time_s"].tolist() == [2.5, 2.0]
+    assert v["worst_kv"][1] == pytest.approx(0.85 * 230.0)
 
 
 def test_run_grid_code_keys_rocof_over_the_window():
