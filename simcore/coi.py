@@ -131,7 +131,10 @@ def windowed_rocof(t: np.ndarray, f: np.ndarray, window_s: float,
 
     ``t (T,)``, ``f (B, T)`` (any unit; Hz gives Hz/s). Returns ``(B,)`` values and the ends
     ``(B,)`` (s) of the steepest windows; 0 and NaN where no window fits."""
-    tt, ff = right_continuous(t, f)
+    return _windowed(*right_continuous(t, f), window_s, t_from)
+
+
+def _windowed(tt, ff, window_s, t_from):
     B = ff.shape[0]
     ends = np.nonzero((tt - window_s >= tt[0] - 1e-12) & (tt >= t_from - 1e-12))[0]
     if ends.size == 0:
@@ -142,22 +145,28 @@ def windowed_rocof(t: np.ndarray, f: np.ndarray, window_s: float,
     start = ff[:, j] + (ff[:, j + 1] - ff[:, j]) * frac
     with np.errstate(invalid="ignore"):
         rate = np.abs(ff[:, ends] - start) / window_s
-    rate = np.where(np.isfinite(rate), rate, -np.inf)
+    rate[~np.isfinite(rate)] = -np.inf
     k = np.argmax(rate, axis=1)
     best = rate[np.arange(B), k]
-    return np.where(np.isfinite(best), best, np.nan), np.where(np.isfinite(best),
-                                                              tt[ends][k], np.nan)
+    found = np.isfinite(best)
+    return np.where(found, best, np.nan), np.where(found, tt[ends][k], np.nan)
 
 
 def instant_rocof(t: np.ndarray, f: np.ndarray, t_from: float = -np.inf) -> np.ndarray:
     """Largest ``|df/dt|`` between consecutive points after ``t_from``, ``(B,)``."""
-    tt, ff = right_continuous(t, f)
-    post = tt[:-1] >= t_from - 1e-12
-    if not np.any(post):
+    return _instant(*right_continuous(t, f), t_from)
+
+
+def _instant(tt, ff, t_from):
+    post = np.nonzero(tt[:-1] >= t_from - 1e-12)[0]
+    if post.size == 0:
         return np.zeros(ff.shape[0])
+    i0 = post[0]  # times increase: the steps after t_from are a suffix
     with np.errstate(invalid="ignore"):
-        rate = np.abs(np.diff(ff, axis=1)[:, post]) / np.diff(tt)[post]
-    return np.nanmax(np.where(np.isfinite(rate), rate, np.nan), axis=1, initial=0.0)
+        rate = np.abs(np.diff(ff[:, i0:], axis=1)) / np.diff(tt[i0:])
+    rate[~np.isfinite(rate)] = -np.inf
+    best = rate.max(axis=1)
+    return np.where(np.isfinite(best), best, np.nan)
 
 
 def coi_summary(t: np.ndarray, omega: np.ndarray, f_n: float, t_d: float,
@@ -167,24 +176,24 @@ def coi_summary(t: np.ndarray, omega: np.ndarray, f_n: float, t_d: float,
     ``nadir_time_s`` / ``zenith_time_s``, ``final_hz`` (at the last point), ``rocof_hz_s`` (the
     steepest ``window_s`` window ending after ``t_d``) with ``rocof_time_s`` (its end), and
     ``rocof_instant_hz_s`` (the steepest step)."""
-    f = f_n * omega
-    tt, ff = right_continuous(t, f)
-    post = tt >= t_d - 1e-12
-    fp = np.where(post[None, :], ff, np.nan)
-    valid = np.isfinite(fp).any(axis=1)
-    lo = np.where(np.isfinite(fp), fp, np.inf)
-    hi = np.where(np.isfinite(fp), fp, -np.inf)
+    tt, ff = right_continuous(t, f_n * omega)
+    i0 = int(np.searchsorted(tt, t_d - 1e-12))  # the points after t_d: a suffix
+    sub = ff[:, i0:]
+    bad = ~np.isfinite(sub)
+    lo, hi = sub.copy(), sub.copy()
+    lo[bad], hi[bad] = np.inf, -np.inf
     i_lo, i_hi = np.argmin(lo, axis=1), np.argmax(hi, axis=1)
-    rows = np.arange(f.shape[0])
-    rocof, rocof_t = windowed_rocof(t, f, window_s, t_d)
-    nan = np.nan
+    rows = np.arange(ff.shape[0])
+    valid = ~bad.all(axis=1) if sub.shape[1] else np.zeros(ff.shape[0], dtype=bool)
+    rocof, rocof_t = _windowed(tt, ff, window_s, t_d)
+    nan, ts = np.nan, tt[i0:]
     return {
         "nadir_hz": np.where(valid, lo[rows, i_lo], nan),
-        "nadir_time_s": np.where(valid, tt[i_lo], nan),
+        "nadir_time_s": np.where(valid, ts[i_lo], nan),
         "zenith_hz": np.where(valid, hi[rows, i_hi], nan),
-        "zenith_time_s": np.where(valid, tt[i_hi], nan),
+        "zenith_time_s": np.where(valid, ts[i_hi], nan),
         "final_hz": ff[:, -1],
         "rocof_hz_s": rocof,
         "rocof_time_s": rocof_t,
-        "rocof_instant_hz_s": instant_rocof(t, f, t_d),
+        "rocof_instant_hz_s": _instant(tt, ff, t_d),
     }
