@@ -95,10 +95,10 @@ class CoiRecorder:
     def _normalise(self) -> None:
         w = self.w.weights()
         with np.errstate(all="ignore"):
-            self._norm = w / w.sum(axis=1, keepdims=True)
+            self._norm = np.ascontiguousarray((w / w.sum(axis=1, keepdims=True)).T)  # (n, B)
 
     def _coi(self, z: np.ndarray) -> np.ndarray:
-        return np.einsum("ij,ij->i", z[:, self.w.omega_cols], self._norm)
+        return np.einsum("ij,ij->j", z.T[self.w.omega_cols], self._norm)  # rows of z.T
 
     def start(self, t, z, offset) -> None:
         self._normalise()
