@@ -114,14 +114,21 @@ class CoiRecorder:
 
     def series(self) -> tuple[np.ndarray, np.ndarray]:
         """``t (T,)`` (s) and the CoI frequency ``(B, T)`` (pu)."""
-        return np.array(self.t), np.stack(self.values, axis=1)
+        return np.array(self.t), np.stack(self.values, axis=0).T  # a view of (T, B) rows
 
 
 def right_continuous(t: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Strictly increasing times: of the points that share a time (an event), the last one."""
+    """Strictly increasing times: of the points that share a time (an event), the last one.
+    ``values (B, T)``."""
+    tt, rows = _right_continuous(t, values.T)
+    return tt, rows.T
+
+
+def _right_continuous(t, rows):
+    """The same on ``rows (T, B)`` (one row per time: contiguous gathers)."""
     t = np.asarray(t, dtype=float)
     keep = np.append(t[1:] > t[:-1], True)
-    return t[keep], values[:, keep]
+    return t[keep], rows[keep]
 
 
 def windowed_rocof(t: np.ndarray, f: np.ndarray, window_s: float,
@@ -131,41 +138,45 @@ def windowed_rocof(t: np.ndarray, f: np.ndarray, window_s: float,
 
     ``t (T,)``, ``f (B, T)`` (any unit; Hz gives Hz/s). Returns ``(B,)`` values and the ends
     ``(B,)`` (s) of the steepest windows; 0 and NaN where no window fits."""
-    return _windowed(*right_continuous(t, f), window_s, t_from)
+    return _windowed(*_right_continuous(t, f.T), window_s, t_from)
 
 
-def _windowed(tt, ff, window_s, t_from):
-    B = ff.shape[0]
+def _windowed(tt, F, window_s, t_from):
+    """:func:`windowed_rocof` on strictly increasing ``tt (T,)`` and rows ``F (T, B)``."""
+    B = F.shape[1]
     ends = np.nonzero((tt - window_s >= tt[0] - 1e-12) & (tt >= t_from - 1e-12))[0]
     if ends.size == 0:
         return np.zeros(B), np.full(B, np.nan)
     tq = tt[ends] - window_s
     j = np.clip(np.searchsorted(tt, tq, side="right") - 1, 0, tt.size - 2)
-    frac = np.clip((tq - tt[j]) / (tt[j + 1] - tt[j]), 0.0, 1.0)
-    start = ff[:, j] + (ff[:, j + 1] - ff[:, j]) * frac
+    frac = np.clip((tq - tt[j]) / (tt[j + 1] - tt[j]), 0.0, 1.0)[:, None]
+    a = F[j]
+    rate = F[ends] - a
+    rate -= (F[j + 1] - a) * frac  # f(t) - f(t - W), f linear between points
     with np.errstate(invalid="ignore"):
-        rate = np.abs(ff[:, ends] - start) / window_s
+        np.abs(rate, out=rate)
+    rate /= window_s
     rate[~np.isfinite(rate)] = -np.inf
-    k = np.argmax(rate, axis=1)
-    best = rate[np.arange(B), k]
+    k = np.argmax(rate, axis=0)
+    best = rate[k, np.arange(B)]
     found = np.isfinite(best)
     return np.where(found, best, np.nan), np.where(found, tt[ends][k], np.nan)
 
 
 def instant_rocof(t: np.ndarray, f: np.ndarray, t_from: float = -np.inf) -> np.ndarray:
     """Largest ``|df/dt|`` between consecutive points after ``t_from``, ``(B,)``."""
-    return _instant(*right_continuous(t, f), t_from)
+    return _instant(*_right_continuous(t, f.T), t_from)
 
 
-def _instant(tt, ff, t_from):
+def _instant(tt, F, t_from):
     post = np.nonzero(tt[:-1] >= t_from - 1e-12)[0]
     if post.size == 0:
-        return np.zeros(ff.shape[0])
+        return np.zeros(F.shape[1])
     i0 = post[0]  # times increase: the steps after t_from are a suffix
     with np.errstate(invalid="ignore"):
-        rate = np.abs(np.diff(ff[:, i0:], axis=1)) / np.diff(tt[i0:])
+        rate = np.abs(np.diff(F[i0:], axis=0)) / np.diff(tt[i0:])[:, None]
     rate[~np.isfinite(rate)] = -np.inf
-    best = rate.max(axis=1)
+    best = rate.max(axis=0)
     return np.where(np.isfinite(best), best, np.nan)
 
 
@@ -176,24 +187,24 @@ def coi_summary(t: np.ndarray, omega: np.ndarray, f_n: float, t_d: float,
     ``nadir_time_s`` / ``zenith_time_s``, ``final_hz`` (at the last point), ``rocof_hz_s`` (the
     steepest ``window_s`` window ending after ``t_d``) with ``rocof_time_s`` (its end), and
     ``rocof_instant_hz_s`` (the steepest step)."""
-    tt, ff = right_continuous(t, f_n * omega)
+    tt, F = _right_continuous(t, f_n * np.ascontiguousarray(omega.T))  # rows (T, B)
     i0 = int(np.searchsorted(tt, t_d - 1e-12))  # the points after t_d: a suffix
-    sub = ff[:, i0:]
+    sub = F[i0:]
     bad = ~np.isfinite(sub)
     lo, hi = sub.copy(), sub.copy()
     lo[bad], hi[bad] = np.inf, -np.inf
-    i_lo, i_hi = np.argmin(lo, axis=1), np.argmax(hi, axis=1)
-    rows = np.arange(ff.shape[0])
-    valid = ~bad.all(axis=1) if sub.shape[1] else np.zeros(ff.shape[0], dtype=bool)
-    rocof, rocof_t = _windowed(tt, ff, window_s, t_d)
+    i_lo, i_hi = np.argmin(lo, axis=0), np.argmax(hi, axis=0)
+    cols = np.arange(F.shape[1])
+    valid = ~bad.all(axis=0) if sub.shape[0] else np.zeros(F.shape[1], dtype=bool)
+    rocof, rocof_t = _windowed(tt, F, window_s, t_d)
     nan, ts = np.nan, tt[i0:]
     return {
-        "nadir_hz": np.where(valid, lo[rows, i_lo], nan),
+        "nadir_hz": np.where(valid, lo[i_lo, cols], nan),
         "nadir_time_s": np.where(valid, ts[i_lo], nan),
-        "zenith_hz": np.where(valid, hi[rows, i_hi], nan),
+        "zenith_hz": np.where(valid, hi[i_hi, cols], nan),
         "zenith_time_s": np.where(valid, ts[i_hi], nan),
-        "final_hz": ff[:, -1],
+        "final_hz": F[-1].copy(),
         "rocof_hz_s": rocof,
         "rocof_time_s": rocof_t,
-        "rocof_instant_hz_s": _instant(tt, ff, t_d),
+        "rocof_instant_hz_s": _instant(tt, F, t_d),
     }
