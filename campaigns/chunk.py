@@ -84,6 +84,9 @@ RESULT_COLUMNS = (
     "max_rocof_hz_s",
     "min_voltage",
     "max_voltage",
+    "coi_nadir_hz",
+    "coi_final_hz",
+    "coi_rocof_hz_s",
 )
 # failure_reason of draws the simulator cannot take (M not positive semi-definite)
 INVALID_PARAMETERS = "invalid_parameters"
