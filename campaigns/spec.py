@@ -155,7 +155,6 @@ class GridSpec(_Model):
             raise ValueError("none leaves no GSC converter whose parameters a campaign samples")
         return v
 
-
     def fleet(self) -> FleetSpec | None:
         """The simcore fleet; None for ``replace = "all"`` (every generator a converter)."""
         if self.replace == "all":

@@ -91,16 +91,16 @@ def test_renewables_without_machine_record_follow_the_option(wscc9):
     assert assign_units(wscc9, FleetSpec("none"), {0}, static={0}) == ("static",) * 3
 
 
-def test_gfl_is_refused_until_the_model_exists(wscc9, gsc):
-    try:
-        import simcore.build_gfl  # noqa: F401
-    except ImportError:
-        with pytest.raises(FleetError, match=r"renewables: gfl: .*not available yet"):
-            build_system(wscc9, gsc, fleet=FleetSpec(((1, None),), "gfl"),
-                         machines=MachineSpec(model="two-axis", controls="paper",
-                                              data=_data_without(wscc9, bus=3)))
-    else:  # pragma: no cover - the other engineer's module has landed
-        pytest.skip("simcore.build_gfl exists")
+def test_gfl_renewables_are_grid_following_converters_at_equilibrium(wscc9, gsc):
+    """``renewables = "gfl"``: the unit without a machine record becomes a grid-following
+    converter (simcore.build_gfl), rated as the unit, and the start is an equilibrium."""
+    system = build_system(wscc9, gsc, fleet=FleetSpec(((1, None),), "gfl"),
+                          machines=MachineSpec(model="two-axis", controls="paper",
+                                               data=_data_without(wscc9, bus=3)))
+    gfl = system.model("gfl")
+    assert gfl.n == 1 and list(gfl.gen_positions) == [2]
+    f, g = system.residual(system.x0, system.y0, np.arange(1))
+    assert np.abs(f).max() < 1e-9 and np.abs(g).max() < 1e-9
 
 
 def _data_without(case, bus: int):
