@@ -26,7 +26,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import resource
@@ -82,18 +81,9 @@ def _classical(name: str, case):
         out = Path(tempfile.mkdtemp())
         raw_c, dyr_c = write_classical_case(raw, dyr, out)
         return load_case(raw_c, dyr=dyr_c)
-    gens = tuple(dataclasses.replace(
-        g, x_source=g.x_source or 0.3,
-        mbase=max(g.mbase, 1.25 * abs(complex(g.p, g.q)) * case.base_mva))
-        for g in case.generators)
-    case = dataclasses.replace(case, generators=gens)
-    fd, path = tempfile.mkstemp(suffix=".dyr")
-    with os.fdopen(fd, "w") as fh:
-        for g in case.generators:
-            fh.write(f"{g.bus} 'GENCLS' '{g.machine_id or '1'}' 4.0 2.0 /\n")
-    case = attach_dyr(case, path)
-    os.unlink(path)
-    return case
+    from bench.bench_sparse import with_generic_gencls
+
+    return with_generic_gencls(case)
 
 
 def one(name: str, kind: str, t_end: float) -> dict:

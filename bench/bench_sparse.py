@@ -82,20 +82,24 @@ def vsm(B: int) -> GSCSpec:
 
 def load(name: str, kind: str):
     case = load_case(CASES[name])
-    if kind == "classical":
-        # MATPOWER gives mbase = 100 MVA even for a 2 GW unit: rate each machine at least
-        # 1.25 x its output, so that H = 4 s and x'd = 0.3 pu describe a plausible machine
-        gens = tuple(dataclasses.replace(
-            g, x_source=g.x_source or 0.3,
-            mbase=max(g.mbase, 1.25 * abs(complex(g.p, g.q)) * case.base_mva))
-            for g in case.generators)
-        case = dataclasses.replace(case, generators=gens)
-        fd, path = tempfile.mkstemp(suffix=".dyr")
-        with os.fdopen(fd, "w") as fh:
-            for g in case.generators:
-                fh.write(f"{g.bus} 'GENCLS' '{g.machine_id or '1'}' 4.0 2.0 /\n")
-        case = attach_dyr(case, path)
-        os.unlink(path)
+    return with_generic_gencls(case) if kind == "classical" else case
+
+
+def with_generic_gencls(case):
+    """``case`` with a GENCLS record (H = 4 s, D = 2) for every generator and x'd = 0.3 pu where
+    it has no ZSORCE. MATPOWER gives mbase = 100 MVA even for a 2 GW unit: each machine is rated
+    at least 1.25 x its output, so that these values describe a plausible machine."""
+    gens = tuple(dataclasses.replace(
+        g, x_source=g.x_source or 0.3,
+        mbase=max(g.mbase, 1.25 * abs(complex(g.p, g.q)) * case.base_mva))
+        for g in case.generators)
+    case = dataclasses.replace(case, generators=gens)
+    fd, path = tempfile.mkstemp(suffix=".dyr")
+    with os.fdopen(fd, "w") as fh:
+        for g in case.generators:
+            fh.write(f"{g.bus} 'GENCLS' '{g.machine_id or '1'}' 4.0 2.0 /\n")
+    case = attach_dyr(case, path)
+    os.unlink(path)
     return case
 
 
