@@ -47,7 +47,7 @@ from campaigns.presets import get_preset  # noqa: E402
 from simcore.build import GSCSpec, build_system  # noqa: E402
 from simcore.build_machines import MachineSpec  # noqa: E402
 from simcore.cases import load_case  # noqa: E402
-from simcore.cases.psse_dyr import attach_dyr  # noqa: E402
+from simcore.cases.attach import attach_dyr  # noqa: E402
 from simcore.events import LoadStep  # noqa: E402
 from simcore.integrate import IntegratorOptions  # noqa: E402
 from simcore.powerflow import PowerFlowOptions, solve_power_flow  # noqa: E402

@@ -49,7 +49,7 @@ from campaigns.presets import get_preset
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec
 from simcore.cases import load_case
-from simcore.cases.psse_dyr import attach_dyr
+from simcore.cases.attach import attach_dyr
 from simcore.events import LoadStep
 from simcore.integrate import SPARSE_ABOVE, IntegratorOptions, TrapezoidIntegrator
 from simcore.linsolve import SparseLUSolver

@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Literal
+from typing import Any, Literal
 
-if TYPE_CHECKING:
-    from simcore.cases.psse_dyr import DyrData
+from simcore.dynamic_records import DynamicRecords
 
 BusKind = Literal["slack", "pv", "pq"]
 
@@ -128,8 +127,8 @@ class Case:
     branches: tuple[Branch, ...] = ()
     notes: tuple[str, ...] = field(default=(), compare=False)
     """What an importer skipped, converted or assumed (one sentence each, file and line)."""
-    dynamics: DyrData | None = field(default=None, compare=False, repr=False)
-    """Dynamic data read from a PSS/E DYR file (``load_case(path, dyr=...)``), else None."""
+    dynamics: DynamicRecords[Any] | None = field(default=None, compare=False, repr=False)
+    """Dynamic data records (e.g. of a PSS/E DYR file, ``load_case(path, dyr=...)``), else None."""
     _index: dict[int, int] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:

@@ -41,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 
 from simcore.build_machines import MachineSpec  # noqa: E402
 from simcore.case import Case  # noqa: E402
-from simcore.cases.psse_dyr import attach_dyr  # noqa: E402
+from simcore.cases.attach import attach_dyr  # noqa: E402
 from simcore.cases.psse_raw import read_raw  # noqa: E402
 from simcore.events import LoadStep  # noqa: E402
 from simcore.integrate import IntegratorOptions  # noqa: E402

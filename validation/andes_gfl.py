@@ -34,7 +34,7 @@ from simcore.build import build_system  # noqa: E402
 from simcore.build_gfl import static_to_gfl  # noqa: E402
 from simcore.build_machines import MachineSpec  # noqa: E402
 from simcore.case import Case  # noqa: E402
-from simcore.cases.psse_dyr import attach_dyr  # noqa: E402
+from simcore.cases.attach import attach_dyr  # noqa: E402
 from simcore.events import LoadStep  # noqa: E402
 from simcore.integrate import IntegratorOptions, TrapezoidIntegrator  # noqa: E402
 from simcore.models.gfl_params import GFLParams  # noqa: E402

@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from simcore.build_machines import MachineSpec  # noqa: E402
 from simcore.case import Case  # noqa: E402
-from simcore.cases.psse_dyr import attach_dyr  # noqa: E402
+from simcore.cases.attach import attach_dyr  # noqa: E402
 from simcore.events import GeneratorTrip  # noqa: E402
 from simcore.integrate import IntegratorOptions  # noqa: E402
 from simcore.powerflow import PowerFlowOptions, solve_power_flow  # noqa: E402

@@ -2,7 +2,8 @@
 
 Registered: ``.json`` (the layout of the built-in cases), ``.m`` (MATPOWER, see
 :mod:`simcore.cases.matpower`) and ``.raw`` (PSS/E RAW, see :mod:`simcore.cases.psse_raw`).
-A PSS/E DYR file (:mod:`simcore.cases.psse_dyr`) may come with any of them.
+A PSS/E DYR file (:mod:`simcore.cases.psse_dyr`) may come with any of them; its records
+reach ``Case.dynamics`` through :mod:`simcore.cases.attach`.
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ def load_case(name_or_path: str | Path, dyr: str | Path | None = None) -> Case:
         dyr = builtin_case_files(text)[1]
     if dyr is None:
         return case
-    from simcore.cases.psse_dyr import attach_dyr
+    from simcore.cases.attach import attach_dyr
 
     return attach_dyr(case, dyr)
 

@@ -4,22 +4,22 @@ A DYR record is ``IBUS 'MODEL' ID p1 p2 ... /``: free format, fields separated b
 commas, possibly over several lines, ended by ``/`` (the rest of that line is a comment).
 Models read (parameters in the order of the PSS/E model library): GENCLS, GENROU, GENSAL
 (machines), ESDC1A, IEEEX1 (exciters), TGOV1 (governor), IEEEST (stabiliser). Any other
-record is kept as an :class:`UnknownRecord` with its name and line and reported in
-``DyrData.warnings``: never dropped silently. Parameters stay as the file gives them (pu on
+record is kept as an :class:`~simcore.dynamic_records.UnknownRecord` with its name and line
+and reported in ``warnings``: never dropped silently. :func:`read_dyr` returns the format-free
+:class:`~simcore.dynamic_records.DynamicRecords` (of :class:`DyrRecord`); this module knows
+nothing of :class:`~simcore.case.Case`. Parameters stay as the file gives them (pu on
 the machine base ``MBASE``, times in s); mapping them to simcore's models is the machine
 models' job (:func:`mapping_warning` words the warning they give).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 from simcore.cases.errors import CaseFileError, parse_float, parse_int
-
-if TYPE_CHECKING:
-    from simcore.case import Case
+from simcore.dynamic_records import DynamicRecords, UnknownRecord
 
 
 def _p(symbol: str, unit: str = "pu") -> float:
@@ -201,33 +201,6 @@ class DyrRecord:
 
 
 @dataclass(frozen=True)
-class UnknownRecord:
-    """A record simcore does not read: its model name, bus field (as written) and line."""
-
-    model: str
-    bus: str
-    line: int
-
-
-@dataclass(frozen=True)
-class DyrData:
-    """The records of one DYR file, the unknown ones, and the warnings about both."""
-
-    file: str
-    records: tuple[DyrRecord, ...]
-    unknown: tuple[UnknownRecord, ...] = ()
-    warnings: tuple[str, ...] = ()
-
-    def for_machine(self, bus: int, machine_id: str) -> dict[str, DyrRecord]:
-        """``{family: record}`` of machine ``machine_id`` at ``bus``."""
-        return {r.family: r for r in self.records
-                if r.bus == bus and r.machine_id == machine_id}
-
-    def by_model(self, model: str) -> tuple[DyrRecord, ...]:
-        return tuple(r for r in self.records if r.model == model)
-
-
-@dataclass(frozen=True)
 class _Token:
     text: str
     line: int
@@ -280,8 +253,11 @@ def _model_name(tokens: list[_Token]) -> str:
     return tokens[1].text.upper() if len(tokens) > 1 else tokens[0].text
 
 
-def read_dyr(path: str | Path) -> DyrData:
-    """Read a DYR file; bad numbers or counts in known records raise :class:`CaseFileError`."""
+def read_dyr(path: str | Path) -> DynamicRecords[DyrRecord]:
+    """Read a DYR file; bad numbers or counts in known records raise :class:`CaseFileError`.
+
+    Matching the records to a case's machines is :func:`simcore.cases.attach_dynamics`.
+    """
     path = Path(path)
     records: list[DyrRecord] = []
     unknown: list[UnknownRecord] = []
@@ -327,41 +303,7 @@ def read_dyr(path: str | Path) -> DyrData:
                                 f"{bus} (the first is on line {seen[key]})")
         seen[key] = start
         records.append(DyrRecord(model, bus, mid, tuple(params), start))
-    return DyrData(str(path), tuple(records), tuple(unknown), tuple(warnings))
-
-
-def attach_dyr(case: Case, path: str | Path) -> Case:
-    """``case`` with the DYR data of ``path`` in ``case.dynamics``.
-
-    A record matches a generator with the same bus and ``machine_id`` (or the only generator
-    at its bus, where the case has no machine IDs, e.g. the built-in JSON cases); records that
-    match none are left out and every omission is a warning, added to ``case.notes`` too.
-    """
-    data = read_dyr(path)
-    name = Path(path).name
-    at_bus: dict[int, list[str]] = {}
-    for gen in case.generators:
-        at_bus.setdefault(gen.bus, []).append(gen.machine_id)
-    kept: list[DyrRecord] = []
-    warnings = list(data.warnings)
-    for rec in data.records:
-        ids = at_bus.get(rec.bus, [])
-        if rec.machine_id in ids:
-            kept.append(rec)
-        elif ids == [""]:
-            kept.append(replace(rec, machine_id=""))
-        else:
-            warnings.append(f"{name}: line {rec.line}: {rec.model} for machine "
-                            f"{rec.machine_id!r} at bus {rec.bus}: no such in-service "
-                            "generator in the case; ignored")
-    with_machine = {(r.bus, r.machine_id) for r in kept if r.family == "machine"}
-    for gen in case.generators:
-        if (gen.bus, gen.machine_id) not in with_machine:
-            warnings.append(f"{name}: generator {gen.machine_id or gen.name!r} at bus "
-                            f"{gen.bus} has no machine model (GENCLS/GENROU/GENSAL) in the "
-                            "DYR file")
-    dynamics = DyrData(data.file, tuple(kept), data.unknown, tuple(warnings))
-    return replace(case, dynamics=dynamics, notes=case.notes + tuple(warnings))
+    return DynamicRecords(str(path), tuple(records), tuple(unknown), tuple(warnings))
 
 
 def mapping_warning(record: DyrRecord, target: str, detail: str = "",
