@@ -43,12 +43,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from campaigns.presets import get_preset  # noqa: E402
 from simcore.build import GSCSpec, build_system  # noqa: E402
 from simcore.build_machines import MachineSpec  # noqa: E402
 from simcore.cases import load_case  # noqa: E402
 from simcore.cases.attach import attach_dyr  # noqa: E402
 from simcore.events import LoadStep  # noqa: E402
+from simcore.gsc_presets import get_gsc_preset  # noqa: E402
 from simcore.integrate import IntegratorOptions  # noqa: E402
 from simcore.powerflow import PowerFlowOptions, solve_power_flow  # noqa: E402
 from simcore.run import Scenario, simulate  # noqa: E402
@@ -97,7 +97,7 @@ def one(name: str, kind: str, t_end: float) -> dict:
     big = max(case.loads, key=lambda ld: abs(ld.p))
     total = sum(ld.p for ld in case.loads)
     event = LoadStep(1.0, big.bus, 0.01 * total, 0.01 * total * big.q / big.p if big.p else 0.0)
-    gsc = GSCSpec(**get_preset("vsm").matrices()) if kind == "gsc" else None
+    gsc = GSCSpec(**get_gsc_preset("vsm").matrices()) if kind == "gsc" else None
     machines = MachineSpec("classical") if kind == "classical" else None
     scenario = Scenario(case=case, gsc=gsc, machines=machines, events=(event,),
                         integrator=IntegratorOptions(t_end=t_end, dt=DT))

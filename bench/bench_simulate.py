@@ -30,11 +30,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
-from campaigns.presets import get_preset
 from simcore import compiled
 from simcore.build import GSCSpec, build_system
 from simcore.cases import load_case
 from simcore.events import LoadStep
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
 from simcore.linsolve import DenseBatchedSolver
 from simcore.run import Scenario, simulate
@@ -44,7 +44,7 @@ from simcore.system import DynamicSystem
 def draw(B: int, seed: int = 7):
     """The paper's VSM sampling: M22, D22, D11, K11 log-uniform on [0.01, 100], random sign."""
     rng = np.random.default_rng(seed)
-    base = get_preset("vsm").matrices()
+    base = get_gsc_preset("vsm").matrices()
     mats = {k: np.tile(v, (B, 3, 1, 1)) for k, v in base.items()}
     values = np.exp(rng.uniform(np.log(0.01), np.log(100.0), (B, 4)))
     for col, (m, i, j) in enumerate((("M", 1, 1), ("D", 1, 1), ("D", 0, 0), ("K", 0, 0))):

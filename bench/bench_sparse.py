@@ -45,12 +45,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from campaigns.presets import get_preset
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec
 from simcore.cases import load_case
 from simcore.cases.attach import attach_dyr
 from simcore.events import LoadStep
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import SPARSE_ABOVE, IntegratorOptions, TrapezoidIntegrator
 from simcore.linsolve import SparseLUSolver
 from simcore.sparse import IterationPattern
@@ -77,7 +77,7 @@ REPEAT_TARGET = 3
 
 
 def vsm(B: int) -> GSCSpec:
-    return GSCSpec(**get_preset("vsm").matrices())
+    return GSCSpec(**get_gsc_preset("vsm").matrices())
 
 
 def load(name: str, kind: str):

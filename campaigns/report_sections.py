@@ -18,8 +18,8 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined, select_autoes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from campaigns.presets import get_preset
 from campaigns.spec import BranchOutageSpec, CampaignSpec, DeviceTripSpec, grid_case
+from simcore.gsc_presets import get_gsc_preset
 
 __all__ = [
     "GLOSSARY",
@@ -79,7 +79,7 @@ def scenario_words(spec: CampaignSpec) -> dict[str, Any]:
     base = spec.gsc.preset or ("the campaign " + spec.gsc.base_from.campaign
                                if spec.gsc.base_from else "explicit matrices")
     is_dual = spec.gsc.dual if spec.gsc.dual is not None else bool(
-        spec.gsc.preset and np.any(get_preset(spec.gsc.preset).dual))
+        spec.gsc.preset and np.any(get_gsc_preset(spec.gsc.preset).dual))
     dual = (f" (dual ordering: p drives the voltage row, with the sign "
             f"{int(spec.gsc.sign):+d} on p_o - p)") if is_dual else ""
     events = []

@@ -39,9 +39,9 @@ import numpy as np
 import pandas as pd
 from scipy.stats import qmc
 
-from campaigns.presets import parse_parameter
 from campaigns.spec import CampaignSpec, ParameterSpec, resolve_base
 from simcore.buslist import bus_choices
+from simcore.gsc_presets import parse_parameter
 
 __all__ = ["check_indices", "draw", "focus_weights", "parameter_arrays", "saltelli_blocks",
            "unit_design"]

@@ -11,13 +11,13 @@ import sys
 from importlib import metadata
 from typing import NoReturn
 
-from campaigns.presets import PRESETS
 from service import simulate_cmd
 from service.campaign_cmd import add_campaign_parser
 from service.errors import CLIError
 from service.outputs import FORMATS
 from service.serve_cmd import add_serve_parser
 from service.tune_cmd import add_tune_parser
+from simcore.gsc_presets import GSC_PRESETS
 from simcore.integrate import SPARSE_ABOVE
 from simcore.models.loads import LOAD_MODELS
 
@@ -84,7 +84,7 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--preset",
         default=sc.DEFAULT_PRESET,
-        choices=sorted(PRESETS),
+        choices=sorted(GSC_PRESETS),
         help="GSC parameter preset; default %(default)s",
     )
     g.add_argument(

@@ -24,7 +24,6 @@ from typing import TextIO
 
 import numpy as np
 
-from campaigns.presets import PresetError, get_preset, parse_parameter, set_parameter
 from service.errors import CLIError
 from service.summary import render_text, summarise, to_json
 from simcore.build import PAPER_FLEET_MACHINES, GSCSpec, unit_assignment
@@ -58,6 +57,7 @@ from simcore.fleet import (
     unit_positions,
 )
 from simcore.gridcode import PAPER_NOMINAL_KV, PAPER_V_KV, GridCode, GridCodeError
+from simcore.gsc_presets import PresetError, get_gsc_preset, parse_parameter, set_parameter
 from simcore.integrate import IntegratorOptions
 from simcore.machines_data import MACHINE_KINDS, DynamicDataError
 from simcore.models.gsc import GSCParams, ModelError
@@ -257,7 +257,7 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
     except (CaseError, OSError) as exc:
         raise CLIError("--dyr" if dyr is not None and Path(dyr).name in str(exc)
                        else "--case", str(exc)) from None
-    preset = get_preset(args.preset)
+    preset = get_gsc_preset(args.preset)
     mats = preset.matrices()
     params = dict(args.param or [])
     for follower, leader in preset.ties:  # e.g. vsm_coupled keeps D21 = D12

@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 
 from campaigns.chunk import INVALID_PARAMETERS, RESULT_COLUMNS, prepare, run_chunk
-from campaigns.presets import get_preset
 from campaigns.spec import CampaignSpec, spec_from_preset
+from simcore.gsc_presets import get_gsc_preset
 
 VERDICT = [
     "cf_settled",
@@ -45,7 +45,7 @@ def test_context_is_picklable_and_complete(vsm):
     assert back.gsc_buses == (1, 2, 3) and back.n_gsc == 3
     assert back.case == ctx.case
     np.testing.assert_array_equal(back.pf.v, ctx.pf.v)
-    p = get_preset("vsm").matrices()
+    p = get_gsc_preset("vsm").matrices()
     np.testing.assert_array_equal(back.M, np.broadcast_to(p["M"], (3, 2, 2)))
     assert back.dual.shape == (3,) and not back.dual.any()
 

@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 from scipy.stats import qmc
 
-from campaigns.presets import get_preset
 from campaigns.sampling import check_indices, draw, parameter_arrays, unit_design
 from campaigns.spec import CampaignSpec, spec_from_preset
+from simcore.gsc_presets import get_gsc_preset
 
 GSC_BUSES = (1, 2, 3)
 
@@ -118,7 +118,7 @@ def test_ties_copy_the_leader():
     np.testing.assert_array_equal(D[:, :, 1, 0], D[:, :, 0, 1])
     np.testing.assert_array_equal(D[:, 0, 0, 1], d["D12"])
     # the rest is the preset base
-    base = get_preset("vsm_coupled").matrices()
+    base = get_gsc_preset("vsm_coupled").matrices()
     np.testing.assert_array_equal(D[:, :, 1, 1], base["D"][1, 1])
     np.testing.assert_array_equal(M, np.broadcast_to(base["M"], M.shape))
     assert M.shape == (30, 3, 2, 2) and dual.shape == (30, 3) and not dual.any()
@@ -152,7 +152,7 @@ def test_per_device_parameter_changes_only_its_device():
         "sign",
     ]
     M, _, K, _ = parameter_arrays(spec, d, 3, GSC_BUSES)
-    base = get_preset("vsm").matrices()
+    base = get_gsc_preset("vsm").matrices()
     np.testing.assert_array_equal(M[:, 1, 1, 1], d["M22@bus2"])
     np.testing.assert_array_equal(M[:, [0, 2]], np.broadcast_to(base["M"], (20, 2, 2, 2)))
     np.testing.assert_array_equal(K[:, 0, 0, 0], d["K11@bus1"])

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from campaigns.presets import get_preset
 from simcore.build import GSCSpec
 from simcore.build_machines import MachineSpec
 from simcore.case import Bus, Case, CaseError
@@ -18,6 +17,7 @@ from simcore.cases import load_case
 from simcore.coi import CoiWeights, coi_summary, coi_weights, instant_rocof, windowed_rocof
 from simcore.events import GeneratorTrip, LoadStep
 from simcore.gridcode import GridCode, GridCodeError, band_check, grid_code_results
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions
 from simcore.metrics import MetricsAccumulator
 from simcore.monitor import representative_buses
@@ -35,11 +35,11 @@ class _Unit:
 
 
 def _gsc(preset: str = "vsm", B: int = 1, m22: np.ndarray | None = None) -> GSCSpec:
-    m = get_preset(preset).matrices()
+    m = get_gsc_preset(preset).matrices()
     mats = {k: np.tile(v, (B, 3, 1, 1)) for k, v in m.items()}
     if m22 is not None:
         mats["M"][..., 1, 1] = m22
-    return GSCSpec(mats["M"], mats["D"], mats["K"], dual=get_preset(preset).dual)
+    return GSCSpec(mats["M"], mats["D"], mats["K"], dual=get_gsc_preset(preset).dual)
 
 
 def test_two_unit_coi_is_the_inertia_weighted_mean_and_a_trip_leaves_it():
@@ -238,7 +238,7 @@ def test_static_generators_are_not_units_and_no_inertia_weighs_zero():
     from simcore.powerflow import solve_power_flow
 
     case = load_case("wscc9")
-    m = get_preset("vsm").matrices()
+    m = get_gsc_preset("vsm").matrices()
     mats = {k: np.tile(v, (1, 2, 1, 1)) for k, v in m.items()}
     mats["M"][0, 1, 1, 1] = 0.0  # the second converter has no inertia
     system = build_system(case, GSCSpec(mats["M"], mats["D"], mats["K"]), B=1,

@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from campaigns.presets import get_preset
 from simcore import compiled
 from simcore.build import GSCSpec, build_system
 from simcore.events import BranchOutage, DeviceTrip, LoadStep
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
 from simcore.linsolve import DenseBatchedSolver
 from simcore.run import Scenario, simulate
@@ -64,7 +64,7 @@ def test_residual_and_jacobian_equal_the_numpy_models(case, load_model):
 def _scenario(case, backend: str, B: int = 6) -> Scenario:
     rng = np.random.default_rng(5)
     mats = {k: np.broadcast_to(v, (B, 3, 2, 2)).copy()
-            for k, v in get_preset("vsm").matrices().items()}
+            for k, v in get_gsc_preset("vsm").matrices().items()}
     mats["M"][..., 1, 1] = np.exp(rng.uniform(np.log(0.05), np.log(20.0), (B, 3)))
     mats["D"][..., 1, 1] = np.exp(rng.uniform(np.log(0.5), np.log(50.0), (B, 3)))
     mats["D"][3, :, 1, 1] = -60.0  # diverges: masked in both back-ends
@@ -90,7 +90,7 @@ def test_runs_match_the_numpy_integrator(case):
 
 
 def test_auto_picks_the_compiled_kernel_and_numpy_can_be_forced(case):
-    system = build_system(case, GSCSpec(**get_preset("vsm").matrices()), B=2)
+    system = build_system(case, GSCSpec(**get_gsc_preset("vsm").matrices()), B=2)
     assert TrapezoidIntegrator(system, IntegratorOptions()).compiled
     assert not TrapezoidIntegrator(system, IntegratorOptions(backend="numpy")).compiled
     own = TrapezoidIntegrator(system, IntegratorOptions(), solver=DenseBatchedSolver())
@@ -98,7 +98,7 @@ def test_auto_picks_the_compiled_kernel_and_numpy_can_be_forced(case):
 
 
 def test_unsupported_systems_use_numpy_or_refuse_the_compiled_backend(case):
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     mats["M"] = np.array([[0.5, 0.1], [0.1, 2.0]])  # non-diagonal M: rotated rows
     system = build_system(case, GSCSpec(**mats), B=1)
     assert not TrapezoidIntegrator(system, IntegratorOptions()).compiled

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from campaigns.presets import get_preset
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec, control_notes, machine_positions
 from simcore.cases import load_case
@@ -24,6 +23,7 @@ from simcore.events import (
     trip_of,
 )
 from simcore.fleet import FleetError, FleetSpec, assign_units, parse_replace
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions
 from simcore.machines_data import DynamicDataError, MachineData
 from simcore.powerflow import solve_power_flow
@@ -39,7 +39,7 @@ def wscc9():
 
 @pytest.fixture(scope="module")
 def gsc():
-    m = get_preset("vsm").matrices()
+    m = get_gsc_preset("vsm").matrices()
     return GSCSpec(m["M"], m["D"], m["K"])
 
 

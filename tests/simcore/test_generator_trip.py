@@ -8,7 +8,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from campaigns.presets import get_preset
 from simcore import compiled
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec, machine_models, resolve_data
@@ -22,6 +21,7 @@ from simcore.events import (
     find_generator,
     parse_generator,
 )
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
 from simcore.powerflow import solve_power_flow
 from simcore.run import Generators, Scenario, simulate
@@ -32,7 +32,7 @@ S_B = 100.0
 
 def fast_vsm() -> dict[str, np.ndarray]:
     """The VSM preset with ``M22 = 2``: settles within a few seconds."""
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     mats["M"][1, 1] = 2.0
     return mats
 

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from campaigns.presets import get_preset
 from simcore.build import GSCSpec, build_system
 from simcore.cases import load_case
 from simcore.events import BranchOutage, DeviceTrip, EventError, LoadStep
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import (
     FAIL_ECEIL,
     FAIL_NEWTON,
@@ -30,7 +30,7 @@ def lossless(case):
 
 
 def preset(name: str) -> dict[str, np.ndarray]:
-    return get_preset(name).matrices()
+    return get_gsc_preset(name).matrices()
 
 
 def fast_vsm() -> dict[str, np.ndarray]:
@@ -499,7 +499,7 @@ def test_bounds_fail_with_their_reason(case, p, q, sign, opts, reason):
 
 def test_load_step_size_per_realisation_and_chosen_recording():
     """Size and sign of the step may differ per realisation; only chosen variables recorded."""
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     case = load_case("wscc9").lossless()
     p = np.array([0.2, 0.4])
     step = LoadStep(0.5, 5, p=p, q=0.0, sign=np.array([1.0, -1.0]))

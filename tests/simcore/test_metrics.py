@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from campaigns.presets import get_preset
 from simcore.build import GSCSpec
 from simcore.events import DeviceTrip, LoadStep
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions
 from simcore.metrics import MU_KEYS, MetricWeights, combine_mu, mu_from_trajectory
 from simcore.run import Scenario, simulate
@@ -30,7 +30,7 @@ def _recorded_mu(r, weights):
 def test_streaming_mu_equals_mu_from_the_trajectory(case, scenario):
     """``drift``: D22 = 0.5 settles far off nominal, so the angles drift by several turns and
     are wrapped by the integrator (the recorder unwraps them)."""
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     mats["M"][1, 1] = 2.0
     D = np.broadcast_to(mats["D"], (2, 3, 2, 2)).copy()
     events = (LoadStep(1.0, 5, 0.5, 0.2, sign=np.array([1.0, -1.0])),)

@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from campaigns.presets import get_preset
 from simcore.build import GSCSpec, build_system
 from simcore.cases import load_case
+from simcore.gsc_presets import get_gsc_preset
 from simcore.reduction import KinematicReduction
 
 
 def _system(B=3):
-    return build_system(load_case("wscc9"), GSCSpec(**get_preset("vsm").matrices()), B=B)
+    return build_system(load_case("wscc9"), GSCSpec(**get_gsc_preset("vsm").matrices()), B=B)
 
 
 def _iteration_matrix(system, z, h):

@@ -4,16 +4,16 @@ import dataclasses
 
 import numpy as np
 
-from campaigns.presets import get_preset
 from simcore.build import GSCSpec
 from simcore.events import LoadStep
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions
 from simcore.run import Scenario, simulate
 
 
 def _scenario(case, B: int, screen: bool) -> Scenario:
     rng = np.random.default_rng(5)
-    mats = {k: np.tile(v, (B, 3, 1, 1)) for k, v in get_preset("vsm").matrices().items()}
+    mats = {k: np.tile(v, (B, 3, 1, 1)) for k, v in get_gsc_preset("vsm").matrices().items()}
     values = np.exp(rng.uniform(np.log(0.01), np.log(100.0), (B, 4)))
     mats["M"][..., 1, 1] = values[:, 0, None]
     mats["D"][..., 1, 1] = values[:, 1, None]

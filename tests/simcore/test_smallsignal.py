@@ -8,11 +8,11 @@ import pytest
 import scipy.linalg as sla
 from scipy.optimize import linear_sum_assignment
 
-from campaigns.presets import get_preset
 from simcore.build import FilterSpec, GSCSpec, build_system
 from simcore.case import Branch, Bus, Case, Generator
 from simcore.cases import load_case
 from simcore.events import LoadStep
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions
 from simcore.powerflow import solve_power_flow
 from simcore.run import Scenario, simulate
@@ -154,7 +154,7 @@ def n_differential(system) -> np.ndarray:
 
 def test_zero_mode_removed_without_angle_stiffness(wscc9):
     case, pf = wscc9
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     assert mats["K"][1, 1] == 0 and mats["K"][0, 1] == 0
     system = build_system(case, GSCSpec(**mats), pf=pf)
     ss = analyse(system)
@@ -171,7 +171,7 @@ def test_zero_mode_removed_without_angle_stiffness(wscc9):
 def test_tiny_centre_of_inertia_mode_is_kept(wscc9):
     """``-D22/M22 = -1e-5`` sits next to the removed zero: it must stay, exactly."""
     case, pf = wscc9
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     mats["D"][1, 1] = 1e-4
     ss = analyse(build_system(case, GSCSpec(**mats), pf=pf))
     lam = ss.valid(0)
@@ -182,7 +182,7 @@ def test_tiny_centre_of_inertia_mode_is_kept(wscc9):
 
 def test_zero_mode_kept_with_angle_stiffness(wscc9):
     case, pf = wscc9
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     mats["K"][1, 1] = 0.1
     system = build_system(case, GSCSpec(**mats), pf=pf)
     ss = analyse(system)
@@ -193,7 +193,7 @@ def test_zero_mode_kept_with_angle_stiffness(wscc9):
 
 def test_mixed_batch_removes_the_zero_mode_only_where_it_exists(wscc9):
     case, pf = wscc9
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     B = 4
     K = np.broadcast_to(mats["K"], (B, 3, 2, 2)).copy()
     K[1, :, 1, 1] = 0.1  # every converter stiff
@@ -219,7 +219,7 @@ def test_mixed_batch_removes_the_zero_mode_only_where_it_exists(wscc9):
 # ------------------------------------------------------------------ participation
 def test_participation_columns_sum_to_one_and_fast_modes_are_voltage_modes(wscc9):
     case, pf = wscc9
-    system = build_system(case, GSCSpec(**get_preset("vsm").matrices()), pf=pf)
+    system = build_system(case, GSCSpec(**get_gsc_preset("vsm").matrices()), pf=pf)
     ss = analyse(system)
     m = ss.n_modes[0]
     P = ss.participation[0, :, :m]
@@ -237,7 +237,7 @@ def test_participation_columns_sum_to_one_and_fast_modes_are_voltage_modes(wscc9
 # ------------------------------------------------------------------ non-diagonal singular M
 def test_non_diagonal_singular_M_matches_the_descriptor_pencil(wscc9):
     case, pf = wscc9
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     M = np.array([[1.0, 1.0], [1.0, 1.0]]) * 5.0
     system = build_system(case, GSCSpec(M=M, D=mats["D"], K=mats["K"]), pf=pf)
     ss = analyse(system)
@@ -259,7 +259,7 @@ def test_non_diagonal_singular_M_matches_the_descriptor_pencil(wscc9):
 
 def test_state_matrix_is_returned_and_gives_the_eigenvalues():
     """The reduced (and deflated) state matrix is part of the result; a mixed batch pads it."""
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     K = np.broadcast_to(mats["K"], (2, 3, 2, 2)).copy()
     K[1, :, 1, 1] = 0.1  # realisation 1 has angle stiffness: one mode more
     res = analyse(build_system(load_case("wscc9"), GSCSpec(mats["M"], mats["D"], K), B=2))

@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from campaigns.presets import get_preset
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec
 from simcore.cases import load_case
 from simcore.criteria import eigen_criteria
 from simcore.eigs_sparse import VECTOR_MODES
+from simcore.gsc_presets import get_gsc_preset
 from simcore.powerflow import solve_power_flow
 from simcore.smallsignal import analyse
 
@@ -31,7 +31,7 @@ def vsm_draws(case, B: int, seed: int) -> GSCSpec:
     """``B`` VSM realisations, ``M22, D22, D11, K11`` log-uniform over [0.01, 100] as the paper
     samples them (one value per realisation for every converter, as a campaign does)."""
     rng = np.random.default_rng(seed)
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     n = len(case.generators)
     arr = [np.broadcast_to(mats[k], (B, n, 2, 2)).copy() for k in "MDK"]
     for m, i, j in SAMPLED:
@@ -97,7 +97,7 @@ def ieee39():
 
 def test_zero_mode_removed_exactly_without_angle_stiffness(ieee39):
     case, pf = ieee39
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     system = build_system(case, GSCSpec(**mats), pf=pf)
     ss = analyse(system, method="sparse")
     dense = analyse(system, method="dense")
@@ -111,7 +111,7 @@ def test_zero_mode_removed_exactly_without_angle_stiffness(ieee39):
 
 def test_zero_mode_kept_with_angle_stiffness(ieee39):
     case, pf = ieee39
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     mats["K"][1, 1] = 0.1
     system = build_system(case, GSCSpec(**mats), pf=pf)
     ss, dense = analyse(system, method="sparse"), analyse(system, method="dense")
@@ -122,7 +122,7 @@ def test_zero_mode_kept_with_angle_stiffness(ieee39):
 
 def test_tiny_centre_of_inertia_mode_is_kept_by_the_sparse_method():
     """``-D22/M22 = -1e-5`` next to the removed zero (WSCC 9: the dense eig of A, small)."""
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     mats["D"][1, 1] = 1e-4
     ss = analyse(build_system(load_case("wscc9"), GSCSpec(**mats)), method="sparse")
     assert ss.zero_mode_removed[0] and ss.n_modes[0] == 8
@@ -133,7 +133,7 @@ def test_tiny_centre_of_inertia_mode_is_kept_by_the_sparse_method():
 def test_participation_is_the_textbook_one_on_the_full_spectrum():
     """With the zero mode removed, the participation of each mode equals the one of the
     undeflated state matrix (its full eigendecomposition, left vectors = rows of R^-1)."""
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     system = build_system(load_case("wscc9"), GSCSpec(**mats))
     ss = analyse(system, method="sparse")
     system.angle_stiff = lambda: np.ones(1, dtype=bool)  # dense: keep the zero mode
@@ -147,7 +147,7 @@ def test_participation_is_the_textbook_one_on_the_full_spectrum():
 
 def test_participation_of_arpack_modes_equals_dense_with_angle_stiffness(ieee39):
     case, pf = ieee39
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     mats["K"][1, 1] = 0.1
     system = build_system(case, GSCSpec(**mats), pf=pf)
     ss, dense = analyse(system, method="sparse"), analyse(system, method="dense")
@@ -178,7 +178,7 @@ def test_batch_equals_one_realisation_at_a_time(ieee39):
 
 
 def test_auto_keeps_small_grids_dense_and_rejects_unknown_methods():
-    system = build_system(load_case("wscc9"), GSCSpec(**get_preset("vsm").matrices()))
+    system = build_system(load_case("wscc9"), GSCSpec(**get_gsc_preset("vsm").matrices()))
     ss = analyse(system)
     assert ss.method == "dense" and ss.state_matrix is not None
     np.testing.assert_array_equal(ss.n_modes_total, ss.n_modes)
@@ -257,7 +257,7 @@ def test_vectors_by_inverse_iteration_equal_those_of_the_full_eig(monkeypatch):
     eigenvalues and the vectors come from inverse iteration: same participation factors."""
     import simcore.eigs_sparse as es
 
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     system = build_system(load_case("wscc9"), GSCSpec(**mats))
     full = analyse(system, method="sparse")
     monkeypatch.setattr(es, "DENSE_VECTORS", 0)

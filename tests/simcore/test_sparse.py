@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from campaigns.presets import get_preset
 from simcore import klu, sparse
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec
 from simcore.cases import load_case
 from simcore.dae import NETWORK_SPARSE_ABOVE, EvalContext
 from simcore.events import BranchOutage, DeviceTrip, LoadStep
+from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import SPARSE_ABOVE, IntegratorOptions, TrapezoidIntegrator
 from simcore.linsolve import SparseLUSolver
 from simcore.models.loads import ZIPCoefficients
@@ -36,7 +36,7 @@ def vsm(B: int, n: int, seed: int = 3) -> GSCSpec:
     """VSM preset with random damping and stiffness couplings (diagonal M), per realisation."""
     rng = np.random.default_rng(seed)
     mats = {k: np.broadcast_to(v, (B, n, 2, 2)).copy()
-            for k, v in get_preset("vsm").matrices().items()}
+            for k, v in get_gsc_preset("vsm").matrices().items()}
     mats["M"][..., 1, 1] *= rng.uniform(0.3, 1.0, (B, n))
     mats["D"][..., 0, 1] = rng.uniform(-0.1, 0.1, (B, n))
     mats["D"][..., 1, 0] = rng.uniform(-0.1, 0.1, (B, n))
@@ -122,7 +122,7 @@ def test_pattern_and_symbolic_analysis_survive_an_outage_and_a_trip(case300):
 
 
 def test_mass_diagonal_is_none_for_a_coupled_M(case):
-    mats = get_preset("vsm").matrices()
+    mats = get_gsc_preset("vsm").matrices()
     mats["M"][0, 0], mats["M"][0, 1], mats["M"][1, 0] = 0.05, 0.1, 0.1
     system = build_system(case, GSCSpec(**mats))
     assert system.mass_diagonal() is None
@@ -275,7 +275,7 @@ def coupled_m(B: int = 3) -> GSCSpec:
     """VSM with ``M`` coupled on ``ln e`` and ``omega``: positive definite, singular (rank 1:
     one combination is algebraic) and diagonal, one realisation each, per converter."""
     mats = {k: np.broadcast_to(v, (B, 3, 2, 2)).copy()
-            for k, v in get_preset("vsm").matrices().items()}
+            for k, v in get_gsc_preset("vsm").matrices().items()}
     mats["M"][0] = [[0.05, 0.1], [0.1, 10.0]]
     mats["M"][1] = [[0.01, 0.1], [0.1, 1.0]]  # det 0
     return GSCSpec(**mats)
