@@ -46,6 +46,7 @@ from simcore.events import (
 from simcore.fleet import GSC, FleetSpec
 from simcore.integrate import IntegratorOptions
 from simcore.metrics import MetricWeights
+from simcore.models.gsc import m_is_psd
 from simcore.powerflow import PowerFlowResult, solve_power_flow
 from simcore.run import Scenario, simulate
 
@@ -220,14 +221,6 @@ def scenario_options(spec: CampaignSpec) -> dict:
     }
 
 
-def _psd(M: np.ndarray) -> np.ndarray:
-    """(B,) True where every converter's M has a positive semi-definite symmetric part
-    (the simulator's own test)."""
-    sym = 0.5 * (M + np.swapaxes(M, -1, -2))
-    tol = 1e-12 * np.maximum(1.0, np.abs(M).max(axis=(1, 2, 3)))
-    return np.all(np.linalg.eigvalsh(sym).min(axis=-1) >= -tol[:, None], axis=1)
-
-
 def run_chunk(spec: CampaignSpec, context: GridContext, indices) -> pd.DataFrame:
     """Simulate realisations ``indices`` of ``spec`` as one batch; one row each, by index.
 
@@ -246,7 +239,7 @@ def run_chunk(spec: CampaignSpec, context: GridContext, indices) -> pd.DataFrame
     M, D, K, dual = parameter_arrays(
         spec, draws, context.n_gsc, context.gsc_buses, base=context.base
     )
-    valid = _psd(M)
+    valid = m_is_psd(M).all(axis=1)  # (B,): every converter's M (the simulator's own test)
     if not valid.all():
         M[~valid] = context.M  # placeholder rows, overwritten below
     scenario = Scenario(

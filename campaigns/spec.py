@@ -60,6 +60,7 @@ from simcore.case import Case, CaseError
 from simcore.cases import builtin_cases, load_case
 from simcore.events import EventError, add_import, find_generator
 from simcore.fleet import FleetError, FleetSpec, parse_replace, unit_positions
+from simcore.models.gsc import m_is_psd
 
 __all__ = [
     "BaseFrom",
@@ -227,10 +228,8 @@ class GSCConfig(_Model):
                     f"gsc.{missing[0]}: required when neither gsc.preset nor "
                     "gsc.base_from gives the base matrices"
                 )
-        if self.M is not None:
-            m = np.array(self.M)
-            if np.linalg.eigvalsh(0.5 * (m + m.T)).min() < -1e-12 * max(1.0, np.abs(m).max()):
-                raise ValueError("gsc.M: must be positive semi-definite (symmetric part)")
+        if self.M is not None and not m_is_psd(np.array(self.M)):
+            raise ValueError("gsc.M: must be positive semi-definite (symmetric part)")
         return self
 
 

@@ -29,6 +29,29 @@ class ModelError(ValueError):
     """Invalid model parameters; the message names the parameter."""
 
 
+M_PSD_RTOL = 1e-12
+"""Relative tolerance of the positive-semidefinite test of ``M`` (:func:`m_is_psd`)."""
+
+
+def m_is_psd(M) -> np.ndarray:
+    """Where ``M`` (shape ``(..., 2, 2)``) has a positive semi-definite symmetric part.
+
+    The one test of ``M`` (the model, the campaign spec and the chunk runner all call it):
+    only ``x^T M x`` matters, so a skew part is allowed. The symmetric part's smallest
+    eigenvalue may be as low as ``-M_PSD_RTOL * max(1, max_ij |M_ij|)``, the largest entry
+    *of that one matrix* (one converter of one realisation): rounding of a semi-definite
+    matrix, not a negative inertia. (Before this function, the spec took the same scale,
+    the chunk runner the largest entry of the realisation's converters and the model that of
+    the whole batch; on matrices with entries of order 1 to 100 the three agree except for
+    eigenvalues within about 1e-10 of zero, which no shipped preset or test draws.)
+    Returns a bool array of shape ``M.shape[:-2]``.
+    """
+    M = np.asarray(M, dtype=float)
+    sym = 0.5 * (M + np.swapaxes(M, -1, -2))
+    tol = M_PSD_RTOL * np.maximum(1.0, np.abs(M).max(axis=(-2, -1)))
+    return np.linalg.eigvalsh(sym).min(axis=-1) >= -tol
+
+
 @dataclass(frozen=True)
 class GSCParams:
     """Control parameters, pu on the device base, one set per realisation and device."""
@@ -58,8 +81,7 @@ class GSCParams:
             return out
 
         M_, D_, K_ = mat("M", M), mat("D", D), mat("K", K)
-        sym = 0.5 * (M_ + np.swapaxes(M_, -1, -2))
-        if np.any(np.linalg.eigvalsh(sym) < -1e-12 * np.maximum(1.0, np.abs(M_).max())):
+        if not np.all(m_is_psd(M_)):
             raise ModelError("M: must be positive semi-definite (symmetric part)")
         dual_ = np.broadcast_to(np.asarray(dual, dtype=bool), (B, n)).copy()
         sign = np.broadcast_to(np.asarray(dual_sign, dtype=float), (B, n)).copy()
