@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import ClassVar
 
 from simcore.cases.errors import CaseFileError, parse_float, parse_int
+from simcore.cases.tokens import split_line
 from simcore.dynamic_records import DynamicRecords, UnknownRecord
 
 
@@ -211,34 +212,11 @@ def _records(path: Path, text: str) -> list[list[_Token]]:
     out: list[list[_Token]] = []
     pending: list[_Token] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
-        token: list[str] = []
-        have = False
-        quote: str | None = None
-        ended = False
-        for ch in line:
-            if quote is not None:
-                if ch == quote:
-                    quote = None
-                else:
-                    token.append(ch)
-                continue
-            if ch in "'\"":
-                quote, have = ch, True
-            elif ch == "/" or ch == "," or ch.isspace():
-                if have:
-                    pending.append(_Token("".join(token).strip(), lineno))
-                token, have = [], False
-                if ch == "/":
-                    ended = True
-                    break
-            else:
-                token.append(ch)
-                have = True
-        if quote is not None:
-            raise CaseFileError(path, lineno, None, f"unclosed {quote} quote")
-        if have:
-            pending.append(_Token("".join(token).strip(), lineno))
-        if ended:
+        split = split_line(line)
+        if split.open_quote is not None:
+            raise CaseFileError(path, lineno, None, f"unclosed {split.open_quote} quote")
+        pending.extend(_Token(f.strip(), lineno) for f in split.fields if f is not None)
+        if split.ended:
             if pending:
                 out.append(pending)
             pending = []

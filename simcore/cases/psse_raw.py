@@ -28,6 +28,7 @@ from pathlib import Path
 from simcore.case import Branch, Bus, Case, CaseError, Generator, Load, Shunt
 from simcore.cases.bus_kinds import BusKindWording, reconcile_bus_kinds
 from simcore.cases.errors import CaseFileError, parse_float, parse_int
+from simcore.cases.tokens import split_record
 
 SUPPORTED_REVISIONS = (32, 33, 34)
 THRSHZ = 1e-4  # pu: PSS/E's zero-impedance line threshold (its default)
@@ -76,47 +77,6 @@ class RawRecord:
 
     line: int
     fields: tuple[str | None, ...]
-
-
-def split_record(text: str) -> list[str | None]:
-    """Fields of one RAW line: separated by commas or blanks; quoted strings (``'...'`` or
-    ``"..."``) kept whole, quotes removed, blanks inside kept; an unquoted ``/`` starts a
-    comment; an empty field between two commas is ``None``."""
-    fields: list[str | None] = []
-    token: list[str] = []
-    have_token = False  # a token (possibly an empty quoted string) is being built
-    since_comma = False  # a token was closed since the last comma
-    quote: str | None = None
-    k = 0
-    while k < len(text):
-        ch = text[k]
-        k += 1
-        if quote is not None:
-            if ch == quote:
-                quote = None
-            else:
-                token.append(ch)
-            continue
-        if ch in "'\"":
-            quote, have_token = ch, True
-        elif ch == "/":
-            break
-        elif ch == ",":
-            if have_token:
-                fields.append("".join(token))
-            elif not since_comma:
-                fields.append(None)
-            token, have_token, since_comma = [], False, False
-        elif ch.isspace():
-            if have_token:
-                fields.append("".join(token))
-                token, have_token, since_comma = [], False, True
-        else:
-            token.append(ch)
-            have_token = True
-    if have_token:
-        fields.append("".join(token))
-    return fields
 
 
 class _Lines:
