@@ -14,10 +14,11 @@ TGOV1, IEEEST records are used where they exist).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from simcore.case import Case
+from simcore.case import Case, Generator
 from simcore.controls_paper import paper_exciter, paper_governor, paper_pss
 from simcore.dae import Layout
 from simcore.machines_data import (
@@ -119,6 +120,42 @@ def _rank(case: Case, k: int) -> int:
     return 1 + sum(other.bus == bus for other in case.generators[:k])
 
 
+class _Unit(NamedTuple):
+    """A generator that is a synchronous machine here, with its machine record."""
+
+    k: int  # position in case.generators
+    gen: Generator
+    idx: int  # 1-based rank among the case's generators at its bus (the data's gen_index)
+    label: str  # e.g. "gen_3"
+    kind: str  # one of MACHINE_KINDS
+    data: MachineData
+
+
+class _Slot(NamedTuple):
+    """Machine ``j`` of ``model`` (``unit``): where a control device attaches."""
+
+    model: SynchronousMachine
+    j: int
+    unit: _Unit
+
+    @property
+    def suffix(self) -> str:
+        """The label without its prefix (``"gen_3"`` -> ``"3"``), for the controls' labels."""
+        return self.unit.label.split("_", 1)[1]
+
+    def state_col(self, state: str) -> int:
+        """Global column of the machine's ``state`` (e.g. ``"omega"``)."""
+        return int(self.model.col(state)[self.j])
+
+    def y_pos(self, name: str) -> int:
+        """Position in ``y`` of the machine's algebraic ``name`` (``"pm"``, ``"vf"``)."""
+        return int(self.model.y_pos(name)[self.j])
+
+    def setpoint(self, name: str) -> float:
+        """The machine's initial ``name`` (``"vf_0"``, ``"pm_0"``) once it is initialised."""
+        return self.model.setpoints[name][self.j]
+
+
 def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
                  pf: PowerFlowResult, spec: MachineSpec, B: int, labels: list[str]
                  ) -> MachineParts:
@@ -126,7 +163,7 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
     with power-flow generation ``s_gen (n_gen,)``; returns the models and initial parts."""
     data = resolve_data(case, spec)
     omega_b = omega_base(case.f_hz)
-    records = []
+    units: list[_Unit] = []
     for (k, g), lab in zip(gens, labels, strict=True):
         # 1-based rank among the case's generators at that bus (the data's gen_index), counting
         # those that are not machines here too (static generators)
@@ -139,81 +176,84 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
         rec.check(kind, f"{data.source}: machine at bus {g.bus}")
         if spec.damping is not None:
             rec = replace(rec, D=float(spec.damping))
-        records.append((k, g, idx, lab, kind, rec))
+        units.append(_Unit(k, g, idx, lab, kind, rec))
     models, x_parts, y_parts = [], [], []
-    machines: list[tuple[SynchronousMachine, list]] = []
+    machines: list[tuple[SynchronousMachine, list[_Unit]]] = []
     for kind in MACHINE_KINDS:
-        group = [r for r in records if r[4] == kind]
+        group = [u for u in units if u.kind == kind]
         if not group:
             continue
         model = MACHINE_MODELS[kind](
-            layout, [case.bus_index(r[1].bus) for r in group], [r[5] for r in group],
-            [r[3] for r in group], case.base_mva, omega_b, B, saturation=spec.saturation)
-        model.gen_positions = np.array([r[0] for r in group], dtype=int)  # in case.generators
+            layout, [case.bus_index(u.gen.bus) for u in group], [u.data for u in group],
+            [u.label for u in group], case.base_mva, omega_b, B, saturation=spec.saturation)
+        model.gen_positions = np.array([u.k for u in group], dtype=int)  # in case.generators
         machines.append((model, group))
         models.append(model)
     # controls: one device per machine that has one, in machine order
-    exc, gov, pss = [], [], []
+    exc: list[tuple[_Slot, Any]] = []
+    gov: list[tuple[_Slot, Any]] = []
+    pss: list[tuple[_Slot, Any]] = []
     for model, group in machines:
-        for j, (r_k, g, idx, lab, kind, rec) in enumerate(group):
-            ref = (model, j, g, idx, lab)
+        for j, u in enumerate(group):
+            slot = _Slot(model, j, u)
+            g = u.gen
             if spec.controls is not None:
-                output = float(s_gen[r_k].real) * case.base_mva
-                e, t, s = _control_set(data, spec.controls, rec, g.mbase, output)
-                if kind != "classical":  # a classical machine has no field: governor only
-                    exc.append((ref, e))
-                    pss.append((ref, s))
-                gov.append((ref, t))
+                output = float(s_gen[u.k].real) * case.base_mva
+                e, t, s = _control_set(data, spec.controls, u.data, g.mbase, output)
+                if u.kind != "classical":  # a classical machine has no field: governor only
+                    exc.append((slot, e))
+                    pss.append((slot, s))
+                gov.append((slot, t))
                 continue
-            e = _control(data, "exciters", spec.exciter, g.bus, idx)
+            e = _control(data, "exciters", spec.exciter, g.bus, u.idx)
             if e is not None:
-                if kind == "classical":
+                if u.kind == "classical":
                     if spec.exciter != FROM_DATA:
                         raise DynamicDataError(
                             "exciter: dc1 needs field dynamics; the classical machine has none "
                             "(use two-axis or sixth)")
                 else:
                     e.check(f"{data.source}: exciter at bus {g.bus}")
-                    exc.append((ref, e))
-            t = _control(data, "governors", spec.governor, g.bus, idx)
+                    exc.append((slot, e))
+            t = _control(data, "governors", spec.governor, g.bus, u.idx)
             if t is not None:
                 t.check(f"{data.source}: governor at bus {g.bus}")
-                gov.append((ref, t))
-            s = _control(data, "pss", spec.pss, g.bus, idx)
-            if s is not None and any(r[0][4] == lab for r in exc):
+                gov.append((slot, t))
+            s = _control(data, "pss", spec.pss, g.bus, u.idx)
+            if s is not None and any(sl.unit.label == u.label for sl, _ in exc):
                 s.check(f"{data.source}: pss at bus {g.bus}")
-                pss.append((ref, s))
+                pss.append((slot, s))
     exc_model = gov_model = pss_model = None
     if exc:
         exc_model = ExciterDC1Model(
-            layout, [e for _, e in exc], [f"exc_{r[4].split('_', 1)[1]}" for r, _ in exc], B,
-            [r[0].bus_pos[r[1]] for r, _ in exc], [r[0].y_idx[r[1], 3] for r, _ in exc])
+            layout, [e for _, e in exc], [f"exc_{sl.suffix}" for sl, _ in exc], B,
+            [sl.model.bus_pos[sl.j] for sl, _ in exc], [sl.y_pos("vf") for sl, _ in exc])
         models.append(exc_model)
     if gov:
         gov_model = GovernorTG1Model(
-            layout, [t for _, t in gov], [f"gov_{r[4].split('_', 1)[1]}" for r, _ in gov], B,
-            [r[0].col("omega")[r[1]] for r, _ in gov], [r[0].y_idx[r[1], 2] for r, _ in gov])
+            layout, [t for _, t in gov], [f"gov_{sl.suffix}" for sl, _ in gov], B,
+            [sl.state_col("omega") for sl, _ in gov], [sl.y_pos("pm") for sl, _ in gov])
         models.append(gov_model)
     if pss:
-        exc_labels = [r[4] for r, _ in exc]
-        vref = exc_model.y_idx[:, 0]
+        exc_labels = [sl.unit.label for sl, _ in exc]
+        vref = exc_model.y_pos("vref")
         pss_model = PSS2Model(
-            layout, [s for _, s in pss], [f"pss_{r[4].split('_', 1)[1]}" for r, _ in pss], B,
-            [r[0].col("omega")[r[1]] for r, _ in pss],
-            [vref[exc_labels.index(r[4])] for r, _ in pss])
+            layout, [s for _, s in pss], [f"pss_{sl.suffix}" for sl, _ in pss], B,
+            [sl.state_col("omega") for sl, _ in pss],
+            [vref[exc_labels.index(sl.unit.label)] for sl, _ in pss])
         models.append(pss_model)
     # initialisation, in the order the variables were laid out
-    for model, group in machines:  # s_gen is indexed by case position (r[0])
-        xs, ys = model.init(pf.v, pf.theta, s_gen[[r[0] for r in group]])
+    for model, group in machines:  # s_gen is indexed by case position (unit.k)
+        xs, ys = model.init(pf.v, pf.theta, s_gen[[u.k for u in group]])
         x_parts.append(xs.reshape(-1))
         y_parts.append(ys.reshape(-1))
     if exc_model is not None:
-        vf0 = np.array([r[0].setpoints["vf_0"][r[1]] for r, _ in exc])
+        vf0 = np.array([sl.setpoint("vf_0") for sl, _ in exc])
         xs, ys = exc_model.init(pf.v, vf0)
         x_parts.append(xs.reshape(-1))
         y_parts.append(ys.reshape(-1))
     if gov_model is not None:
-        pm0 = np.array([r[0].setpoints["pm_0"][r[1]] for r, _ in gov])
+        pm0 = np.array([sl.setpoint("pm_0") for sl, _ in gov])
         x_parts.append(gov_model.init(pm0).reshape(-1))
     if pss_model is not None:
         x_parts.append(pss_model.init().reshape(-1))

@@ -50,7 +50,11 @@ class ControlModel:
         return self.x_idx[:, self.STATES.index(state)]
 
     def algeb_col(self, name: str) -> np.ndarray:
-        return self.layout.nx + self.y_idx[:, self.ALGEBS.index(name)]
+        return self.layout.nx + self.y_pos(name)
+
+    def y_pos(self, name: str) -> np.ndarray:
+        """Positions in ``y`` of algebraic ``name`` of every device, ``(n,)``."""
+        return self.y_idx[:, self.ALGEBS.index(name)]
 
     def _params(self, ctx: EvalContext) -> dict:
         return self.p if ctx.full else {k: v[ctx.sel] for k, v in self.p.items()}

@@ -85,7 +85,11 @@ class SynchronousMachine:
 
     def algeb_col(self, name: str) -> np.ndarray:
         """Global columns (and ``g`` rows) of algebraic ``name`` (id, iq, pm, vf), ``(n,)``."""
-        return self.layout.nx + self.y_idx[:, ALGEBS.index(name)]
+        return self.layout.nx + self.y_pos(name)
+
+    def y_pos(self, name: str) -> np.ndarray:
+        """Positions in ``y`` of algebraic ``name`` (id, iq, pm, vf) of every machine, ``(n,)``."""
+        return self.y_idx[:, ALGEBS.index(name)]
 
     def angle_columns(self) -> np.ndarray:
         return self.col("delta")
