@@ -36,6 +36,7 @@ from campaigns.spec import (
 from service.errors import CLIError
 from service.progress import bar as progress_bar
 from service.progress import dask_log
+from service.version import version
 from storage import Store
 from storage.repository import CampaignRecord, NotFound
 
@@ -202,8 +203,6 @@ def cmd_run(args) -> int:
         print(f"resuming campaign {rec.id} ({rec.name}): {rec.done}/{rec.total} done")
     else:
         spec = _spec(args)
-        from service.cli import version
-
         rec = submit_campaign(store, spec, code_version=version())
         print(f"campaign {rec.id} ({rec.name}): {rec.total} realisations in {rec.n_chunks} "
               f"chunks, data in {store.data_dir}")
@@ -226,8 +225,6 @@ def cmd_run(args) -> int:
 
 def _verify(store: Store, rec: CampaignRecord, client, n: int, quiet: bool,
             rounds: int = DEFAULT_ROUNDS) -> None:
-    from service.cli import version
-
     def report(done: CampaignRecord) -> None:
         share = done.stable / done.done if done.done else float("nan")
         print(f"region check {done.id} ({done.name}): {done.state}: {_counts_line(done)}; "
@@ -294,8 +291,6 @@ def cmd_report(args) -> int:
 
 
 def cmd_refine(args) -> int:
-    from service.cli import version
-
     if args.n < 1:
         raise CLIError("--n", f"must be >= 1, got {args.n}")
     if not 0 < args.share < 1:

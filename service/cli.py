@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from importlib import metadata
 from typing import NoReturn
 
 from service import simulate_cmd
@@ -17,6 +16,7 @@ from service.errors import CLIError
 from service.outputs import FORMATS
 from service.serve_cmd import add_serve_parser
 from service.tune_cmd import add_tune_parser
+from service.version import version
 from simcore.gsc_presets import GSC_PRESETS
 from simcore.integrate import SPARSE_ABOVE
 from simcore.models.loads import LOAD_MODELS
@@ -36,16 +36,6 @@ def _report(message: str) -> int:
     """Print ``gsc: error: <message>`` as one line; returns the exit code."""
     sys.stderr.write(f"gsc: error: {' '.join(str(message).split())}\n")
     return EXIT_USAGE
-
-
-def version() -> str:
-    """The installed distribution's version (``simcore.__version__`` from a bare source tree)."""
-    try:
-        return metadata.version("gsc-tuner")
-    except metadata.PackageNotFoundError:  # running from a source tree without installing
-        import simcore
-
-        return simcore.__version__
 
 
 def build_parser() -> argparse.ArgumentParser:

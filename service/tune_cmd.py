@@ -17,6 +17,7 @@ from service.campaign_cmd import DEFAULT_DIR, _cluster, _settings, _spec, _store
 from service.errors import CLIError
 from service.progress import bar as progress_bar
 from service.progress import dask_log
+from service.version import version
 
 
 def add_tune_parser(sub) -> None:
@@ -39,8 +40,6 @@ def add_tune_parser(sub) -> None:
 
 
 def cmd_tune(args) -> int:
-    from service.cli import version
-
     if args.budget < 1:
         raise CLIError("--budget", f"must be >= 1, got {args.budget}")
     if args.batch is not None and args.batch < 1:

@@ -2,5 +2,3 @@
 
 Every dynamic array carries a leading realisation axis ``(B, ...)``; ``B = 1`` is an ordinary run.
 """
-
-__version__ = "0.1.0"

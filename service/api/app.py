@@ -38,6 +38,7 @@ from service.api.event_hub import EventHub
 from service.api.middleware import BodyLimit, ErrorGuard, install_access_log_redaction
 from service.api.schemas import API_PREFIX
 from service.api.settings import ServiceSettings
+from service.version import version
 from storage import (
     CampaignBusyError,
     DatabaseUnavailable,
@@ -157,8 +158,6 @@ def body_limits(settings: ServiceSettings):
 
 def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     """The service app for ``settings`` (default: from the ``GSC_*`` environment)."""
-    from service.cli import version
-
     settings = settings or ServiceSettings()
     app = FastAPI(title="gsc-tuner campaign service", version=version(), lifespan=lifespan,
                   description="Monte Carlo campaigns over GSC converter parameters on a dask "

@@ -12,6 +12,7 @@ from service.api.auth import client_identity, read_access, write_access
 from service.api.deps import Services, check_page, services
 from service.api.schemas import API_PREFIX, CampaignOut, CampaignPage, Problem, State
 from service.api.submit import BodyError, build_spec, parse_body
+from service.version import version
 
 router = APIRouter(tags=["campaigns"])
 
@@ -37,12 +38,6 @@ SUBMIT_BODY = {
     }
 }
 ERRORS = {404: {"model": Problem, "description": "no such campaign"}}
-
-
-def _version() -> str:
-    from service.cli import version
-
-    return version()
 
 
 @router.post(
@@ -71,10 +66,10 @@ async def submit(
                           settings.max_submissions_per_hour)
     if idempotency_key:
         rec, created = await svc.in_thread(submit_campaign_once, svc.store, spec,
-                                           code_version=_version(), key=idempotency_key,
+                                           code_version=version(), key=idempotency_key,
                                            max_queued=settings.max_queued, limits=limits)
     else:
-        rec = await svc.in_thread(submit_campaign, svc.store, spec, code_version=_version(),
+        rec = await svc.in_thread(submit_campaign, svc.store, spec, code_version=version(),
                                   max_queued=settings.max_queued, limits=limits)
     if created:
         svc.runner.notify()

@@ -13,6 +13,7 @@ from campaigns.refine_submit import submit_refinement
 from service.api.auth import write_access
 from service.api.deps import Services, services
 from service.api.schemas import API_PREFIX, CampaignOut, Problem, campaign_out
+from service.version import version
 
 router = APIRouter(tags=["campaigns"])
 
@@ -38,8 +39,6 @@ async def refine(
     _: Annotated[object, Depends(write_access)],
     svc: Annotated[Services, Depends(services)],
 ) -> CampaignOut:
-    from service.cli import version
-
     rec = await svc.in_thread(svc.store.get_campaign, campaign_id)
     try:
         new = await svc.in_thread(submit_refinement, svc.store, rec, body.n, share=body.share,

@@ -23,6 +23,7 @@ from service.api.auth import read_access, write_access
 from service.api.deps import Services, services
 from service.api.schemas import API_PREFIX, Problem
 from service.api.submit import BodyError, build_spec
+from service.version import version
 
 router = APIRouter(tags=["tunings"])
 
@@ -55,8 +56,6 @@ def _registry(request: Request) -> dict[str, dict[str, Any]]:
 
 
 def _run_generation(svc: Services, spec: CampaignSpec):
-    from service.cli import version
-
     rec = submit_campaign(svc.store, spec, code_version=version())
     svc.runner.notify()
     while (rec := svc.store.get_campaign(rec.id)).state not in ENDED:
