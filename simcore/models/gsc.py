@@ -44,10 +44,15 @@ def m_is_psd(M) -> np.ndarray:
     the chunk runner the largest entry of the realisation's converters and the model that of
     the whole batch; on matrices with entries of order 1 to 100 the three agree except for
     eigenvalues within about 1e-10 of zero, which no shipped preset or test draws.)
+    The symmetric part is formed as ``0.5 M + 0.5 M^T`` (the same numbers as ``0.5 (M + M^T)``,
+    without its overflow for entries near the largest float: there the old form made the
+    eigenvalues NaN, which the spec and the model passed and the chunk runner marked invalid;
+    now all three pass such a matrix where it is semi-definite, as ``[[1e308] * 2] * 2`` is).
+    A NaN eigenvalue (non-finite input) counts as not semi-definite.
     Returns a bool array of shape ``M.shape[:-2]``.
     """
     M = np.asarray(M, dtype=float)
-    sym = 0.5 * (M + np.swapaxes(M, -1, -2))
+    sym = 0.5 * M + 0.5 * np.swapaxes(M, -1, -2)
     tol = M_PSD_RTOL * np.maximum(1.0, np.abs(M).max(axis=(-2, -1)))
     return np.linalg.eigvalsh(sym).min(axis=-1) >= -tol
 

@@ -45,6 +45,21 @@ def test_a_large_neighbour_does_not_widen_the_tolerance():
         GSCParams.broadcast(M, 0.0, 0.0, False, 1, 2)
 
 
+def test_entries_near_the_largest_float_do_not_overflow():
+    """``[[v, v], [v, v]]`` has eigenvalues 0 and 2v: semi-definite for any finite v."""
+    big = np.full((2, 2), 1e308)
+    assert m_is_psd(big)
+    assert not m_is_psd(np.array([[1e308, 0.0], [0.0, -1e308]]))
+    assert not m_is_psd(np.full((2, 2), np.nan))
+
+
+def test_symmetric_part_is_formed_exactly_as_before():
+    rng = np.random.default_rng(0)
+    M = rng.normal(size=(200, 3, 2, 2)) * 10.0 ** rng.integers(-6, 6, size=(200, 3, 1, 1))
+    T = np.swapaxes(M, -1, -2)
+    np.testing.assert_array_equal(0.5 * M + 0.5 * T, 0.5 * (M + T))
+
+
 def _old_spec(m):
     return np.linalg.eigvalsh(0.5 * (m + m.T)).min() >= -1e-12 * max(1.0, np.abs(m).max())
 
