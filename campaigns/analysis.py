@@ -79,6 +79,7 @@ import pandas as pd
 from scipy.stats import norm
 
 from campaigns.chunk import RESULT_COLUMNS as CHUNK_RESULT_COLUMNS
+from campaigns.jsonsafe import jsonable
 
 #: The fixed (non-parameter) columns of a results table (see campaigns.chunk.run_chunk).
 RESULT_COLUMNS = ("index", "sign", *CHUNK_RESULT_COLUMNS, "wall_time_s")
@@ -407,30 +408,6 @@ def resolve_ranges(
         else:
             out[p] = default_range(df[p].to_numpy(dtype=float))
     return out
-
-
-def jsonable(value: Any) -> Any:
-    """``value`` with numpy/pandas scalars made plain Python and NaN/inf/NA made ``None``."""
-    if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple | np.ndarray):
-        return [jsonable(v) for v in value]
-    if value is None or value is pd.NA or value is pd.NaT:
-        return None
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, str):
-        return value
-    try:
-        if pd.isna(value):
-            return None
-    except (TypeError, ValueError):
-        pass
-    return str(value)
 
 
 def summarise(

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from campaigns.jsonsafe import jsonable
 from simcore.build_machines import machine_models
 from simcore.coi import coi_weights
 from simcore.criteria import CRITERIA
@@ -210,22 +211,6 @@ def _qep(M: np.ndarray, D: np.ndarray, K: np.ndarray) -> dict[str, Any]:
         return device_qep(M, D, K).to_dict()
     except ValueError as exc:  # identically zero polynomial: every l is an eigenvalue
         return {"coefficients": qep_coefficients(M, D, K).tolist(), "roots": [], "error": str(exc)}
-
-
-def jsonable(obj: Any) -> Any:
-    """Plain JSON types: numpy scalars and arrays unpacked, NaN and infinities -> ``None``."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, np.ndarray)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        value = float(obj)
-        return value if math.isfinite(value) else None
-    return obj
 
 
 def to_json(summary: dict, indent: int | None = None) -> str:
