@@ -78,11 +78,8 @@ import numpy as np
 import pandas as pd
 from scipy.stats import norm
 
-from campaigns.chunk import RESULT_COLUMNS as CHUNK_RESULT_COLUMNS
+from campaigns.columns import INVALID_PARAMETERS, RESULT_COLUMNS
 from campaigns.jsonsafe import jsonable
-
-#: The fixed (non-parameter) columns of a results table (see campaigns.chunk.run_chunk).
-RESULT_COLUMNS = ("index", "sign", *CHUNK_RESULT_COLUMNS, "wall_time_s")
 
 #: Failure name -> the criterion column that is False when it fails.
 CRITERIA_FAILURES = {
@@ -93,8 +90,6 @@ CRITERIA_FAILURES = {
     "numeric": "sim_ok",
 }
 
-#: ``failure_reason`` of draws the simulator cannot take (campaigns.chunk).
-INVALID_PARAMETERS = "invalid_parameters"
 #: Every failure name counted per bin and overall ("by criterion").
 FAILURE_NAMES = (*CRITERIA_FAILURES, INVALID_PARAMETERS)
 

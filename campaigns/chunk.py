@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from campaigns.columns import INVALID_PARAMETERS
+from campaigns.columns import SIMULATED_COLUMNS as RESULT_COLUMNS
 from campaigns.sampling import check_indices, draw, parameter_arrays
 from campaigns.spec import (
     BaseResolver,
@@ -59,37 +61,6 @@ __all__ = [
     "scenario_options",
 ]
 
-# RunResult.table() columns, in the order run_chunk writes them
-RESULT_COLUMNS = (
-    "cf_settled",
-    "eig_stable",
-    "eig_fast_ok",
-    "sim_ok",
-    "limits_ok",
-    "simulated",
-    "failure_reason",
-    "stable",
-    "paper_stable",
-    "max_real_eig",
-    "fastest_decay",
-    "fastest_oscillation",
-    "mu_t_rho",
-    "mu_t_omega",
-    "mu_s_omega",
-    "mu_s_v",
-    "mu_ts",
-    "final_frequency",
-    "frequency_nadir",
-    "frequency_zenith",
-    "max_rocof_hz_s",
-    "min_voltage",
-    "max_voltage",
-    "coi_nadir_hz",
-    "coi_final_hz",
-    "coi_rocof_hz_s",
-)
-# failure_reason of draws the simulator cannot take (M not positive semi-definite)
-INVALID_PARAMETERS = "invalid_parameters"
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,6 @@ from datetime import UTC, datetime, timedelta
 from distributed import Client, LocalCluster, as_completed
 
 from campaigns.analysis import top_configurations
-from campaigns.chunk import pass_context, prepare, run_chunk
 from campaigns.sampling import parameter_arrays
 from campaigns.spec import CampaignSpec, SpecError, load_spec, spec_hash
 from campaigns.watchdog import Watchdog
@@ -56,6 +55,14 @@ MAX_RESUBMITS = 3  # a chunk lost by the cluster (not raised) is submitted again
 STATE_POLL_S = 0.5  # s between reads of the campaign's state (cancel) while no chunk lands
 WAIT_S = 0.05  # s between looks at the finished tasks
 
+
+def _chunk():
+    """:mod:`campaigns.chunk`, imported when a campaign is prepared or run: it brings in the
+    simulator (simcore, numba), which a process that only submits and reads campaigns (the
+    REST service at start-up) does not import."""
+    from campaigns import chunk
+
+    return chunk
 
 
 @dataclass(frozen=True)
@@ -196,7 +203,7 @@ def store_resolver(store: Store):
                             f"stable realisations with a finite mu_ts")
         spec = load_spec(earlier.spec_json)
         row = df[df["index"] == int(top.iloc[ref.rank - 1]["index"])]
-        context = prepare(spec, store_resolver(store))
+        context = _chunk().prepare(spec, store_resolver(store))
         M, D, K, dual = parameter_arrays(spec, row, context.n_gsc, context.gsc_buses,
                                          base=context.base)
         return M[0], D[0], K[0], dual[0]
@@ -286,15 +293,15 @@ def run_campaign(
     if not pending:
         return _final_state(store, campaign_id)
     try:
-        context = prepare(spec, resolver)
+        context = _chunk().prepare(spec, resolver)
     except Exception as exc:
         store.set_state(campaign_id, "failed", error=f"preparing the grid: {exc}")
         raise
     run_id = uuid.uuid4().hex[:8]
     # the context as a task result rather than scattered data: dask moves it to each worker once
     # and can recompute it if every worker holding it dies (scattered data would be lost)
-    shared = client.submit(pass_context, context, key=f"context-{campaign_id[:8]}-{run_id}",
-                           pure=False)
+    shared = client.submit(_chunk().pass_context, context,
+                           key=f"context-{campaign_id[:8]}-{run_id}", pure=False)
     futures: dict = {}
     resubmits = dict.fromkeys(pending, 0)
 
@@ -303,7 +310,7 @@ def run_campaign(
     def submit(index: int, priority: int | None = None):
         if priority is not None:
             priorities[index] = priority
-        fut = client.submit(run_chunk, spec, shared, list(rec.chunk_range(index)),
+        fut = client.submit(_chunk().run_chunk, spec, shared, list(rec.chunk_range(index)),
                             key=f"chunk-{campaign_id[:8]}-{index}-{run_id}-{resubmits[index]}",
                             retries=TASK_RETRIES, pure=False,
                             priority=priorities.get(index, 0))

@@ -7,11 +7,8 @@ import numpy as np
 import pandas as pd
 
 from campaigns.analysis import top_configurations
-from campaigns.chunk import build_events, prepare, scenario_options
 from campaigns.sampling import parameter_arrays
 from campaigns.spec import CampaignSpec
-from simcore.build import GSCSpec
-from simcore.run import Scenario, simulate
 
 
 def resimulate(spec: CampaignSpec, row: pd.DataFrame, resolver=None) -> dict:
@@ -20,6 +17,11 @@ def resimulate(spec: CampaignSpec, row: pd.DataFrame, resolver=None) -> dict:
     "eigenvalues": {"re": [...], "im": [...]}}`` (internal converter frequency in pu and
     terminal voltage in pu, per converter bus; the small-signal eigenvalues in 1/s, the
     structural zero mode removed)."""
+    # the simulator (numba) is imported here, not with the readers of results (REST service)
+    from campaigns.chunk import build_events, prepare, scenario_options
+    from simcore.build import GSCSpec
+    from simcore.run import Scenario, simulate
+
     if len(row) != 1:
         raise ValueError(f"row: one realisation expected, got {len(row)} rows")
     context = prepare(spec, resolver)

@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from simcore.buslist import bus_choices
 from simcore.case import Case, Generator
-from simcore.system import DynamicSystem
+
+if TYPE_CHECKING:  # annotations only: the event types stay light (no numba for spec readers)
+    from simcore.system import DynamicSystem
 
 
 class EventError(ValueError):

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import campaigns.orchestrate as orchestrate
+import campaigns.chunk as chunk
 from campaigns.chunk import run_chunk
 from campaigns.orchestrate import ClusterSettings, connect, run_campaign, submit_campaign
 from campaigns.spec import spec_from_preset
@@ -182,7 +182,7 @@ def test_cancel_requested_through_the_database(client, tmp_path):
 
 
 def test_chunk_that_raises_is_retried_then_recorded_failed(client, fail_log, tmp_path, monkeypatch):
-    monkeypatch.setattr(orchestrate, "run_chunk", failing_run_chunk)
+    monkeypatch.setattr(chunk, "run_chunk", failing_run_chunk)  # what orchestrate submits
     seen = []
     store, rec = run(tmp_path, "fail", make_spec(16), client, progress=seen.append)
     assert rec.state == "completed"
