@@ -1,5 +1,6 @@
 """What the routes share: the settings, the store, the dask client, the runner and a cache of
-the expensive products (summary, report), all owned by the app's lifespan."""
+the expensive products (summary, report), all owned by the app's lifespan; and the dependency
+aliases every route declares (``ServicesDep``, ``ReadAccess``, ``WriteAccess``)."""
 
 from __future__ import annotations
 
@@ -9,13 +10,14 @@ from collections import Counter, OrderedDict
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
 from distributed import Client
-from fastapi import HTTPException, Request
+from fastapi import Depends, HTTPException, Request
 from starlette.concurrency import run_in_threadpool
 
 from campaigns.runner import CampaignRunner
+from service.api.auth import read_access, write_access
 from service.api.event_hub import EventHub
 from service.api.schemas import CampaignOut, campaign_out
 from service.api.settings import ServiceSettings
@@ -126,6 +128,14 @@ def services(request: Request) -> Services:
     if svc is None:
         raise HTTPException(503, "the service is starting or stopping")
     return svc
+
+
+#: What a route declares to get the app's :class:`Services` (503 while starting or stopping).
+ServicesDep = Annotated[Services, Depends(services)]
+#: A route that reads: the caller's role (``None`` for an anonymous read where reads are open).
+ReadAccess = Annotated[str | None, Depends(read_access)]
+#: A route that writes: the caller's role (always ``"write"``; 401/403 otherwise).
+WriteAccess = Annotated[str | None, Depends(write_access)]
 
 
 def check_page(limit: int, settings: ServiceSettings) -> None:

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Header, Query, Request, Response, status
+from fastapi import APIRouter, Header, Query, Request, Response, status
 from fastapi.responses import JSONResponse
 
 from campaigns.orchestrate import SubmitLimits, submit_campaign, submit_campaign_once
-from service.api.auth import client_identity, read_access, write_access
-from service.api.deps import Services, check_page, services
+from service.api.auth import client_identity
+from service.api.deps import ReadAccess, ServicesDep, WriteAccess, check_page
 from service.api.schemas import API_PREFIX, CampaignOut, CampaignPage, Problem, State
 from service.api.submit import BodyError, build_spec, parse_body
 
@@ -55,8 +55,8 @@ def _version() -> str:
 async def submit(
     request: Request,
     response: Response,
-    _: Annotated[object, Depends(write_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: WriteAccess,
+    svc: ServicesDep,
     idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
 ) -> CampaignOut:
     raw = await request.body()
@@ -84,8 +84,8 @@ async def submit(
 
 @router.get("/campaigns", response_model=CampaignPage, summary="campaigns, newest first")
 def list_campaigns(
-    _: Annotated[object, Depends(read_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: ReadAccess,
+    svc: ServicesDep,
     state: Annotated[list[State] | None, Query(description="repeatable")] = None,
     name: Annotated[str | None, Query(max_length=200, description="substring")] = None,
     offset: Annotated[int, Query(ge=0, le=2**31)] = 0,
@@ -102,8 +102,8 @@ def list_campaigns(
             summary="state, counts, rate, ETA, timestamps and error of one campaign")
 def get_campaign(
     campaign_id: str,
-    _: Annotated[object, Depends(read_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: ReadAccess,
+    svc: ServicesDep,
 ) -> CampaignOut:
     rec = svc.store.get_campaign(campaign_id)
     return svc.out(rec, with_spec=True)
@@ -114,8 +114,8 @@ def get_campaign(
              summary="cancel (finished chunks are kept; the state ends cancelled)")
 def cancel(
     campaign_id: str,
-    _: Annotated[object, Depends(write_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: WriteAccess,
+    svc: ServicesDep,
 ) -> CampaignOut:
     rec = svc.store.request_cancel(campaign_id)
     return svc.out(rec)
@@ -126,8 +126,8 @@ def cancel(
                summary="delete a campaign and its results (refused while it runs)")
 def delete(
     campaign_id: str,
-    _: Annotated[object, Depends(write_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: WriteAccess,
+    svc: ServicesDep,
 ) -> Response:
     svc.store.delete_campaign(campaign_id)
     svc.cache.forget(campaign_id)
@@ -139,8 +139,8 @@ def delete(
              summary="resume a failed or cancelled campaign (its done chunks are kept)")
 def resume(
     campaign_id: str,
-    _: Annotated[object, Depends(write_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: WriteAccess,
+    svc: ServicesDep,
 ) -> CampaignOut:
     rec = svc.store.reopen_campaign(campaign_id)
     svc.cache.forget(campaign_id)

@@ -12,13 +12,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request
+from fastapi import APIRouter, FastAPI, HTTPException, Query, Request
 from fastapi.responses import RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from campaigns.views import ViewError, realisation_detail, sample_points
-from service.api.auth import client_identity, read_access
-from service.api.deps import Services, services
+from service.api.auth import client_identity
+from service.api.deps import ReadAccess, ServicesDep
 from service.api.schemas import Problem
 
 router = APIRouter(tags=["dashboard"])
@@ -36,8 +36,8 @@ def _view_error(where: str, exc: ViewError) -> HTTPException:
             summary="a columnar sample of result points (parameters, mu_ts, verdict)")
 def points(
     campaign_id: str,
-    _: Annotated[object, Depends(read_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: ReadAccess,
+    svc: ServicesDep,
     columns: Annotated[list[str] | None, Query(max_length=100,
                                                description="repeatable; default: all")] = None,
     limit: Annotated[int, Query(ge=1, le=50_000)] = 5000,
@@ -58,8 +58,8 @@ async def realisation(
     campaign_id: str,
     index: int,
     request: Request,
-    _: Annotated[object, Depends(read_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: ReadAccess,
+    svc: ServicesDep,
     max_points: Annotated[int, Query(ge=10, le=20_000)] = 2000,
 ) -> dict:
     rec = await svc.in_thread(svc.store.get_campaign, campaign_id)

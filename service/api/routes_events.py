@@ -25,11 +25,11 @@ import time
 from collections.abc import AsyncIterator, Callable
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Header, Request
+from fastapi import APIRouter, Header, Request
 from fastapi.responses import JSONResponse, StreamingResponse
 
-from service.api.auth import client_identity, read_access
-from service.api.deps import Services, services
+from service.api.auth import client_identity
+from service.api.deps import ReadAccess, Services, ServicesDep
 from service.api.event_hub import EventHub, Feed, StreamLimitError, sse
 from service.api.schemas import Problem
 
@@ -127,8 +127,8 @@ async def _stream(svc: Services, hub: EventHub, campaign_id: str, after: int,
 async def events(
     campaign_id: str,
     request: Request,
-    _: Annotated[object, Depends(read_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: ReadAccess,
+    svc: ServicesDep,
     last_event_id: Annotated[str | None, Header(max_length=20)] = None,
 ) -> StreamingResponse:
     await svc.in_thread(svc.store.get_campaign, campaign_id)  # 404 before the stream starts

@@ -6,9 +6,8 @@ import asyncio
 import functools
 import json
 from dataclasses import asdict
-from typing import Annotated
 
-from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
+from fastapi import APIRouter, HTTPException, Request, Response, status
 from fastapi.responses import JSONResponse
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException
@@ -22,8 +21,8 @@ from campaigns.cases import (
     upload_case,
 )
 from campaigns.spec import preset_spec_names, spec_from_preset
-from service.api.auth import has_valid_key, read_access, write_access
-from service.api.deps import Services, services
+from service.api.auth import has_valid_key
+from service.api.deps import ReadAccess, Services, ServicesDep, WriteAccess
 from service.api.schemas import (
     API_PREFIX,
     CaseList,
@@ -63,16 +62,14 @@ UPLOAD_BODY = {
 
 @router.get("/cases", response_model=CaseList, tags=["cases"],
             summary="built-in and uploaded cases (their id goes in a spec's grid.case)")
-def list_cases(_: Annotated[object, Depends(read_access)],
-               svc: Annotated[Services, Depends(services)]) -> CaseList:
+def list_cases(_: ReadAccess, svc: ServicesDep) -> CaseList:
     return CaseList(items=[CaseOut(**asdict(c)) for c in case_infos(svc.store)],
                     formats=readable_formats())
 
 
 @router.get("/cases/{case_id}", response_model=CaseOut, tags=["cases"],
             responses={404: {"model": Problem}}, summary="one case")
-def get_case(case_id: str, _: Annotated[object, Depends(read_access)],
-             svc: Annotated[Services, Depends(services)]) -> CaseOut:
+def get_case(case_id: str, _: ReadAccess, svc: ServicesDep) -> CaseOut:
     return CaseOut(**asdict(case_info(svc.store, case_id)))
 
 
@@ -80,8 +77,7 @@ def get_case(case_id: str, _: Annotated[object, Depends(read_access)],
                responses={404: {"model": Problem},
                           409: {"model": Problem, "description": "a campaign uses it"}},
                summary="delete an uploaded case (refused while a stored campaign uses it)")
-def delete_case(case_id: str, _: Annotated[object, Depends(write_access)],
-                svc: Annotated[Services, Depends(services)]) -> Response:
+def delete_case(case_id: str, _: WriteAccess, svc: ServicesDep) -> Response:
     svc.store.delete_case(case_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
@@ -103,8 +99,8 @@ def _field_error(name: str, msg: str) -> JSONResponse:
              responses={413: {"model": Problem}, 415: {"model": Problem}},
              summary="upload a case file (validated by its loader and a power flow)")
 async def post_case(request: Request, response: Response,
-                    _: Annotated[object, Depends(write_access)],
-                    svc: Annotated[Services, Depends(services)]):
+                    _: WriteAccess,
+                    svc: ServicesDep):
     limit = svc.settings.max_upload_bytes
     declared = request.headers.get("content-length")
     if declared and declared.isdigit() and int(declared) > limit + 64 * 1024:  # form overhead
@@ -153,7 +149,7 @@ async def post_case(request: Request, response: Response,
 
 @router.get("/presets", response_model=PresetList, tags=["presets"],
             summary="the shipped campaign specs (submit one with {\"preset\": NAME})")
-def presets(_: Annotated[object, Depends(read_access)]) -> PresetList:
+def presets(_: ReadAccess) -> PresetList:
     return _presets()
 
 

@@ -3,15 +3,12 @@ or undecided (campaigns.refine), queued and run by the service like any submissi
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from fastapi import APIRouter, Depends, Response, status
+from fastapi import APIRouter, Response, status
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from campaigns.refine_submit import submit_refinement
-from service.api.auth import write_access
-from service.api.deps import Services, services
+from service.api.deps import ServicesDep, WriteAccess
 from service.api.schemas import API_PREFIX, CampaignOut, Problem, campaign_out
 
 router = APIRouter(tags=["campaigns"])
@@ -35,8 +32,8 @@ async def refine(
     campaign_id: str,
     body: RefineIn,
     response: Response,
-    _: Annotated[object, Depends(write_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: WriteAccess,
+    svc: ServicesDep,
 ) -> CampaignOut:
     from service.cli import version
 

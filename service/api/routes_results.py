@@ -13,14 +13,13 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
-from fastapi import APIRouter, Depends, HTTPException, Query
+from fastapi import APIRouter, HTTPException, Query
 from fastapi.responses import HTMLResponse, StreamingResponse
 
 from campaigns.analysis import jsonable
 from campaigns.products import campaign_report, campaign_summary
 from campaigns.spec import load_spec
-from service.api.auth import read_access
-from service.api.deps import Services, check_page, services
+from service.api.deps import ReadAccess, ServicesDep, check_page
 from service.api.schemas import Problem, ResultsPage
 from storage.repository import CampaignRecord
 
@@ -80,8 +79,8 @@ def _filter(rec: CampaignRecord, verdict: str | None, ranges: list[str]):
 )
 def results(
     campaign_id: str,
-    _: Annotated[object, Depends(read_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: ReadAccess,
+    svc: ServicesDep,
     verdict: Annotated[Literal["stable", "unstable", "failed"] | None, Query()] = None,
     range: Annotated[list[str] | None, Query(description=RANGE_HELP, max_length=50)] = None,
     format: Annotated[Literal["json", "csv", "parquet"], Query()] = "json",
@@ -165,8 +164,8 @@ def _has_rows(rec: CampaignRecord) -> None:
             summary="unstable rates per bin, top configurations, recommended ranges (JSON)")
 def summary(
     campaign_id: str,
-    _: Annotated[object, Depends(read_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: ReadAccess,
+    svc: ServicesDep,
     bins: Annotated[int, Query(ge=1, le=200)] = 20,
     top_n: Annotated[int, Query(ge=1, le=100)] = 5,
     threshold: Annotated[float, Query(ge=0.0, le=1.0)] = 0.05,
@@ -181,8 +180,8 @@ def summary(
             responses={**ERRORS, **NO_ROWS}, summary="the self-contained HTML report")
 def report(
     campaign_id: str,
-    _: Annotated[object, Depends(read_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: ReadAccess,
+    svc: ServicesDep,
 ) -> HTMLResponse:
     rec = svc.store.get_campaign(campaign_id)
     _has_rows(rec)

@@ -10,17 +10,16 @@ from __future__ import annotations
 import threading
 import time
 import uuid
-from typing import Annotated, Any
+from typing import Any
 
-from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
+from fastapi import APIRouter, HTTPException, Request, Response, status
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from campaigns.orchestrate import submit_campaign
 from campaigns.spec import CampaignSpec
 from campaigns.tune import tune
-from service.api.auth import read_access, write_access
-from service.api.deps import Services, services
+from service.api.deps import ReadAccess, Services, ServicesDep, WriteAccess
 from service.api.schemas import API_PREFIX, Problem
 from service.api.submit import BodyError, build_spec
 
@@ -82,8 +81,8 @@ async def start(
     body: TuningIn,
     request: Request,
     response: Response,
-    _: Annotated[object, Depends(write_access)],
-    svc: Annotated[Services, Depends(services)],
+    _: WriteAccess,
+    svc: ServicesDep,
 ) -> TuningOut:
     try:
         spec = await svc.in_thread(build_spec, body.spec, svc.store, svc.settings)
@@ -106,7 +105,7 @@ async def start(
 def show(
     tuning_id: str,
     request: Request,
-    _: Annotated[object, Depends(read_access)],
+    _: ReadAccess,
 ) -> TuningOut:
     entry = _registry(request).get(tuning_id)
     if entry is None:
