@@ -177,7 +177,7 @@ class NetworkModel:
         self.network = network
         self._Y: np.ndarray | None = None
         if self.sparse:
-            from simcore.sparse import CSRAdmittance  # simcore.sparse imports this module
+            from simcore.sparse import CSRAdmittance  # numba: loaded for sparse networks only
 
             self._Ys = network.sparse()
             self._csr = CSRAdmittance(self._Ys)

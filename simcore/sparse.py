@@ -19,11 +19,13 @@ detected by :meth:`JacobianPattern.matches`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
 
-from simcore.dae import Block
+if TYPE_CHECKING:  # annotations only: simcore.dae imports this module (sparse networks)
+    from simcore.dae import Block
 
 try:
     import numba
