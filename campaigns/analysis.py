@@ -78,10 +78,8 @@ import numpy as np
 import pandas as pd
 from scipy.stats import norm
 
-from campaigns.chunk import RESULT_COLUMNS as CHUNK_RESULT_COLUMNS
-
-#: The fixed (non-parameter) columns of a results table (see campaigns.chunk.run_chunk).
-RESULT_COLUMNS = ("index", "sign", *CHUNK_RESULT_COLUMNS, "wall_time_s")
+from campaigns.columns import INVALID_PARAMETERS, RESULT_COLUMNS
+from campaigns.jsonsafe import jsonable
 
 #: Failure name -> the criterion column that is False when it fails.
 CRITERIA_FAILURES = {
@@ -92,8 +90,6 @@ CRITERIA_FAILURES = {
     "numeric": "sim_ok",
 }
 
-#: ``failure_reason`` of draws the simulator cannot take (campaigns.chunk).
-INVALID_PARAMETERS = "invalid_parameters"
 #: Every failure name counted per bin and overall ("by criterion").
 FAILURE_NAMES = (*CRITERIA_FAILURES, INVALID_PARAMETERS)
 
@@ -407,30 +403,6 @@ def resolve_ranges(
         else:
             out[p] = default_range(df[p].to_numpy(dtype=float))
     return out
-
-
-def jsonable(value: Any) -> Any:
-    """``value`` with numpy/pandas scalars made plain Python and NaN/inf/NA made ``None``."""
-    if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple | np.ndarray):
-        return [jsonable(v) for v in value]
-    if value is None or value is pd.NA or value is pd.NaT:
-        return None
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, str):
-        return value
-    try:
-        if pd.isna(value):
-            return None
-    except (TypeError, ValueError):
-        pass
-    return str(value)
 
 
 def summarise(
