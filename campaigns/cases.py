@@ -3,8 +3,11 @@
 An upload is checked by the loader that ``simcore.cases`` registers for its suffix
 (``register_loader``; JSON is built in, other formats plug in the same way) and by a power
 flow, before it is kept. Files are named by the store (``<data_dir>/cases/<id><suffix>``), never
-by the client. A RAW file may come with its DYR companion, stored beside it under the same id
-(``<id>.raw`` and ``<id>.dyr``) for the RAW loader to find.
+by the client, and the id is their content's (:func:`storage.casefiles.content_id`): the same
+files uploaded to two servers, or twice to one, get the same id. A spec names an uploaded case
+by that id, never by a server path, so its hash does not depend on where the service runs. A
+RAW file may come with its DYR companion, stored beside it under the same id (``<id>.raw`` and
+``<id>.dyr``).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from simcore.case import Case, CaseError
 from simcore.cases import BUILTIN_FILES, builtin_cases, load_case, loader_suffixes
 from simcore.powerflow import solve_power_flow
 from storage import Store
+from storage.casefiles import content_id, id_of_case_file
 from storage.repository import CaseRecord, NotFound
 
 # formats the product knows about, by suffix; only those with a registered loader are accepted
@@ -128,7 +132,8 @@ def upload_case(store: Store, filename: str, content: bytes,
     """Validate and keep an uploaded case file (and its companion ``(filename, content)``).
 
     Raises :class:`CaseFormatError` for a format without a loader and :class:`CaseUploadError`
-    for a file that does not load or whose power flow fails; nothing is kept then."""
+    for a file that does not load or whose power flow fails; nothing is kept then. Files
+    uploaded before (same content, any file name) give the case recorded then."""
     suffix = suffix_of(filename)
     check_format(suffix, filename)
     files = {suffix: content}
@@ -140,6 +145,10 @@ def upload_case(store: Store, filename: str, content: bytes,
                 f"file {companion[0]!r}: a {suffix} case takes no companion file"
                 if want is None else f"file {companion[0]!r}: expected a {want} file")
         files[comp_suffix] = companion[1]
+    try:
+        return uploaded_case_info(store.get_case(content_id(files)))
+    except NotFound:
+        pass
     case_id = store.stage_case(files)
     try:
         try:
@@ -168,18 +177,20 @@ def upload_case(store: Store, filename: str, content: bytes,
 
 
 def resolve_case_reference(store: Store, name: str) -> str:
-    """What a spec's ``grid.case`` may say on a shared service: a built-in case name (kept), the
-    id of an uploaded case (its stored file's path), or that exact stored path (a spec read back
-    from the service). Anything else raises ``ValueError``: a client's string is never opened
-    as a path."""
+    """What a spec's ``grid.case`` says on a shared service, as the spec keeps it: a built-in
+    case name (kept), the id of an uploaded case (kept), or a stored case file's path
+    (``.../cases/<id><suffix>``, as specs stored before ids replaced paths say) of a case this
+    store keeps: its id. Anything else raises ``ValueError``: a client's string is never
+    opened as a path."""
     if name in builtin_cases():
         return name
-    stem = name.rsplit("/", 1)[-1].split(".", 1)[0]  # a spec read back holds the stored path
+    legacy = id_of_case_file(name)
     try:
-        path = store.case_path(name if "/" not in name else stem)
-        if "/" in name and str(path) != name:
-            raise ValueError(name)
-        return str(path)
+        if legacy is not None:
+            if not name.endswith(store.get_case(legacy).suffix):
+                raise ValueError(name)
+            return legacy
+        return store.get_case(name).id
     except (NotFound, ValueError):
         raise ValueError(
             f"{name!r} is neither a built-in case ({', '.join(builtin_cases())}) nor the id "

@@ -43,7 +43,8 @@ from distributed import Client, LocalCluster, as_completed
 from campaigns.analysis import top_configurations
 from campaigns.chunk import pass_context, prepare, run_chunk
 from campaigns.sampling import parameter_arrays
-from campaigns.spec import CampaignSpec, SpecError, load_spec, spec_hash
+from campaigns.spec import CampaignSpec, SpecError, spec_hash
+from campaigns.stored import campaign_spec
 from campaigns.watchdog import Watchdog
 from storage import Store
 from storage.repository import CampaignRecord, NotFound, StorageError
@@ -194,7 +195,7 @@ def store_resolver(store: Store):
         if len(top) < ref.rank:
             raise SpecError(f"gsc.base_from.rank: campaign {earlier.id} has only {len(top)} "
                             f"stable realisations with a finite mu_ts")
-        spec = load_spec(earlier.spec_json)
+        spec = campaign_spec(store, earlier)
         row = df[df["index"] == int(top.iloc[ref.rank - 1]["index"])]
         context = prepare(spec, store_resolver(store))
         M, D, K, dual = parameter_arrays(spec, row, context.n_gsc, context.gsc_buses,
@@ -278,7 +279,7 @@ def run_campaign(
     or ``running`` when detached by ``stop``."""
     resolver = resolver or store_resolver(store)
     rec = store.get_campaign(campaign_id)
-    spec = load_spec(rec.spec_json)
+    spec = campaign_spec(store, rec)
     pending = store.pending_chunks(campaign_id)
     if only_from is None and rec.state == "cancelling":  # its orchestrator died cancelling:
         store.set_state(campaign_id, "cancelled")  # settle, then resume

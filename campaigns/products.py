@@ -27,7 +27,8 @@ from campaigns.refine import weighted_rates
 from campaigns.report import render_report
 from campaigns.resimulate import resimulate_best
 from campaigns.sensitivity import sobol
-from campaigns.spec import CampaignSpec, load_spec, resolve_base
+from campaigns.spec import CampaignSpec, resolve_base
+from campaigns.stored import campaign_spec
 from storage import Store
 from storage.repository import CampaignRecord
 
@@ -49,7 +50,7 @@ def spec_ranges(spec: CampaignSpec) -> dict[str, tuple[float, float, str]]:
 
 def analysis_table(store: Store, rec: CampaignRecord) -> tuple[CampaignSpec, pd.DataFrame]:
     """The spec and the results of the done chunks, tied followers dropped."""
-    spec = load_spec(rec.spec_json)
+    spec = campaign_spec(store, rec)
     df = store.read_results(rec.id).drop(columns=list(spec.follower_columns), errors="ignore")
     return spec, df
 
@@ -76,7 +77,7 @@ def linked_campaigns(store: Store, campaign_id: str, kind: str) -> list[tuple[Ca
     for r in reversed(rows):
         origin = json.loads(r.spec_json).get("origin") or {}
         if origin.get("campaign") == campaign_id and origin.get("kind") == kind:
-            out.append((r, load_spec(r.spec_json)))
+            out.append((r, campaign_spec(store, r)))
     return out
 
 
@@ -124,7 +125,7 @@ def dual_sign_rows(store: Store, rec: CampaignRecord, spec: CampaignSpec) -> lis
     rows, _ = store.list_campaigns(name=spec.name, limit=MAX_LINKED)
     out = []
     for r in rows:
-        other = load_spec(r.spec_json)
+        other = campaign_spec(store, r)
         if other.name != spec.name or other.parameters != spec.parameters or other.origin \
                 or not r.done:
             continue

@@ -5,6 +5,12 @@ canonical JSON: defaults filled in, keys sorted). Every wrong field is rejected 
 that names it (pydantic's ``loc``, or ``field: ...`` at the start of the message for the
 checks that need the grid).
 
+Two steps, apart: the schema (:class:`CampaignSpec`, :func:`parse_spec`) is pure and opens no
+file; the check against the grid case (:func:`check_spec`, :mod:`campaigns.case_check`) loads
+the case and runs once, when a campaign is submitted (:func:`load_spec` does both). ``grid.case``
+names a built-in case, an uploaded case by its id (the store keeps the file and binds it,
+:meth:`CampaignSpec.with_case_file`), or a local case file path.
+
 Semantics worth knowing:
 
 - ``gsc``: the base matrices come from ``preset`` (or, with ``base_from``, from the resolver the
@@ -37,6 +43,7 @@ import copy
 import functools
 import hashlib
 import json
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -48,18 +55,18 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    PrivateAttr,
     Strict,
     ValidationError,
     field_validator,
     model_validator,
 )
 
+from campaigns.case_check import SpecFacts, case_error, check_case
 from campaigns.presets import PARAMETER_NAMES, PresetError, get_preset
-from simcore.buslist import bus_choices
 from simcore.case import Case, CaseError
 from simcore.cases import builtin_cases, load_case
-from simcore.events import EventError, add_import, find_generator
-from simcore.fleet import FleetError, FleetSpec, parse_replace, unit_positions
+from simcore.fleet import FleetError, FleetSpec, parse_replace
 
 __all__ = [
     "BaseFrom",
@@ -81,10 +88,12 @@ __all__ = [
     "SimulationSpec",
     "SpecError",
     "WeightsSpec",
+    "check_spec",
     "format_validation_error",
     "grid_case",
     "load_spec",
     "merge_fields",
+    "parse_spec",
     "preset_spec_names",
     "resolve_base",
     "spec_from_preset",
@@ -93,6 +102,7 @@ __all__ = [
 
 
 GRID_DEFAULTS_UNHASHED = {"replace": "all", "renewables": "constant-power"}
+UPLOADED_ID = re.compile(r"[0-9a-f]{32}")  # grid.case of an uploaded case (storage.casefiles)
 
 
 class SpecError(ValueError):
@@ -132,7 +142,7 @@ Matrix2 = list[list[float]]  # 2x2, rows first
 
 # ----------------------------------------------------------------------------- grid and GSC
 class GridSpec(_Model):
-    case: str = "wscc9"  # built-in case name or case file path
+    case: str = "wscc9"  # built-in case name, uploaded case id, or case file path
     replace_generators: Bool = True
     replace: Literal["all", "synchronous", "none"] | list[str] = "all"  # or ["BUS[:ID]", ...]
     renewables: Literal["constant-power", "gfl"] = "constant-power"
@@ -484,6 +494,21 @@ class CampaignSpec(_Model):
     seed: Int = Field(ge=0)
     chunk_size: Int = Field(256, ge=1)
     origin: OriginSpec | None = None  # set on derived campaigns (campaigns.region)
+    # the file of an uploaded case that grid.case names by id (set by the store that keeps it,
+    # campaigns.stored); not a field: neither in the JSON nor in the hash
+    _case_file: str | None = PrivateAttr(None)
+
+    def with_case_file(self, path: str | Path) -> CampaignSpec:
+        """This spec with ``grid.case`` read from ``path`` (the store's file of the uploaded
+        case it names); its JSON and hash are unchanged."""
+        out = self.model_copy()
+        out._case_file = str(path)
+        return out
+
+    @property
+    def case_file(self) -> str | None:
+        """The file bound by :meth:`with_case_file`, else ``None``."""
+        return self._case_file
 
     @field_validator("ties")
     @classmethod
@@ -513,7 +538,6 @@ class CampaignSpec(_Model):
             raise ValueError(
                 f"criteria.window_s: {self.criteria.window_s} s must be <= simulation.t_end={t_end}"
             )
-        self._check_grid()
         self._check_saltelli()
         self._check_focus()
         self._check_points()
@@ -590,57 +614,6 @@ class CampaignSpec(_Model):
                     f"ties.{follower}: leader {leader!r} is itself a follower (no chains or cycles)"
                 )
 
-    def _check_grid(self) -> None:
-        try:
-            case = _case(self.grid.case)
-        except CaseError as exc:
-            raise ValueError(f"grid.case: {exc}") from None
-        buses = set(case.bus_numbers)
-        gen_buses = [g.bus for g in case.generators]
-        if isinstance(self.grid.replace, list):
-            try:
-                ks = unit_positions(case, parse_replace(",".join(self.grid.replace)))
-            except FleetError as exc:
-                raise ValueError(f"grid.{exc}") from None
-            gen_buses = [case.generators[k].bus for k in ks]  # the converters
-        for i, p in enumerate(self.parameters):
-            for b in p.devices or ():
-                if b not in gen_buses:
-                    raise ValueError(
-                        f"parameters[{i}].devices: bus {b} has no converter in "
-                        f"case {case.name!r} ({bus_choices(gen_buses, b, 'generator buses')})"
-                    )
-        for i, ev in enumerate(self.contingency):
-            if isinstance(ev, LoadStepSpec) and ev.bus not in buses:
-                raise ValueError(
-                    f"contingency[{i}].bus: {ev.bus} is not a bus of case "
-                    f"{case.name!r} ({bus_choices(buses, ev.bus)})"
-                )
-            if isinstance(ev, BranchOutageSpec) and ev.branch >= len(case.branches):
-                raise ValueError(
-                    f"contingency[{i}].branch: {ev.branch} is not a branch "
-                    f"position of case {case.name!r} (0..{len(case.branches) - 1})"
-                )
-            if isinstance(ev, DeviceTripSpec):
-                n_at = gen_buses.count(ev.device)
-                if n_at != 1:
-                    why = "no converter" if n_at == 0 else f"{n_at} converters (ambiguous)"
-                    raise ValueError(
-                        f"contingency[{i}].device: bus {ev.device} has {why} in "
-                        f"case {case.name!r} "
-                        f"({bus_choices(gen_buses, ev.device, 'generator buses')})"
-                    )
-            if isinstance(ev, GeneratorTripSpec):
-                try:
-                    find_generator(case, ev.bus, ev.id)
-                except EventError as exc:
-                    raise ValueError(f"contingency[{i}].{exc}") from None
-            if isinstance(ev, ImportTripSpec):
-                try:
-                    add_import(case, ev.bus, ev.mw)
-                except EventError as exc:
-                    raise ValueError(f"contingency[{i}].{exc}") from None
-
     # ------------------------------------------------------------------ derived views
     @property
     def draw_columns(self) -> list[str]:
@@ -689,15 +662,30 @@ def _builtin_case(name: str) -> Case:
     return load_case(name)
 
 
+@functools.lru_cache(maxsize=8)
+def _file_case(path: str, mtime_ns: int, size: int) -> Case:
+    return load_case(path)
+
+
 def grid_case(spec: CampaignSpec) -> Case:
-    """The case of ``spec.grid`` (built-in cases loaded once per process)."""
-    return _case(spec.grid.case)
+    """The case of ``spec.grid``: a built-in case (loaded once per process), the file bound
+    by :meth:`CampaignSpec.with_case_file`, or a case file path (each file read once per
+    process while it is unchanged). An uploaded case's id that no store has bound raises
+    :class:`simcore.case.CaseError`."""
+    return _case(spec.case_file or spec.grid.case)
 
 
 def _case(name_or_path: str) -> Case:
     if name_or_path in builtin_cases():
         return _builtin_case(name_or_path)
-    return load_case(name_or_path)
+    try:
+        st = Path(name_or_path).stat()
+    except (OSError, ValueError):
+        if UPLOADED_ID.fullmatch(name_or_path):
+            raise CaseError(f"{name_or_path!r} is the id of an uploaded case: it is read from "
+                            "the store that keeps it (the service's data directory)") from None
+        return load_case(name_or_path)  # its own error: no such built-in case or file
+    return _file_case(name_or_path, st.st_mtime_ns, st.st_size)
 
 
 # ----------------------------------------------------------------------------- functions
@@ -729,8 +717,10 @@ def _is_file(text: str) -> bool:
         return False
 
 
-def load_spec(path_or_text: str | Path | dict) -> CampaignSpec:
-    """A spec from a YAML or JSON file, a YAML/JSON string, or an already parsed mapping.
+def parse_spec(path_or_text: str | Path | dict) -> CampaignSpec:
+    """A spec from a YAML or JSON file, a YAML/JSON string, or an already parsed mapping,
+    validated by its schema only: no case is opened (a stored campaign's spec is read so,
+    see :mod:`campaigns.stored`).
 
     Raises :class:`pydantic.ValidationError` (a ``ValueError``) for invalid fields and
     :class:`SpecError` for unreadable input."""
@@ -750,6 +740,26 @@ def load_spec(path_or_text: str | Path | dict) -> CampaignSpec:
     if not isinstance(data, dict):
         raise SpecError(f"{source}: expected a mapping of fields, got {type(data).__name__}")
     return CampaignSpec.model_validate(data)
+
+
+def check_spec(spec: CampaignSpec) -> SpecFacts:
+    """Check ``spec`` against its grid case (:func:`grid_case`, loaded here) and return the
+    facts found (:func:`campaigns.case_check.check_case`); raises
+    :class:`pydantic.ValidationError` naming the field (``grid.case`` for a case that does
+    not load)."""
+    try:
+        case = grid_case(spec)
+    except CaseError as exc:
+        raise case_error(f"grid.case: {exc}") from None
+    return check_case(spec, case)
+
+
+def load_spec(path_or_text: str | Path | dict) -> CampaignSpec:
+    """A new spec, as :func:`parse_spec` reads it, checked against its grid case
+    (:func:`check_spec`): what a command line submits. Same errors as :func:`parse_spec`."""
+    spec = parse_spec(path_or_text)
+    check_spec(spec)
+    return spec
 
 
 _SPECS = Path(__file__).resolve().parent / "specs"  # shipped as package data

@@ -14,7 +14,8 @@ from campaigns import report as report_mod
 from campaigns import report_sections as sections
 from campaigns.orchestrate import store_resolver
 from campaigns.resimulate import resimulate
-from campaigns.spec import CampaignSpec, load_spec
+from campaigns.spec import CampaignSpec
+from campaigns.stored import campaign_spec
 from storage import Store
 
 __all__ = ["history_figure", "render_tuning"]
@@ -52,7 +53,7 @@ def render_tuning(store: Store, spec: CampaignSpec, tuning: Mapping[str, Any]) -
     figures = []
     for b in tuning["best"][:TRAJECTORIES]:
         rec = store.get_campaign(b["campaign"])
-        gen_spec = load_spec(rec.spec_json)
+        gen_spec = campaign_spec(store, rec)
         row = store.read_results(rec.id)
         row = row[row["index"] == b["index"]]
         traj = resimulate(gen_spec, row, store_resolver(store))

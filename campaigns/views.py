@@ -15,7 +15,8 @@ import pyarrow.dataset as ds
 from campaigns.analysis import jsonable
 from campaigns.orchestrate import store_resolver
 from campaigns.resimulate import resimulate
-from campaigns.spec import CampaignSpec, load_spec
+from campaigns.spec import CampaignSpec
+from campaigns.stored import campaign_facts, campaign_spec
 from storage import Store
 from storage.repository import CampaignRecord
 
@@ -49,8 +50,7 @@ def sample_points(store: Store, rec: CampaignRecord, columns: list[str] | None =
     ``index``, ``stable`` and ``failure_reason`` always come along. When the campaign has more
     rows than ``limit``, evenly spaced rows (by index order) are kept, the first and the last
     included, so the sample is deterministic. NaN becomes ``null``."""
-    spec = load_spec(rec.spec_json)
-    params = parameter_names(spec)
+    params = list(campaign_facts(store, rec).draw_columns)
     allowed = [*params, "mu_ts"]
     wanted = list(dict.fromkeys(columns or [*params, "mu_ts"]))
     for name in wanted:
@@ -86,7 +86,7 @@ def realisation_detail(store: Store, rec: CampaignRecord, index: int,
     ``|Im(lambda)| < 2 pi / t_min`` (``re_min = -1/t_min``, ``im_max = 2 pi/t_min``).
     ``stored``: the verdict columns of the stored row. :class:`ViewError` (field ``index``)
     when the index is out of range or no done chunk holds that realisation."""
-    spec = load_spec(rec.spec_json)
+    spec = campaign_spec(store, rec)
     if not 0 <= index < rec.total:
         raise ViewError("index", f"realisation {index} is out of range 0..{rec.total - 1}")
     row = store.read_results(rec.id, filters=ds.field("index") == index) if rec.done else None

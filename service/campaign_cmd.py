@@ -33,6 +33,7 @@ from campaigns.spec import (
     preset_spec_names,
     spec_from_preset,
 )
+from campaigns.stored import campaign_spec
 from service.errors import CLIError
 from service.progress import bar as progress_bar
 from service.progress import dask_log
@@ -213,7 +214,7 @@ def cmd_run(args) -> int:
             rec = run_campaign(store, rec.id, client, progress=bar)
         wall = time.perf_counter() - t0
         print(f"{rec.state}: {_counts_line(rec)}; {wall:.1f} s")
-        derived = load_spec(rec.spec_json).origin is not None
+        derived = campaign_spec(store, rec).origin is not None
         if rec.state == "completed" and args.verify and not derived:
             _verify(store, rec, client, args.verify, args.quiet)
         elif rec.state == "completed" and not derived:
@@ -259,7 +260,7 @@ def cmd_verify(args) -> int:
     rec = _pick(store, args.id) if args.id else _latest_original(store)
     if not rec.done:
         raise CLIError("id", f"campaign {rec.id} has no finished chunk yet")
-    if load_spec(rec.spec_json).origin is not None:
+    if campaign_spec(store, rec).origin is not None:
         raise CLIError("id", f"campaign {rec.id} is itself a derived campaign; verify the "
                        "campaign it was made from")
     with dask_log(Path(args.out)), connect(settings) as client:

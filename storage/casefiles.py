@@ -1,13 +1,17 @@
 """Uploaded case files: ``<data_dir>/cases/<id><suffix>``, written atomically.
 
-The id is 32 lowercase hex digits made by the store (uuid4) and the suffix must match
-``\\.[a-z0-9]{1,8}``, so no client string ever becomes part of a path. One case may have
-companion files with the same id and other suffixes (a ``.dyr`` beside a ``.raw``).
+The id names the content (:func:`content_id`: 32 lowercase hex digits of a sha256 of the
+files), so the same files get the same id on every server, and a spec that names a case by
+id means the same grid wherever it is submitted. Cases stored before ids were content hashes
+keep their uuid4 ids (the same 32 hex digits). The suffix must match ``\\.[a-z0-9]{1,8}``, so
+no client string ever becomes part of a path. One case may have companion files with the same
+id and other suffixes (a ``.dyr`` beside a ``.raw``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import re
 import secrets
 from pathlib import Path
@@ -24,6 +28,21 @@ def validate_suffix(suffix: str) -> str:
     if not isinstance(suffix, str) or not _SUFFIX_RE.fullmatch(suffix):
         raise ValueError(f"invalid case file suffix {suffix!r}: expected e.g. '.json'")
     return suffix
+
+
+def content_id(files: dict[str, bytes]) -> str:
+    """The id of a case's files ``{suffix: content}`` (the first one the main file): the first
+    32 hex digits of the sha256 over each file's suffix, length and bytes, the main file first
+    and the companions by suffix. Independent of file names, folders and upload order."""
+    if not files:
+        raise ValueError("files: at least one file is needed")
+    main, *rest = files
+    digest = hashlib.sha256()
+    for suffix in (main, *sorted(rest)):
+        content = files[validate_suffix(suffix)]
+        digest.update(f"{suffix}\0{len(content)}\0".encode())
+        digest.update(content)
+    return digest.hexdigest()[:32]
 
 
 def case_file(data_dir: str | Path, case_id: str, suffix: str) -> Path:
@@ -49,3 +68,15 @@ def delete_case_files(data_dir: str | Path, case_id: str, suffixes: list[str]) -
     for suffix in suffixes:
         with contextlib.suppress(FileNotFoundError):
             case_file(data_dir, case_id, suffix).unlink()
+
+
+def id_of_case_file(path: str) -> str | None:
+    """The case id in a stored case file's path (``.../cases/<id><suffix>``, as specs stored
+    before ids replaced paths say), else ``None``."""
+    parent, _, name = str(path).replace("\\", "/").rpartition("/")
+    if not parent.endswith("/" + CASES_DIR) and parent != CASES_DIR:
+        return None
+    stem, dot, suffix = name.partition(".")
+    if _ID_RE.fullmatch(stem) and _SUFFIX_RE.fullmatch(dot + suffix):
+        return stem
+    return None

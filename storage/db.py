@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from storage.tables import Base
 
-SCHEMA_VERSION = 2  # 2: campaigns.submitter
+SCHEMA_VERSION = 3  # 2: campaigns.submitter; 3: table spec_facts (made by create_all)
 BUSY_TIMEOUT_S = 30.0
 _BEGIN_MODES = frozenset({"DEFERRED", "IMMEDIATE", "EXCLUSIVE"})
 

@@ -34,7 +34,6 @@ import hashlib
 import math
 import os
 import time
-import uuid
 from collections.abc import Collection, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -57,6 +56,7 @@ from storage.tables import (
     Campaign,
     Chunk,
     IdempotencyKey,
+    SpecFactsRow,
     UploadedCase,
 )
 
@@ -795,37 +795,48 @@ class Store:
 
     def stage_case(self, files: dict[str, bytes]) -> str:
         """Write an upload's files (``{suffix: content}``, the first one the main file) under
-        a new case id, before it is validated; returns the id. Follow with :meth:`add_case` or
-        :meth:`discard_case`."""
-        if not files:
-            raise ValueError("files: at least one file is needed")
-        for suffix in files:
-            casefiles.validate_suffix(suffix)
-        case_id = uuid.uuid4().hex
-        casefiles.write_case_files(self.data_dir, case_id, files)
+        their content id (:func:`storage.casefiles.content_id`), before they are validated;
+        returns the id. Follow with :meth:`add_case` or :meth:`discard_case`. Files of a case
+        already recorded are the same bytes: they are not written again."""
+        case_id = casefiles.content_id(files)
+        if not self.has_case(case_id):
+            casefiles.write_case_files(self.data_dir, case_id, files)
         return case_id
 
     def staged_case_path(self, case_id: str, suffix: str) -> Path:
         return casefiles.case_file(self.data_dir, case_id, suffix)
 
     def discard_case(self, case_id: str, suffixes: list[str]) -> None:
-        """Remove the files of a staged case that failed validation."""
-        casefiles.delete_case_files(self.data_dir, case_id, suffixes)
+        """Remove the files of a staged case that failed validation (never those of a
+        recorded case: the same files may have been recorded by another upload)."""
+        if not self.has_case(case_id):
+            casefiles.delete_case_files(self.data_dir, case_id, suffixes)
+
+    def has_case(self, case_id: str) -> bool:
+        """Whether an uploaded case ``case_id`` is recorded."""
+        try:
+            self.get_case(case_id)
+        except NotFound:
+            return False
+        return True
 
     def add_case(
         self, case_id: str, *, name: str, filename: str, suffixes: list[str], size: int,
         info_json: str,
     ) -> CaseRecord:
-        """Record the staged case ``case_id`` (``suffixes``: main file first)."""
+        """Record the staged case ``case_id`` (``suffixes``: main file first). A case already
+        recorded under that id (the same files uploaded before) is returned as it is."""
         _count("size", size)
         with self._write() as s:
-            row = UploadedCase(
-                id=case_id, name=str(name)[:200], filename=str(filename)[:255],
-                suffix=suffixes[0], companions=",".join(suffixes[1:]), size=size,
-                info_json=info_json, created_at=_now(),
-            )
-            s.add(row)
-            s.flush()
+            row = s.get(UploadedCase, case_id)
+            if row is None:
+                row = UploadedCase(
+                    id=case_id, name=str(name)[:200], filename=str(filename)[:255],
+                    suffix=suffixes[0], companions=",".join(suffixes[1:]), size=size,
+                    info_json=info_json, created_at=_now(),
+                )
+                s.add(row)
+                s.flush()
             return _case_record(row)
 
     def list_cases(self) -> list[CaseRecord]:
@@ -872,6 +883,22 @@ class Store:
         """The main file of the uploaded case ``case_id``."""
         rec = self.get_case(case_id)
         return casefiles.case_file(self.data_dir, rec.id, rec.suffix)
+
+    # --- spec facts -------------------------------------------------------------------------
+
+    def get_spec_facts(self, spec_hash: str) -> str | None:
+        """The facts JSON stored for ``spec_hash`` (see :class:`storage.tables.SpecFactsRow`),
+        else ``None``."""
+        with self._reading() as s:
+            row = s.get(SpecFactsRow, spec_hash)
+            return None if row is None else row.facts_json
+
+    def put_spec_facts(self, spec_hash: str, facts_json: str) -> None:
+        """Store (or replace) the facts JSON of ``spec_hash``."""
+        if not isinstance(spec_hash, str) or not spec_hash or not isinstance(facts_json, str):
+            raise ValueError("spec_hash and facts_json must be non-empty strings")
+        with self._write() as s:
+            s.merge(SpecFactsRow(spec_hash=spec_hash, facts_json=facts_json, created_at=_now()))
 
     # --- results (Parquet) --------------------------------------------------------------------
 

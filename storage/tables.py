@@ -1,5 +1,6 @@
 """The database tables (SQLAlchemy 2.0 declarative): ``campaigns``, ``chunks``,
-``idempotency_keys`` (retried submissions) and ``cases`` (uploaded case files).
+``idempotency_keys`` (retried submissions), ``cases`` (uploaded case files) and ``spec_facts``
+(what the check of a spec against its case found, by spec hash).
 
 Times are stored as UTC (naive in SQLite, aware :class:`datetime` in Python). Campaign ids are
 uuid4 hex strings made by the database itself (the column's server default), and a check
@@ -165,8 +166,9 @@ class IdempotencyKey(Base):
 
 class UploadedCase(Base):
     """A case file uploaded to the service: ``<data_dir>/cases/<id><suffix>`` (plus companion
-    files with other suffixes, e.g. a ``.dyr`` beside a ``.raw``). The id is made here (uuid4
-    hex), the client's file name is kept for display only."""
+    files with other suffixes, e.g. a ``.dyr`` beside a ``.raw``). The id is the content's
+    (:func:`storage.casefiles.content_id`; older rows: uuid4 hex), the client's file name is
+    kept for display only."""
 
     __tablename__ = "cases"
 
@@ -185,3 +187,16 @@ class UploadedCase(Base):
         CheckConstraint("length(id) = 32 AND id NOT GLOB '*[^0-9a-f]*'", name="ck_case_id_hex"),
         CheckConstraint("size >= 0", name="ck_case_size"),
     )
+
+
+class SpecFactsRow(Base):
+    """What the check of a campaign spec against its grid case found (bus lists, result
+    columns; JSON written by :mod:`campaigns.case_check`), keyed by the spec's hash: a spec
+    names its case by content (built-in name or content id), so the hash fixes the facts.
+    Written at submission, or by the first reader of a campaign stored without them."""
+
+    __tablename__ = "spec_facts"
+
+    spec_hash: Mapped[str] = mapped_column(String(128), primary_key=True)
+    facts_json: Mapped[str] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime())

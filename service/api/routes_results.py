@@ -18,10 +18,11 @@ from fastapi.responses import HTMLResponse, StreamingResponse
 
 from campaigns.analysis import jsonable
 from campaigns.products import campaign_report, campaign_summary
-from campaigns.spec import load_spec
+from campaigns.stored import campaign_facts
 from service.api.auth import read_access
 from service.api.deps import Services, check_page, services
 from service.api.schemas import Problem, ResultsPage
+from storage import Store
 from storage.repository import CampaignRecord
 
 router = APIRouter(tags=["results"])
@@ -38,9 +39,8 @@ def _bad_query(name: str, msg: str) -> HTTPException:
     return HTTPException(422, [{"loc": ["query", name], "msg": msg, "type": "value_error"}])
 
 
-def _filter(rec: CampaignRecord, verdict: str | None, ranges: list[str]):
-    spec = load_spec(rec.spec_json)
-    allowed = [*spec.draw_columns, *spec.follower_columns, *spec.sign_columns, "mu_ts"]
+def _filter(store: Store, rec: CampaignRecord, verdict: str | None, ranges: list[str]):
+    allowed = campaign_facts(store, rec).filter_columns  # stored: the case is not opened
     expr = None
 
     def both(e):
@@ -90,7 +90,7 @@ def results(
 ):
     rec = svc.store.get_campaign(campaign_id)
     check_page(limit, svc.settings)
-    expr = _filter(rec, verdict, range or [])
+    expr = _filter(svc.store, rec, verdict, range or [])
     if format in ("csv", "parquet"):  # streamed, a few chunk files at a time
         tables = svc.store.iter_results(rec.id, filters=expr)
         body, media = (_csv(tables), "text/csv") if format == "csv" else \

@@ -3,7 +3,11 @@ service's limits, and 422 errors that name the field.
 
 The preset form is ``{"preset": NAME, ...}``: the shipped spec ``NAME`` with every other key
 overriding that field (mappings merge, see :func:`campaigns.spec.spec_from_preset`).
-``grid.case`` must be a built-in case or the id of an uploaded case (:mod:`campaigns.cases`).
+``grid.case`` must be a built-in case or the id of an uploaded case (:mod:`campaigns.cases`);
+the spec keeps that name or id, never a server path, so its hash is the same on every server
+that holds the case. The spec is validated by its schema, then checked once against its case
+(:func:`campaigns.stored.check_submission`, which stores what the check found for the
+campaign's readers).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from pydantic import ValidationError
 
 from campaigns.cases import resolve_case_reference
 from campaigns.spec import CampaignSpec, SpecError, spec_from_preset
+from campaigns.stored import check_submission
 from service.api.settings import ServiceSettings
 from storage import Store
 
@@ -155,14 +160,15 @@ def _resolve_case(data: dict, store: Store) -> dict:
     if not isinstance(name, str):
         raise field_error(["grid", "case"], "expected a string (a case name or id)", "string_type")
     try:
-        path = resolve_case_reference(store, name)
+        ref = resolve_case_reference(store, name)
     except ValueError as exc:
         raise field_error(["grid", "case"], str(exc)) from None
-    return {**data, "grid": {**grid, "case": path}}
+    return {**data, "grid": {**grid, "case": ref}}
 
 
 def build_spec(data: dict, store: Store, settings: ServiceSettings) -> CampaignSpec:
-    """A validated spec within the service's limits; :class:`BodyError` (422) otherwise."""
+    """A validated spec within the service's limits, checked against its case (its uploaded
+    case bound); :class:`BodyError` (422) otherwise."""
     data = _resolve_case(data, store)
     try:
         if "preset" in data:
@@ -191,4 +197,8 @@ def build_spec(data: dict, store: Store, settings: ServiceSettings) -> CampaignS
     if steps > settings.max_steps:
         raise field_error(["simulation", "t_end"], f"t_end / dt = {steps:.0f} steps is more "
                           f"than this server's limit of {settings.max_steps}")
+    try:  # last: it loads the case
+        spec, _ = check_submission(store, spec)
+    except ValidationError as exc:
+        raise BodyError(422, validation_detail(exc)) from None
     return spec

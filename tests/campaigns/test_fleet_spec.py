@@ -8,12 +8,12 @@ import pytest
 from pydantic import ValidationError
 
 from campaigns.chunk import build_events, prepare, run_chunk
-from campaigns.spec import CampaignSpec, format_validation_error, spec_hash
+from campaigns.spec import CampaignSpec, format_validation_error, load_spec, spec_hash
 from simcore.events import GeneratorTrip, ImportTrip
 
 
 def spec(grid: dict | None = None, events: list | None = None, **over) -> CampaignSpec:
-    return CampaignSpec.model_validate({
+    return load_spec({
         "name": "fleet",
         "grid": {"case": "wscc9", **(grid or {})},
         "gsc": {"preset": "vsm"},

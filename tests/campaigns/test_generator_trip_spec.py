@@ -8,14 +8,14 @@ import pytest
 from pydantic import ValidationError
 
 from campaigns.chunk import build_events, prepare, run_chunk
-from campaigns.spec import CampaignSpec, GeneratorTripSpec, format_validation_error
+from campaigns.spec import CampaignSpec, GeneratorTripSpec, format_validation_error, load_spec
 from simcore.events import GeneratorTrip
 
 SHORT = {"t_end": 3.0}
 
 
 def spec(*events: dict, **over) -> CampaignSpec:
-    return CampaignSpec.model_validate({
+    return load_spec({
         "name": "trips",
         "gsc": {"preset": "vsm"},
         "parameters": [{"name": "D22", "distribution": "values", "values": [20.0, 30.0]}],

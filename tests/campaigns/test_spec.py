@@ -37,7 +37,7 @@ def base(**over) -> dict:
 
 def rejects(data: dict, *needles: str) -> str:
     with pytest.raises(ValidationError) as exc:
-        CampaignSpec.model_validate(data)
+        load_spec(data)  # the schema, then the check against the case
     text = format_validation_error(exc.value)
     for needle in needles:
         assert needle in text, text

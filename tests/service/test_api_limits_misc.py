@@ -25,6 +25,7 @@ from service.api.middleware import RedactKeysInAccessLog, redact_query
 from service.api.settings import ServiceSettings
 from service.cli import main
 from storage import Store
+from storage.db import SCHEMA_VERSION
 from tests.service.api_helpers import API, READ, READ_KEY, WRITE, WRITE_KEY
 
 pytestmark = pytest.mark.filterwarnings("ignore:Port 8787 is already in use:UserWarning")
@@ -173,7 +174,7 @@ def test_an_old_database_gets_the_submitter_column(tmp_path):
                                     total=2, chunk_size=1, submitter="key:abc")
         assert store.count_submitted("key:abc") == 1 and rec.state == "queued"
     with sqlite3.connect(db) as conn:
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == 2
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
 
 
 def test_a_retry_with_its_idempotency_key_is_answered_over_the_limits(client):
