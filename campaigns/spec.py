@@ -102,7 +102,9 @@ __all__ = [
 
 
 GRID_DEFAULTS_UNHASHED = {"replace": "all", "renewables": "constant-power"}
-UPLOADED_ID = re.compile(r"[0-9a-f]{32}")  # grid.case of an uploaded case (storage.casefiles)
+# how an uploaded case's id looks (storage.casefiles makes them; not imported: worker processes
+# import this module and must never import storage, see campaigns.orchestrate)
+_UPLOADED_ID = re.compile(r"[0-9a-f]{32}")
 
 
 class SpecError(ValueError):
@@ -681,7 +683,7 @@ def _case(name_or_path: str) -> Case:
     try:
         st = Path(name_or_path).stat()
     except (OSError, ValueError):
-        if UPLOADED_ID.fullmatch(name_or_path):
+        if _UPLOADED_ID.fullmatch(name_or_path):
             raise CaseError(f"{name_or_path!r} is the id of an uploaded case: it is read from "
                             "the store that keeps it (the service's data directory)") from None
         return load_case(name_or_path)  # its own error: no such built-in case or file

@@ -18,10 +18,10 @@ import functools
 import logging
 
 from campaigns.case_check import SpecFacts, spec_facts
-from campaigns.spec import UPLOADED_ID, CampaignSpec, check_spec, grid_case, parse_spec, spec_hash
+from campaigns.spec import CampaignSpec, check_spec, grid_case, parse_spec, spec_hash
 from simcore.cases import builtin_cases
 from storage import Store
-from storage.casefiles import id_of_case_file
+from storage.casefiles import id_of_case_file, is_case_id
 from storage.repository import CampaignRecord, DatabaseUnavailable, NotFound
 
 __all__ = ["bind_case", "campaign_facts", "campaign_spec", "check_submission"]
@@ -43,7 +43,7 @@ def bind_case(store: Store, spec: CampaignSpec) -> CampaignSpec:
     ref = spec.grid.case
     if ref in builtin_cases():
         return spec
-    case_id = ref if UPLOADED_ID.fullmatch(ref) else id_of_case_file(ref)
+    case_id = ref if is_case_id(ref) else id_of_case_file(ref)
     if case_id is None:
         return spec
     try:

@@ -30,6 +30,11 @@ def validate_suffix(suffix: str) -> str:
     return suffix
 
 
+def is_case_id(text: str) -> bool:
+    """Whether ``text`` has the form of a case id (32 lowercase hex digits)."""
+    return isinstance(text, str) and _ID_RE.fullmatch(text) is not None
+
+
 def content_id(files: dict[str, bytes]) -> str:
     """The id of a case's files ``{suffix: content}`` (the first one the main file): the first
     32 hex digits of the sha256 over each file's suffix, length and bytes, the main file first

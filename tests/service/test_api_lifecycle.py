@@ -302,7 +302,8 @@ def test_cases_upload_list_and_use(client):
     assert sub.status_code == 202, sub.text
     done = wait_for(client, sub.json()["id"])
     assert done["state"] == "completed"
-    stored = done["spec"]  # holds the stored file's path: submitting it again works
+    stored = done["spec"]  # names the case by its id, not by a server path: submit it again
+    assert stored["grid"]["case"] == up["id"]
     again = client.post(f"{API}/campaigns", json=stored, headers=WRITE)
     assert again.status_code == 202 and again.json()["spec"]["grid"] == stored["grid"]
     wait_for(client, again.json()["id"])

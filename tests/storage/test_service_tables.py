@@ -8,7 +8,7 @@ import threading
 import pytest
 
 from storage import IdempotencyConflict, InvalidTransition, NotFound, Store
-from storage.casefiles import case_file, validate_suffix
+from storage.casefiles import case_file, content_id, id_of_case_file, is_case_id, validate_suffix
 
 FIELDS = {"name": "c", "spec_json": "{}", "spec_hash": "h1", "code_version": "t", "total": 10,
           "chunk_size": 4}
@@ -102,3 +102,35 @@ def test_bad_suffixes_never_become_paths(suffix, tmp_path):
         case_file(tmp_path, "0" * 32, suffix)
     with pytest.raises(ValueError, match="case id"):
         case_file(tmp_path, "../x", ".json")
+
+
+def test_case_ids_name_the_content(store, tmp_path):
+    files = {".raw": b"raw data", ".dyr": b"dyr data"}
+    cid = content_id(files)
+    assert is_case_id(cid) and store.stage_case(files) == cid
+    assert content_id({".raw": b"raw data", ".dyr": b"dyr data"}) == cid  # any store, any time
+    assert content_id({".raw": b"raw data"}) != cid  # the companion counts
+    assert content_id({".raw": b"raw datadyr data"}) != content_id({".raw": b"raw data",
+                                                                     ".dyr": b"dyr data"})
+    assert content_id({".json": b"raw data", ".dyr": b"dyr data"}) != cid  # so does the format
+    assert content_id({".m": b"x", ".a": b"1", ".b": b"2"}) == content_id(
+        {".m": b"x", ".b": b"2", ".a": b"1"})  # companions in any order; the main file first
+    with pytest.raises(ValueError, match="suffix"):
+        content_id({"raw": b"x"})
+    store.add_case(cid, name="grid", filename="a.raw", suffixes=[".raw", ".dyr"], size=16,
+                   info_json="{}")
+    again = store.add_case(cid, name="other", filename="b.raw", suffixes=[".raw", ".dyr"],
+                           size=16, info_json="{}")
+    assert again.filename == "a.raw" and len(store.list_cases()) == 1
+
+
+@pytest.mark.parametrize(("path", "expected"), [
+    (f"/srv/gsc-data/cases/{'a' * 32}.raw", "a" * 32),
+    (f"cases/{'0' * 32}.json", "0" * 32),
+    (f"/srv/gsc-data/other/{'a' * 32}.raw", None),
+    (f"/srv/cases/{'a' * 31}.raw", None),
+    (f"/srv/cases/{'A' * 32}.raw", None),
+    ("wscc9", None),
+])
+def test_the_id_in_a_stored_case_path(path, expected):
+    assert id_of_case_file(path) == expected
