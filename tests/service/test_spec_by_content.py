@@ -131,6 +131,9 @@ def test_the_check_runs_at_submission_and_readers_never_open_the_case(tmp_path, 
     assert counted_loads == [str(store.case_path(up.id))]  # the check: once
     facts = json.loads(store.get_spec_facts(rec.spec_hash))
     assert facts["device_buses"] == [1, 2, 3] and facts["case"] == up.id
+    read = campaign_spec(store, rec)  # what runs, reports and derived campaigns start from
+    assert read.case_file == str(store.case_path(up.id))
+    assert read.model_dump(mode="json")["grid"]["case"] == up.id  # derived specs keep the id
     _finish(store, rec)
     counted_loads.clear()
     store.case_path(up.id).rename(tmp_path / "moved-away.json")
