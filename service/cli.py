@@ -17,6 +17,7 @@ from service.campaign_cmd import add_campaign_parser
 from service.errors import CLIError
 from service.outputs import FORMATS
 from service.serve_cmd import add_serve_parser
+from service.study_cmd import add_study_parser
 from service.tune_cmd import add_tune_parser
 from simcore.integrate import SPARSE_ABOVE
 from simcore.models.loads import LOAD_MODELS
@@ -59,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_campaign_parser(sub)
     add_serve_parser(sub)
     add_tune_parser(sub)
+    add_study_parser(sub)
     sim = sub.add_parser(
         "simulate",
         help="run one case and report verdict, criteria, eigenvalues and mu",
