@@ -296,8 +296,10 @@ def test_spec_hash_is_stable_across_key_order_and_format():
 
 
 # ----------------------------------------------------------------------------- shipped specs
-def test_shipped_specs_are_the_four_paper_studies():
-    assert preset_spec_names() == ["dvsm", "vsm", "vsm_coupled", "vsm_extended"]
+def test_shipped_specs_are_the_four_paper_studies_and_the_large_grid_ones():
+    assert preset_spec_names() == ["activsg2000_dvsm", "activsg2000_vsm",
+                                   "activsg2000_vsm_coupled", "dvsm", "vsm", "vsm_coupled",
+                                   "vsm_extended"]
 
 
 @pytest.mark.parametrize("name", ["vsm", "vsm_extended", "vsm_coupled", "dvsm"])

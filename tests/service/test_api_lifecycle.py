@@ -357,7 +357,9 @@ def test_matpower_and_raw_dyr_uploads_are_read_by_their_loaders(client):
 
 def test_presets_and_health(client):
     presets = client.get(f"{API}/presets", headers=READ).json()["items"]
-    assert {p["name"] for p in presets} == {"vsm", "vsm_extended", "vsm_coupled", "dvsm"}
+    assert {p["name"] for p in presets} == {"vsm", "vsm_extended", "vsm_coupled", "dvsm",
+                                            "activsg2000_vsm", "activsg2000_vsm_coupled",
+                                            "activsg2000_dvsm"}
     assert all(p["spec"]["n_realisations"] > 0 for p in presets)
     health = client.get(f"{API}/health")  # no key needed
     assert health.status_code == 200
