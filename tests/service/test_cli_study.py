@@ -1,0 +1,43 @@
+"""``gsc study run``: option errors name the option (exit 2, one line), and a short run on
+WSCC 9-bus RAW + DYR writes study.json and report.html and prints the table."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from service.cli import main
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+RAW, DYR = str(DATA / "wscc9_v33.raw"), str(DATA / "wscc9.dyr")
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--match", "fast"], "argument --match: expected rocof,steady-state"),
+    (["--trip-import", "5"], "argument --trip-import: expected BUS:MW"),
+    (["--trip-largest", "0"], "argument --trip-largest"),
+    (["--case", "nope.raw"], "argument --case"),
+    (["--case", RAW, "--dyr", DYR, "--trip-time", "30"], "argument --trip-time"),
+    (["--case", RAW, "--dyr", DYR, "--units", "4"], "argument --units: bus 4 has no generator"),
+])
+def test_option_errors(args, needle, tmp_path, capsys):
+    assert main(["study", "run", "--out", str(tmp_path), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gsc: error: ") and needle in err and err.count("\n") == 1
+
+
+def test_study_run_writes_the_files(tmp_path, capsys):
+    out = tmp_path / "study"
+    code = main(["study", "run", "--case", RAW, "--dyr", DYR, "--trip-import", "5:20",
+                 "--match", "none", "--t-end", "0.9", "--dt", "0.02", "--trip-time", "0.2",
+                 "--out", str(out), "--quiet"])
+    assert code == 0
+    text = capsys.readouterr().out
+    for name in ("sm", "vsm", "vsm_coupled", "dvsm"):
+        assert f"\n{name} " in text
+    s = json.loads((out / "study.json").read_text())
+    assert s["settings"]["match"] == [] and s["event"]["mw_lost"] == pytest.approx(20.0)
+    assert s["scenarios"]["vsm"]["parameters"]["matching"]["enabled"] is False
+    assert (out / "report.html").stat().st_size > 10_000
