@@ -12,6 +12,9 @@ const EVENT_FIELDS = {
   load_step: [["bus", 5], ["p", 0.5], ["q", 0.5], ["sign", "random"], ["time", 1.0]],
   branch_outage: [["branch", 0], ["time", 1.0]],
   device_trip: [["device", 1], ["time", 1.0]],
+  generator_trip: [["bus", 1], ["id", ""], ["time", 1.0]],
+  import_trip: [["bus", 1], ["mw", 100], ["time", 1.0]],
+  largest_infeed_trip: [["n", 1], ["time", 1.0]],
 };
 
 // "1.5" -> 1.5, "" -> null, anything else stays text (the API names it).
