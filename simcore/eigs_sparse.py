@@ -46,7 +46,7 @@ realisations fall back (docs/model.md gives the measured rates).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -57,19 +57,28 @@ from simcore.dae import Block
 
 SINGULAR_TOL = 1e-12  # as the dense path: s > tol * max(1, |T|) is differential
 ZERO_MODE_TOL = 1e-8  # |J n| / max(1, |J|) above this: the angle shift is not a null vector
-K_RIGHT = 12  # modes nearest the origin (rightmost candidates)
-K_FAST = 4  # modes per ARPACK run on A ('LM', 'LI')
-MAX_ROUNDS = 6  # certificate rounds before the dense fallback
-MAX_RESTARTS = 40  # ARPACK restarts per call
-CERT_RESTARTS = 20  # per certificate call (then k is widened, within the budget)
-CERT_TOL = 1e-6  # ARPACK tolerance of the certificates (candidates are then polished)
-CERT_MARGIN = 1e-5  # |mu| > 1 - margin counts as beyond the line (conservative)
+K_OUTER = 16  # 'LM' modes of A: every mode beyond the smallest of them in modulus is known
+K_NEAR = 12  # shift-invert modes nearest the origin (first rightmost candidates)
+K_SPARE = 4  # modes asked at a shift beyond the known ones near it
+K_SHIFT_MAX = 64  # most modes asked at one shift
+K_SPLIT = 24  # a square near more known modes than this is split before any shift
+EXTREME_MARGIN = 1e-10  # the regions start this far (relative) beyond the extremes found
+NEAR_FACTOR = 1.25  # known modes within this many circumradii count as near a square
+MAX_SHIFTS = 400  # discs per realisation before the dense fallback
+COVER_TOL = 1e-10  # ARPACK tolerance of the covering runs (the extremes are then polished)
+COVER_RESTARTS = 60  # restarts of a covering run before its square is split
+DISC_SHRINK = 1e-6  # discs and the outer radius are trusted up to this relative margin
+NORM_TOL = 1e-3  # Lanczos tolerance of ||(A - p)^-1||^2
+NORM_SAFETY = 0.9  # the eigenvalue-free radius: this fraction of 1 / ||(A - p)^-1||_2
+NCV_EXTRA = 24  # Arnoldi basis: at least k + this many vectors
+SAME_MODE = 1e-8  # found values this close (relative) are one mode
+POLISH_BAND = 1e-6  # modes this close (relative to |lambda|) to an extreme are polished
+MAX_RESTARTS = 300  # ARPACK restarts per call
+ARPACK_TOL = 1e-12  # relative residual of the Ritz values
 SEED = 20261217
 VECTOR_MODES = 12  # sparse: participation of this many rightmost modes (one LU each)
-BUDGET_FACTOR = 0.1  # search budget in units of nd^3 / nnz(LU) sparse solves
-BUDGET_MIN = 2000  # sparse solves the search may always spend
 DENSE_VECTORS = 400  # dense eig with all vectors up to this size of A
-DENSE_BELOW = 30  # reduced size up to which the dense eig of A is cheaper than ARPACK
+DENSE_BELOW = 3000  # reduced size up to which the dense eig of A is used (measured, docs/model.md)
 
 
 def to_csc(blocks: list[Block], b: int, n: int) -> sp.csc_matrix:
@@ -92,7 +101,9 @@ class SparseModes:
     left: np.ndarray  # (nx, m) left vectors on the original states (l^T A = lambda l^T)
     zero_mode_removed: bool
     n_total: int  # finite modes of the pencil after the removal (dense would return this many)
-    fallback: bool  # True: the certificates failed, all modes from a dense eig of A
+    fallback: bool  # True: the search failed, all modes from a dense eig of A
+    fallback_reason: str = ""  # why it fell back ("" when it did not)
+    search: SearchLog | None = None  # shifts, solves and covering discs (None: dense of A)
 
 
 class Pencil:
@@ -142,12 +153,9 @@ class Pencil:
         self.J_aa = self.K[self.nd :, self.nd :].tocsc()
         self._lu_aa = sla.splu(self.J_aa) if self.J_aa.shape[0] else None
         self.solves = 0  # sparse solves so far
-        self.budget = np.inf  # solves allowed (compute_modes sets it)
 
     def _count(self) -> None:
         self.solves += 1
-        if self.solves > self.budget:
-            raise BudgetError(f"budget of {self.budget:.0f} sparse solves spent")
 
     # ------------------------------------------------------------------ operators
     def a_matvec(self, u: np.ndarray) -> np.ndarray:
@@ -294,24 +302,19 @@ def _block_svd(T: sp.csc_matrix):
 
 # ---------------------------------------------------------------------- modes
 class EigenSolveError(RuntimeError):
-    """ARPACK did not converge even after widening the subspace."""
+    """ARPACK did not converge, or the covering needed more shifts than allowed."""
 
 
-class BudgetError(EigenSolveError):
-    """The search spent more sparse solves than the dense eig of ``A`` would cost."""
-
-
-def _arpack(op: sla.LinearOperator, k: int, which: str, v0: np.ndarray, ncv_min: int = 0,
-            tol: float = 0.0, restarts: int = 0):
+def _arpack(op: sla.LinearOperator, k: int, which: str, v0: np.ndarray, tol: float = ARPACK_TOL,
+            restarts: int = 0):
     """Converged eigenpairs of ``op``; on non-convergence ``ncv`` is doubled (twice), then
-    :class:`EigenSolveError`. Restarts are capped (a slow ARPACK run means a poor transform:
-    the caller falls back rather than wait)."""
+    :class:`EigenSolveError` (at once where ``restarts`` caps the restarts)."""
     n = op.shape[0]
     k = min(k, n - 2)
-    ncv = min(n - 1, max(2 * k + 1, ncv_min, 20))
+    ncv = min(n - 1, max(2 * k + 1, k + NCV_EXTRA))
     for _ in range(1 if restarts else 3):
         try:
-            return sla.eigs(op, k=k, which=which, v0=v0, ncv=ncv, tol=tol,
+            return sla.eigs(op, k=k, which=which, v0=v0.astype(op.dtype), ncv=ncv, tol=tol,
                             maxiter=restarts or MAX_RESTARTS)
         except sla.ArpackError:  # no convergence, or no shifts could be applied (info = 3)
             if ncv >= n - 1:
@@ -334,7 +337,7 @@ class _Found:
             for val, v in ((lam[j], vec[:, j]), (np.conj(lam[j]), np.conj(vec[:, j]))):
                 if not np.isfinite(val):
                     continue
-                tol = 1e-7 * max(1.0, abs(val))
+                tol = SAME_MODE * max(1.0, abs(val))
                 if self.lam.size and np.min(np.abs(self.lam - val)) <= tol:
                     continue
                 self.lam = np.append(self.lam, val)
@@ -342,144 +345,221 @@ class _Found:
                 new += 1
         return new
 
+    def extremes(self) -> tuple[float, float, float]:
+        """``(max Re, max(-Re), max |Im|)`` of the modes found."""
+        return (float(self.lam.real.max()), float((-self.lam.real).max()),
+                float(np.abs(self.lam.imag).max()))
 
-def _level(lam: np.ndarray, u: complex) -> np.ndarray:
-    """Signed distance along the direction ``u`` (1: right, -1: left, 1j: up)."""
-    return (np.conj(u) * lam).real
 
+@dataclass
+class _Square:
+    """``[x0, x0 + side] x [y0, y0 + side]`` in the closed upper half plane (1/s)."""
 
-def _certify(pen: Pencil, found: _Found, u: complex, v0: np.ndarray, scale: float) -> bool:
-    """Cayley half-plane check in direction ``u``: every mode beyond a line just inside the
-    extreme found level is in ``found`` (new ones are added). True when certified."""
-    extra = 6
-    for _ in range(MAX_ROUNDS):
-        levels = _level(found.lam, u)
-        top = float(levels.max())
-        delta = 0.05 * abs(top) + 1e-6 * scale
-        c = (top - delta) * u
-        k = int(np.sum(levels > top - delta)) + extra
-        if k >= pen.nd - 2:
+    x0: float
+    y0: float
+    side: float
+    arnoldi: bool = False  # its parent's eigenvalue-free disc was too small: ask Arnoldi
+
+    @property
+    def centre(self) -> complex:
+        return complex(self.x0 + self.side / 2, self.y0 + self.side / 2)
+
+    @property
+    def circumradius(self) -> float:
+        return self.side / np.sqrt(2.0)
+
+    def children(self, arnoldi: bool = False) -> list[_Square]:
+        h = self.side / 2
+        return [_Square(self.x0 + i * h, self.y0 + j * h, h, arnoldi)
+                for i in (0, 1) for j in (0, 1)]
+
+    def needed(self, radius: float, ext: tuple[float, float, float]) -> bool:
+        """Whether the square meets ``{|lambda| <= radius}`` and one of the regions beyond the
+        extremes ``ext`` (each moved out by ``EXTREME_MARGIN``): ``Re > max Re``,
+        ``Re < -max(-Re)``, ``Im > max |Im|``."""
+        x1, y1 = self.x0 + self.side, self.y0 + self.side
+        dx = max(self.x0, 0.0, -x1)
+        if np.hypot(dx, max(self.y0, 0.0)) > radius:
             return False
-        p = c + scale * u
-        res = pen.resolvent(pen.shift_lu(p), p)
-        gain = 2 * scale * u
-        dtype = float if np.isreal(p) else complex
-        p = p.real if dtype is float else p
-        op = sla.LinearOperator((pen.nd, pen.nd), matvec=lambda x, r=res, g=gain: x + g * r(x),
-                                dtype=dtype)
-        try:
-            mu, vec = _arpack(op, k, "LM", v0.astype(dtype), ncv_min=2 * k + 20, tol=CERT_TOL,
-                              restarts=CERT_RESTARTS)
-        except BudgetError:
-            raise
-        except EigenSolveError:  # a cluster around the k-th |mu|: ask for more
-            extra *= 2
+        re_max, neg_re_max, im_max = (v + EXTREME_MARGIN * max(1.0, abs(v)) for v in ext)
+        return x1 > re_max or self.x0 < -neg_re_max or y1 > im_max
+
+    def inside(self, c: complex, r: float) -> bool:
+        """Whether the closed square lies in the open disc ``|lambda - c| < r``."""
+        dx = max(abs(self.x0 - c.real), abs(self.x0 + self.side - c.real))
+        dy = max(abs(self.y0 - c.imag), abs(self.y0 + self.side - c.imag))
+        return bool(np.hypot(dx, dy) < r)
+
+
+@dataclass
+class SearchLog:
+    """What the sparse search did for one realisation (``SparseModes.search``)."""
+
+    outer_radius: float = 0.0  # every mode with |lambda| > this is among the 'LM' ones (1/s)
+    shifts: int = 0  # discs: shift-invert Arnoldi or resolvent norm (one sparse LU each)
+    norm_discs: int = 0  # of which eigenvalue-free discs from the resolvent norm
+    solves: int = 0  # sparse solves in all
+    # (centre, radius) of each disc: every mode inside it is among those found
+    discs: list[tuple[complex, float]] = field(default_factory=list)
+
+
+def _disc_radius(nu: np.ndarray) -> float:
+    """Radius of the disc around the shift inside which every mode is among the ``k`` returned
+    (``nu = 1 / (lambda - p)``, the ``k`` largest ``|nu|``): the ``k``-th distance, shrunk by
+    ``DISC_SHRINK`` for the ARPACK tolerance."""
+    return float(1.0 / np.min(np.abs(nu))) * (1.0 - DISC_SHRINK)
+
+
+def _known_near(sq: _Square, found: _Found) -> int:
+    """Known modes a disc around the square's centre holding the square would hold."""
+    return int(np.sum(np.abs(found.lam - sq.centre) < NEAR_FACTOR * sq.circumradius))
+
+
+def _norm_radius(pen: Pencil, lu, p: complex) -> float:
+    """A radius around ``p`` free of eigenvalues: ``sigma_min(A - p) <= |lambda - p|`` for every
+    eigenvalue ``lambda`` and ``sigma_min = 1 / ||(A - p)^-1||_2``; the norm from Lanczos on
+    ``R^H R`` (``R = (A - p)^-1``), trusted to ``NORM_SAFETY``."""
+    res = pen.resolvent(lu, p)
+    res_t = pen.resolvent(lu, p, trans="T")
+
+    def gram(x):  # R^H R x, with R^H v = conj(R^T conj(v))
+        return np.conj(res_t(np.conj(res(x))))
+
+    op = sla.LinearOperator((pen.nd, pen.nd), matvec=gram, dtype=complex)
+    v0 = np.random.default_rng(SEED + 2).standard_normal(pen.nd).astype(complex)
+    try:
+        top = sla.eigsh(op, k=1, which="LA", v0=v0, ncv=min(pen.nd - 1, 20), tol=NORM_TOL,
+                        maxiter=MAX_RESTARTS, return_eigenvectors=False)
+    except sla.ArpackError:
+        return 0.0
+    return NORM_SAFETY / float(np.sqrt(max(float(top[0]), 1e-300)))
+
+
+def _near_origin(pen: Pencil, found: _Found, v0: np.ndarray) -> None:
+    """First rightmost candidates: the ``K_NEAR`` modes nearest the origin (shift-invert at 0,
+    or a little to the right where 0 is an exact eigenvalue)."""
+    p0 = 0.0
+    try:
+        lu0 = pen.shift_lu(p0)
+    except RuntimeError:
+        p0 = 1e-6 * max(1.0, float(np.abs(pen.K).max()))
+        lu0 = pen.shift_lu(p0)
+    op = sla.LinearOperator((pen.nd, pen.nd), matvec=pen.resolvent(lu0, p0), dtype=float)
+    nu, vec = _arpack(op, K_NEAR, "LM", v0, tol=COVER_TOL)
+    found.add(p0 + 1.0 / nu, vec)
+
+
+def _search(pen: Pencil, v0: np.ndarray, log: SearchLog) -> _Found:
+    """Rightmost, leftmost and topmost modes of ``A`` with the covering of the regions beyond
+    them (module docstring)."""
+    nd = pen.nd
+    found = _Found(nd)
+    lam, vec = _arpack(pen.a_operator(), K_OUTER, "LM", v0, tol=COVER_TOL)
+    found.add(lam, vec)
+    log.outer_radius = radius = float(np.min(np.abs(lam))) * (1.0 + DISC_SHRINK)
+    _near_origin(pen, found, v0)
+    re_max, neg_re_max, im_max = found.extremes()
+    # one square per region, just beyond its boundary: Re > max Re, Re < -max(-Re),
+    # Im > max |Im| (the upper half plane: the spectrum is symmetric)
+    re_max, neg_re_max, im_max = (v + EXTREME_MARGIN * max(1.0, abs(v))
+                                  for v in (re_max, neg_re_max, im_max))
+    queue = [_Square(-radius, im_max, radius), _Square(0.0, im_max, radius),
+             _Square(-neg_re_max - radius, 0.0, radius), _Square(re_max, 0.0, radius)]
+    v0c = v0.astype(complex)
+    while queue:
+        sq = queue.pop()
+        if not sq.needed(radius, found.extremes()) or any(sq.inside(c, r) for c, r in log.discs):
             continue
-        beyond = np.abs(mu) > 1.0 - CERT_MARGIN
-        lam_c = p + gain / (mu[beyond] - 1.0)
-        known = found.lam.copy()
-        found.add(*_polish(pen, lam_c, vec[:, beyond]))
-        added = found.lam[known.size :]
-        # new modes beyond the line move it (next round); modes found inside do not matter
-        if not np.any(_level(added, u) > top - delta):
-            if np.abs(mu).min() < 1.0 - CERT_MARGIN:
-                return True
-            extra *= 2
-    return False
+        if log.shifts >= MAX_SHIFTS or sq.side < 1e-9 * radius:
+            raise EigenSolveError(f"covering not done after {log.shifts} discs (square of "
+                                  f"side {sq.side:.3g} 1/s at {sq.centre:.4g})")
+        near = _known_near(sq, found)
+        if near > K_SPLIT:  # a crowd: smaller squares (those behind the extremes drop out)
+            queue.extend(sq.children())
+            continue
+        p = sq.centre
+        lu = pen.shift_lu(p)
+        log.shifts += 1
+        norm = near == 0 and not sq.arnoldi
+        if norm:  # far from every known mode: an eigenvalue-free disc, no Arnoldi
+            r = _norm_radius(pen, lu, p)
+            log.norm_discs += 1
+        else:
+            op = sla.LinearOperator((nd, nd), matvec=pen.resolvent(lu, p), dtype=complex)
+            k = int(min(near + K_SPARE, K_SHIFT_MAX, nd - 3))
+            try:
+                nu, vec = _arpack(op, k, "LM", v0c, tol=COVER_TOL, restarts=COVER_RESTARTS)
+                found.add(p + 1.0 / nu, vec)
+                r = _disc_radius(nu)
+            except EigenSolveError:  # a crowd at the k-th distance: smaller squares
+                r = 0.0
+        log.discs.append((p, r))
+        if not sq.inside(p, r):
+            # the other kind of disc next: a norm disc too small near unknown modes, Arnoldi
+            # slow far from every mode (its k nearest at nearly one distance)
+            queue.extend(sq.children(arnoldi=norm))
+    return found
 
 
-def _scales(found: _Found, rho: float, disk: float) -> list[float]:
-    """Cayley scales of the rightmost check: local (the distance of the rightmost found modes,
-    at least the radius of the disk around 0 already known: a smaller scale would see nothing
-    new) and global (half the spectral radius: modes far up the imaginary axis)."""
-    right = found.lam[np.argsort(-found.lam.real)[:6]]
-    local = float(np.median(np.abs(right - right.real.max()))) + 0.05 * abs(right.real.max())
-    return [max(local, disk, 1e-6 * rho), rho / 2]
-
-
-def _polish(pen: Pencil, lam: np.ndarray, vec: np.ndarray):
-    """Inverse iteration (two steps, LU next to each value) and a Rayleigh quotient: eigenpairs
-    of ``A`` to machine precision from approximate ones; one of each conjugate pair."""
-    out_l, out_v = [], []
-    for j in range(lam.size):
-        if lam[j].imag < 0 and np.any(np.abs(lam - np.conj(lam[j])) <= 1e-6 * abs(lam[j])):
+def _polish_extremes(pen: Pencil, found: _Found) -> None:
+    """Refine the modes that set the three extremes (and their neighbours within the ARPACK
+    tolerance) by inverse iteration next to each and a Rayleigh quotient."""
+    lam = found.lam
+    pick = set()
+    for score in (lam.real, -lam.real, np.abs(lam.imag)):
+        top = score.max()
+        pick |= set(np.nonzero(score >= top - POLISH_BAND * np.maximum(1.0, np.abs(lam)))[0])
+    for j in sorted(pick):
+        if lam[j].imag < 0:
             continue
         p = lam[j] + 1e-9 * max(1.0, abs(lam[j]))
-        p = p.real if abs(p.imag) <= 1e-12 * max(1.0, abs(p)) else p
+        p = p.real if abs(lam[j].imag) <= 1e-12 * max(1.0, abs(lam[j])) else p
         res = pen.resolvent(pen.shift_lu(p), p)
-        x = vec[:, j].astype(complex)
+        x = found.vec[:, j].astype(complex)
         for _ in range(2):
             x = res(x)
             x /= np.linalg.norm(x)
-        out_v.append(x)
-        out_l.append(_rayleigh(pen, x[:, None])[0])
-    if not out_l:
-        return np.zeros(0, dtype=complex), np.zeros((pen.nd, 0), dtype=complex)
-    return np.array(out_l), np.column_stack(out_v)
+        ax = pen.a_matvec(x.real) + 1j * pen.a_matvec(x.imag)
+        val = np.vdot(x, ax) / np.vdot(x, x)
+        if abs(lam[j].imag) <= 1e-12 * max(1.0, abs(lam[j])):
+            val = complex(val.real, 0.0)
+        twin = np.nonzero(np.abs(lam - np.conj(lam[j])) <= 1e-10 * max(1.0, abs(lam[j])))[0]
+        lam[j], found.vec[:, j] = val, x
+        for t in twin:
+            if t != j:
+                lam[t], found.vec[:, t] = np.conj(val), np.conj(x)
 
 
-def _rayleigh(pen: Pencil, vec: np.ndarray) -> np.ndarray:
-    """Eigenvalues of ``A`` from (converged) eigenvectors: ``v^H A v / v^H v``."""
-    out = np.empty(vec.shape[1], dtype=complex)
-    for j in range(vec.shape[1]):
-        v = vec[:, j]
-        Av = pen.a_matvec(v.real) + 1j * pen.a_matvec(v.imag)
-        out[j] = np.vdot(v, Av) / np.vdot(v, v)
-    return out
-
-
-def compute_modes(pen: Pencil, k_right: int = K_RIGHT, k_fast: int = K_FAST,
-                  vectors: bool = True) -> SparseModes:
-    """The rightmost and fastest modes of ``pen`` (module docstring), certified; the dense
-    eigenvalues of ``A`` where ``A`` is small or a certificate fails."""
+def compute_modes(pen: Pencil, vectors: bool = True,
+                  dense_below: int | None = None) -> SparseModes:
+    """The rightmost, leftmost and topmost modes of ``pen`` with the covering of the regions
+    beyond them (module docstring); the dense eigenvalues of ``A`` where ``A`` has at most
+    ``dense_below`` coordinates (default ``DENSE_BELOW``) or the search fails (``fallback``,
+    with the reason)."""
     nd = pen.nd
-    if nd <= DENSE_BELOW:
+    limit = DENSE_BELOW if dense_below is None else dense_below
+    if nd <= max(limit, K_OUTER + 2, K_SHIFT_MAX + 3):
         return _dense_modes(pen, vectors, fallback=False)
     v0 = np.random.default_rng(SEED).standard_normal(nd)
-    found = _Found(nd)
+    log = SearchLog()
     try:
-        p0 = 0.0
-        try:
-            lu0 = pen.shift_lu(p0)
-        except RuntimeError:  # an exact zero eigenvalue: shift a little to the right
-            p0 = 1e-6 * max(1.0, float(np.abs(pen.K).max()))
-            lu0 = pen.shift_lu(p0)
-        pen.budget = _budget(pen, lu0)
-        aop = pen.a_operator()
-        for which in ("LM", "LI"):
-            lam, vec = _arpack(aop, k_fast, which, v0)
-            found.add(lam, vec)
-        rho = float(np.max(np.abs(found.lam)))  # spectral radius: |lambda| <= rho for all
-        si = sla.LinearOperator((nd, nd), matvec=pen.resolvent(lu0, p0), dtype=float)
-        nu, vec = _arpack(si, k_right, "LM", v0)
-        near = p0 + 1.0 / nu
-        found.add(near, vec)
-        disk = float(np.max(np.abs(near)))  # every mode within this distance of 0 is known
-        ok = all(_certify(pen, found, 1.0, v0, s) for s in _scales(found, rho, disk))
-        ok = ok and _certify(pen, found, -1.0, v0, rho) and _certify(pen, found, 1j, v0, rho)
-    except (EigenSolveError, RuntimeError):  # ARPACK, or a shift that is an eigenvalue (LU)
-        ok = False
-    pen.budget = np.inf
-    if not ok:
-        return _dense_modes(pen, vectors, fallback=True)
+        found = _search(pen, v0, log)
+        _polish_extremes(pen, found)
+    except (EigenSolveError, RuntimeError) as exc:  # ARPACK, or an exactly singular shift
+        log.solves = pen.solves
+        return _dense_modes(pen, vectors, fallback=True, reason=str(exc), log=log)
+    log.solves = pen.solves
     order = np.argsort(-found.lam.real, kind="stable")
     lam, vec = found.lam[order], found.vec[:, order]
     try:
         right, left = _vectors(pen, lam, vec) if vectors else (None, None)
     except RuntimeError:  # an LU next to an eigenvalue is exactly singular: no participation
         right = left = None
-    return SparseModes(lam, right, left, pen.removed, nd, False)
+    return SparseModes(lam, right, left, pen.removed, nd, False, "", log)
 
 
-def _budget(pen: Pencil, lu) -> float:
-    """Sparse solves the search may spend before the dense eig of ``A`` is cheaper: measured,
-    that eig costs about ``0.12 .. 0.4 nd^3 / nnz(LU)`` solves (case300 to ACTIVSg2000); the
-    search gets ``BUDGET_FACTOR`` times that, at least ``BUDGET_MIN``."""
-    nnz = lu.L.nnz + lu.U.nnz
-    return max(BUDGET_MIN, BUDGET_FACTOR * pen.nd**3 / nnz)
-
-
-def _dense_modes(pen: Pencil, vectors: bool, fallback: bool) -> SparseModes:
+def _dense_modes(pen: Pencil, vectors: bool, fallback: bool, reason: str = "",
+                 log: SearchLog | None = None) -> SparseModes:
     """Every mode from the dense eig of ``A``; vectors of all of them where ``A`` is small
     (``DENSE_VECTORS``), else of the ``VECTOR_MODES`` rightmost by inverse iteration."""
     A = pen.dense_a()
@@ -495,7 +575,7 @@ def _dense_modes(pen: Pencil, vectors: bool, fallback: bool) -> SparseModes:
         right, left = pen.state_vectors(R[:, order], L[:, order], lam)
     elif vectors:
         right, left = _vectors(pen, lam, None)
-    return SparseModes(lam, right, left, pen.removed, pen.nd, fallback)
+    return SparseModes(lam, right, left, pen.removed, pen.nd, fallback, reason, log)
 
 
 def _vectors(pen: Pencil, lam: np.ndarray, vec: np.ndarray | None):

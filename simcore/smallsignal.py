@@ -57,8 +57,12 @@ class SmallSignalResult:
     active_limits: list[list[str]] = field(default_factory=list)
     method: str = "dense"  # "dense": every mode; "sparse": the rightmost and fastest only
     n_modes_total: np.ndarray | None = None  # (B,) modes of the system (= n_modes for dense)
-    # (B,) bool, sparse only: a certificate failed and all modes came from a dense eig of A
+    # (B,) bool, sparse only: the search failed and all modes came from a dense eig of A
     fallback: np.ndarray | None = None
+    # (B,) sparse only: why each realisation fell back ("" where it did not)
+    fallback_reason: list[str] | None = None
+    # (B,) sparse only: what the search did (simcore.eigs_sparse.SearchLog; None: dense eig of A)
+    search: list | None = None
 
     @property
     def damping_ratio(self) -> np.ndarray:
@@ -178,6 +182,7 @@ def _analyse_sparse(system: DynamicSystem, z: np.ndarray | None, vectors: bool
         active_limits(system, z), "sparse",
         np.array([m.n_total for m in modes], dtype=int),
         np.array([m.fallback for m in modes], dtype=bool),
+        [m.fallback_reason for m in modes], [m.search for m in modes],
     )
 
 

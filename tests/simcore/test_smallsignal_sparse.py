@@ -2,8 +2,10 @@
 systems (IEEE 39, WECC 179, MATPOWER case300) with random VSM draws and with classical machines,
 the exact removal of the structural zero mode, participation factors, batch consistency.
 
-The 32-draw sweeps of every case are in ``bench/bench_eigs.py``; here fewer draws of the larger
-cases keep the dense reference affordable."""
+The sparse search itself (``simcore.eigs_sparse``: covering discs, no dense eig) is forced with
+``DENSE_BELOW = 0``; by default reduced systems up to ``DENSE_BELOW`` coordinates take the dense
+eig of the reduced ``A``. The 32-draw sweeps of every case are in ``bench/bench_eigs.py``; here
+fewer draws of the larger cases keep the test time small."""
 
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ from simcore.smallsignal import analyse
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 CASES = {"ieee39": "ieee39.raw", "wecc179": "wecc179.raw", "case300": "case300.m"}
-DRAWS = {"ieee39": 32, "wecc179": 4, "case300": 2}
+DRAWS = {"ieee39": 32, "wecc179": 4, "case300": 1}
 SAMPLED = ((0, 1, 1), (1, 1, 1), (1, 0, 0), (2, 0, 0))  # M22, D22, D11, K11 as (matrix, i, j)
 
 
@@ -62,7 +64,15 @@ def public_case(request):
     return request.param, case, solve_power_flow(case)
 
 
-def test_sparse_criteria_equal_dense_on_random_vsm_draws(public_case):
+@pytest.fixture
+def search_forced(monkeypatch):
+    """The sparse search on every reduced size it accepts (no dense eig of ``A`` by size)."""
+    import simcore.eigs_sparse as es
+
+    monkeypatch.setattr(es, "DENSE_BELOW", 0)
+
+
+def test_sparse_criteria_equal_dense_on_random_vsm_draws(public_case, search_forced):
     name, case, pf = public_case
     B = DRAWS[name]
     system = build_system(case, vsm_draws(case, B, seed=11), B=B, pf=pf)
@@ -70,15 +80,12 @@ def test_sparse_criteria_equal_dense_on_random_vsm_draws(public_case):
     assert_same_criteria(dense, sparse)
     if name == "ieee39":  # the draws cover both verdicts of criterion 2
         assert np.any(dense.max_real > 0) and np.any(dense.max_real < 0)
-    # only the computed modes are kept: fewer than all where ARPACK did the work (on case300
-    # the certificates often fail and the realisation falls back to the dense eig of A)
-    certified = ~sparse.fallback
-    if name != "case300":
-        assert certified.sum() >= B // 2
-    assert np.all(sparse.n_modes[certified] < sparse.n_modes_total[certified])
+    assert not np.any(sparse.fallback), sparse.fallback_reason
+    if name != "ieee39":  # IEEE 39 reduces to fewer coordinates than the search accepts
+        assert all(log is not None and log.shifts > 0 for log in sparse.search)
 
 
-def test_sparse_criteria_equal_dense_with_classical_machines():
+def test_sparse_criteria_equal_dense_with_classical_machines(search_forced):
     """WECC 179 with ANDES's GENCLS data (wecc_gencls.dyr), D = 2 on every machine."""
     case = load_case(DATA / "wecc179.raw", dyr=DATA / "wecc179_gencls.dyr")
     system = build_system(case, None, pf=solve_power_flow(case),
@@ -109,7 +116,7 @@ def test_zero_mode_removed_exactly_without_angle_stiffness(ieee39):
     assert np.min(np.abs(dense.valid(0) - coi)) < 1e-9 * abs(coi)
 
 
-def test_zero_mode_kept_with_angle_stiffness(ieee39):
+def test_zero_mode_kept_with_angle_stiffness(ieee39, search_forced):
     case, pf = ieee39
     mats = get_preset("vsm").matrices()
     mats["K"][1, 1] = 0.1
@@ -145,13 +152,13 @@ def test_participation_is_the_textbook_one_on_the_full_spectrum():
     np.testing.assert_allclose(ss.participation[0][:, : lam.size].sum(axis=0), 1.0, atol=1e-12)
 
 
-def test_participation_of_arpack_modes_equals_dense_with_angle_stiffness(ieee39):
-    case, pf = ieee39
+def test_participation_of_arpack_modes_equals_dense_with_angle_stiffness(search_forced):
+    case = load_case(DATA / "wecc179.raw")
     mats = get_preset("vsm").matrices()
     mats["K"][1, 1] = 0.1
-    system = build_system(case, GSCSpec(**mats), pf=pf)
+    system = build_system(case, GSCSpec(**mats), pf=solve_power_flow(case))
     ss, dense = analyse(system, method="sparse"), analyse(system, method="dense")
-    assert not ss.fallback[0]
+    assert not ss.fallback[0] and ss.search[0].shifts > 0
     lam = ss.valid(0)
     ref = dense.valid(0)
     idx = [int(np.argmin(np.abs(ref - val))) for val in lam]
@@ -269,17 +276,29 @@ def test_vectors_by_inverse_iteration_equal_those_of_the_full_eig(monkeypatch):
     assert np.all(np.isnan(inv.participation[0][:, 5:8]))
 
 
-def test_spent_budget_falls_back_to_the_dense_eig_of_a(ieee39, monkeypatch):
-    """With no search budget every realisation falls back: still the dense criteria, all
-    modes, and the flag says so."""
+def test_failed_search_falls_back_to_the_dense_eig_of_a_and_says_why(monkeypatch,
+                                                                       search_forced):
+    """With no disc allowed every realisation falls back: still the dense criteria, all
+    modes, and the flag and the reason say so."""
     import simcore.eigs_sparse as es
 
-    case, pf = ieee39
-    system = build_system(case, vsm_draws(case, 4, seed=2), B=4, pf=pf)
+    case = load_case(DATA / "wecc179.raw")
+    system = build_system(case, vsm_draws(case, 2, seed=2), B=2, pf=solve_power_flow(case))
     dense = analyse(system, method="dense")
-    monkeypatch.setattr(es, "BUDGET_MIN", 0)
-    monkeypatch.setattr(es, "BUDGET_FACTOR", 0.0)
+    monkeypatch.setattr(es, "MAX_SHIFTS", 0)
     sparse = analyse(system, method="sparse")
     assert np.all(sparse.fallback)
+    assert all("covering not done after 0 discs" in r for r in sparse.fallback_reason)
+    np.testing.assert_array_equal(sparse.n_modes, dense.n_modes)
+    assert_same_criteria(dense, sparse)
+
+
+def test_reduced_systems_below_the_crossover_take_the_dense_eig_of_a(ieee39):
+    """Default: ``A`` of at most ``DENSE_BELOW`` coordinates is solved by a dense eig (every
+    mode; not a fallback)."""
+    case, pf = ieee39
+    system = build_system(case, vsm_draws(case, 2, seed=4), B=2, pf=pf)
+    dense, sparse = analyse(system, method="dense"), analyse(system, method="sparse")
+    assert not np.any(sparse.fallback) and sparse.search == [None, None]
     np.testing.assert_array_equal(sparse.n_modes, dense.n_modes)
     assert_same_criteria(dense, sparse)
