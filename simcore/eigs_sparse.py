@@ -18,30 +18,47 @@ Pencil: ``E z' = J z`` with ``z = (x, y)``, ``J = [[fx, fy], [gx, gy]]`` and
    ``y``). The reduced state matrix ``A = S_d^{-1} (J_dd - J_da J_aa^{-1} J_ad)`` is the dense
    path's ``A`` (same rank rule) but is never formed.
 3. **Operators**: ``A u`` costs one solve with the sparse LU of ``J_aa``; ``(A - p)^{-1} u`` is
-   the ``d`` part of ``(J~ - p E~)^{-1} [S_d u; 0]`` (one sparse LU of the whole pencil at ``p``).
+   the ``d`` part of ``(J~ - p E~)^{-1} [S_d u; 0]`` (one sparse LU of the whole pencil at ``p``;
+   its transpose solve gives ``(A^T - p)^{-1}``).
 
-Modes (ARPACK through ``scipy.sparse.linalg.eigs``):
+Size: where ``A`` has at most ``DENSE_BELOW`` coordinates, its dense eig (``A`` formed with the
+sparse LU of ``J_aa``) gives every mode: measured, it is faster than the search on every grid
+tried (docs/model.md). Above, or forced (``compute_modes(dense_below=0)``), the **search**
+(ARPACK through ``scipy.sparse.linalg``) finds the modes criteria 2 and 3 need, the rightmost
+(``max Re``), the fastest decay (``max(-Re)``) and the fastest oscillation (``max |Im|``):
 
-- candidates: ``'LM'`` (largest ``|lambda|``: the spectral radius ``rho``) and ``'LI'`` (largest
-  imaginary part) on ``A``, shift-invert at ``0`` (the ``K_RIGHT`` modes nearest the origin);
-- **Cayley certificates**: for a line just inside the extreme level found (largest real part,
-  largest ``-Re``, largest ``Im``), ``mu = (lambda - p') / (lambda - p)`` with ``p``, ``p'``
-  mirror images across the line at distance ``s`` sends the far side to ``|mu| > 1`` and the
-  rest inside the unit disc; ARPACK ``'LM'`` on ``C = (A - p)^{-1} (A - p')`` returns the ``k``
-  largest ``|mu|``. Candidates with ``|mu| > 1 - CERT_MARGIN`` are polished (inverse iteration,
-  Rayleigh quotient) and added; when none is new and the ``k``-th ``|mu|`` is below
-  ``1 - CERT_MARGIN`` every mode beyond the line is in the set, else ``k`` is widened and the
-  check repeats. The rightmost check runs at two scales (local, and half the spectral radius).
+1. ``'LM'`` on ``A`` (``K_OUTER`` modes): every mode with ``|lambda| > R``, ``R`` the smallest
+   modulus returned (the *outer radius*), is among them; shift-invert at 0 adds the ``K_NEAR``
+   modes nearest the origin.
+2. **Covering**: the regions beyond the extremes found, ``Re > max Re``, ``Re < -max(-Re)``,
+   ``Im > max |Im|`` (upper half plane; the spectrum is symmetric), inside ``|lambda| <= R``,
+   are tiled by squares (a quadtree, one root per region). A square is done when it lies in a
+   disc of one of two kinds, each from one sparse LU of the pencil at its centre ``p``:
 
-Every ARPACK call is checked: a run that does not converge within its restart budget (after
-widening ``ncv``), or checks that do not settle in ``MAX_ROUNDS``, make this realisation fall
-back to the dense eigenvalues of ``A`` formed with the sparse LU (``SparseModes.fallback``):
-the verdict never rests on an unconverged run. What is guaranteed: every returned eigenvalue is
-an eigenvalue of ``A`` (polished Ritz value of an exact transform); that the extremes are the
-extremes rests on ARPACK's convergence to the largest ``|mu|`` of the Cayley operators (fixed
-random start vector: reproducible). Wide spectra (``|lambda|`` over many decades, the rightmost
-modes among clusters near the imaginary axis) make the checks converge slowly: such
-realisations fall back (docs/model.md gives the measured rates).
+   - *k nearest*: shift-invert Arnoldi on ``(A - p)^-1`` returns the ``k`` largest
+     ``|1 / (lambda - p)|``: every mode closer to ``p`` than the ``k``-th is among them (``k``:
+     the known modes near the square plus ``K_SPARE``); its modes are added to the found ones;
+   - *eigenvalue-free* (far from every known mode): ``|lambda - p| >= sigma_min(A - p) =
+     1 / ||(A - p)^-1||_2`` for every eigenvalue, the norm from Lanczos on ``R^H R``.
+
+   Otherwise it is split in four (the two kinds alternate down the tree: a norm disc is too
+   small next to unknown modes, Arnoldi slow far from all of them); squares no longer beyond
+   the (moving) extremes, or outside ``|lambda| <= R``, drop out.
+3. The modes that set the three extremes are polished (inverse iteration next to each,
+   Rayleigh quotient).
+
+What is guaranteed: every returned value is an eigenvalue of ``A`` (Ritz value of an exact
+transform, to the ARPACK tolerance ``COVER_TOL``; the extremes polished to round-off); and no
+mode is missing beyond the extremes returned, *provided* each ARPACK run returned the largest
+``|nu|`` it reports converged (fixed start vector: reproducible) and each Lanczos norm is the
+norm to ``NORM_TOL`` (its radius is taken at ``NORM_SAFETY`` of it): the union of the discs
+and ``|lambda| > R`` then covers the three regions (``SparseModes.search`` keeps the discs;
+tests check them against known spectra). A search that needs more than ``MAX_SHIFTS`` discs,
+or an ARPACK run on ``A`` that does not converge, falls back to the dense eig of ``A``
+(``fallback``, with ``fallback_reason``): the verdict never rests on an unfinished search.
+Cost: the search finds every mode near the boundaries of those regions (the covering cannot
+skip them), so spectra with many modes close to the rightmost one (lightly damped modes along
+the imaginary axis, as the paper's log-uniform draws give) cost many discs.
 """
 
 from __future__ import annotations

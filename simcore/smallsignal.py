@@ -18,8 +18,10 @@ removed by deflation with that vector: a Householder reflector ``H`` maps ``n`` 
 Where the reference is fixed, nothing is removed.
 
 Two methods (``analyse(method=...)``): ``"dense"`` (above: every mode, the state matrix, all
-participation factors) and ``"sparse"`` (``simcore.eigs_sparse``: the sparse pencil, only the
-modes criteria 2 and 3 need, the rightmost and the fastest, certified; no state matrix).
+participation factors) and ``"sparse"`` (``simcore.eigs_sparse``: the sparse pencil; the dense
+eig of the reduced ``A`` up to ``eigs_sparse.DENSE_BELOW`` coordinates, above it a search for the
+modes criteria 2 and 3 need, the rightmost and the fastest, with a covering of the regions
+beyond them; no state matrix).
 ``"auto"`` picks sparse from ``SPARSE_CROSSOVER`` variables on (measured, docs/model.md).
 """
 
