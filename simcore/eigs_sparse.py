@@ -207,10 +207,15 @@ class Pencil:
 
     def dense_a(self) -> np.ndarray:
         """``A`` formed densely from the sparse LU: the fallback only."""
-        if self._lu_aa is None:
-            return (self.J_dd.toarray()) / self.s_d[:, None]
-        X = self._lu_aa.solve(self.J_ad.toarray())
-        return (self.J_dd.toarray() - self.J_da @ X) / self.s_d[:, None]
+        a = self.J_dd.toarray()
+        if self._lu_aa is not None:
+            # only the coordinates that reach the algebraic rows need a solve (e.g. a machine's
+            # angle, not its speed)
+            cols = np.flatnonzero(np.diff(self.J_ad.indptr))
+            if cols.size:
+                X = self._lu_aa.solve(self.J_ad[:, cols].toarray())
+                a[:, cols] -= self.J_da @ X
+        return a / self.s_d[:, None]
 
     # ------------------------------------------------------------------ vectors
     def state_vectors(self, r_d: np.ndarray, l_d: np.ndarray, lam: np.ndarray):
