@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -228,8 +229,13 @@ def _psd(M: np.ndarray) -> np.ndarray:
     return np.all(np.linalg.eigvalsh(sym).min(axis=-1) >= -tol[:, None], axis=1)
 
 
-def run_chunk(spec: CampaignSpec, context: GridContext, indices) -> pd.DataFrame:
+def run_chunk(spec: CampaignSpec, context: GridContext, indices, *,
+              on_progress: Callable[[float], None] | None = None) -> pd.DataFrame:
     """Simulate realisations ``indices`` of ``spec`` as one batch; one row each, by index.
+
+    ``on_progress``: called after each time step with the realisations simulated so far (see
+    :class:`simcore.run.ProgressObserver`; e.g. :class:`campaigns.chunk_progress.ChunkProgress`);
+    it does not change the results.
 
     Columns: ``index``, the draw columns (see :func:`campaigns.sampling.draw`), ``sign``,
     :data:`RESULT_COLUMNS` and ``wall_time_s`` (the chunk's wall time over its size).
@@ -258,7 +264,7 @@ def run_chunk(spec: CampaignSpec, context: GridContext, indices) -> pd.DataFrame
         fleet=context.fleet,
         **scenario_options(spec),
     )
-    table = simulate(scenario, record=False, pf=context.pf).table()
+    table = simulate(scenario, record=False, pf=context.pf, on_progress=on_progress).table()
     extra = [c for c in table.columns if c not in RESULT_COLUMNS]
     table = table[[c for c in RESULT_COLUMNS if c in table.columns] + extra]
     if not valid.all():

@@ -10,9 +10,14 @@
   (``retries=1``); a chunk whose task failed twice is recorded with its error and the campaign goes
   on. A lost worker is handled by dask itself (the task is rescheduled; not counted as a try);
   a chunk the cluster cancels is submitted again (``MAX_RESUBMITS``).
-- Worker processes import only ``campaigns.chunk`` and what it needs, never ``storage``: dask
-  puts each worker's scratch folder, which holds a ``storage`` folder of its own, first on the
-  worker's ``sys.path``, where it would shadow our package.
+- Worker processes import only ``campaigns.chunk`` and what it needs, never ``storage``; and
+  dask's scratch folder (holding a ``storage`` folder of its own that would shadow our package)
+  is taken off every worker's ``sys.path`` (:mod:`campaigns.worker_setup`, registered by
+  :func:`connect`).
+- The loop's parts, one job each, are in :mod:`campaigns.loop`: the submitter, the result sink
+  (the only writer), the progress reporter (stored chunks, and the realisations the chunks in
+  flight simulated so far, published by the workers on a dask event topic) and the cancel
+  check.
 - Only this process writes: the Parquet file of a chunk first, then its record in SQLite, so a
   crash loses at most the chunks in flight. :func:`run_campaign` on an interrupted campaign
   (resume) runs only the chunks that are not done.
@@ -42,18 +47,30 @@ from distributed import Client, LocalCluster, as_completed
 
 from campaigns.analysis import top_configurations
 from campaigns.chunk import pass_context, prepare, run_chunk
+from campaigns.loop import (
+    MAX_RESUBMITS,
+    STATE_POLL_S,  # noqa: F401 (part of this module's interface)
+    TASK_RETRIES,  # noqa: F401 (part of this module's interface)
+    Aborted,
+    CancelCheck,
+    ChunkSubmitter,
+    Detached,
+    Progress,
+    ProgressReporter,
+    ResultSink,
+    fetch_result,
+)
+from campaigns.loop import chunk_counts as _chunk_counts  # noqa: F401 (tests, callers)
 from campaigns.sampling import parameter_arrays
 from campaigns.spec import CampaignSpec, SpecError, load_spec, spec_hash
 from campaigns.watchdog import Watchdog
+from campaigns.worker_setup import ScratchOffPath
 from storage import Store
 from storage.repository import CampaignRecord, NotFound, StorageError
 
 logger = logging.getLogger(__name__)
 
 SCHEDULER_ENV = "GSC_SCHEDULER"
-TASK_RETRIES = 1  # a chunk whose task raised twice is recorded as failed
-MAX_RESUBMITS = 3  # a chunk lost by the cluster (not raised) is submitted again this often
-STATE_POLL_S = 0.5  # s between reads of the campaign's state (cancel) while no chunk lands
 WAIT_S = 0.05  # s between looks at the finished tasks
 
 
@@ -79,10 +96,13 @@ class ClusterSettings:
 
 @contextmanager
 def connect(settings: ClusterSettings) -> Iterator[Client]:
-    """A client for ``settings``; an embedded cluster lives as long as the context."""
+    """A client for ``settings``; an embedded cluster lives as long as the context. Every
+    worker, now or later, gets :class:`campaigns.worker_setup.ScratchOffPath` (its scratch
+    folder, which holds a ``storage`` folder of dask's, is never on its ``sys.path``)."""
     if settings.scheduler:
         client = Client(settings.scheduler)
         try:
+            client.register_plugin(ScratchOffPath())
             yield client
         finally:
             client.close()
@@ -92,24 +112,11 @@ def connect(settings: ClusterSettings) -> Iterator[Client]:
                            dashboard_address=None, host="127.0.0.1")
     client = Client(cluster)
     try:
+        client.register_plugin(ScratchOffPath())
         yield client
     finally:
         client.close()
         cluster.close()
-
-
-@dataclass(frozen=True)
-class Progress:
-    """What a progress display needs, after each finished chunk."""
-
-    total: int
-    done: int
-    stable: int
-    unstable: int
-    failed: int
-    chunks_failed: int
-    rate: float  # realisations/s in this run
-    eta_s: float | None
 
 
 class QueueFullError(RuntimeError):
@@ -204,23 +211,7 @@ def store_resolver(store: Store):
     return resolve
 
 
-def _chunk_counts(df) -> dict[str, int]:
-    rows = len(df)
-    stable = int(df["stable"].sum())
-    failed = int((df["sim_ok"] == False).sum())  # noqa: E712 (nullable boolean: NA is not failed)
-    return {"rows": rows, "stable": stable, "failed": failed, "unstable": rows - stable - failed}
-
-
 FIRST_ERROR_CHARS = 1000  # of a chunk's error quoted in the campaign's error
-RESULT_WAIT_S = 1.0  # s between looks at stop and the watchdog while a result is fetched
-
-
-class _Abort(Exception):  # noqa: N818
-    """The watchdog ends the run (the message is its reason)."""
-
-
-class _Detach(Exception):  # noqa: N818
-    """``stop`` was set while a result was fetched."""
 
 
 def _record_failure(store: Store, campaign_id: str, error: str) -> None:
@@ -250,6 +241,90 @@ def _final_state(store: Store, campaign_id: str) -> CampaignRecord:
     return store.set_state(campaign_id, "completed")
 
 
+
+
+class _Run:
+    """One run of one campaign: the loop over the tasks as they land, joining the parts of
+    :mod:`campaigns.loop` (see :func:`run_campaign`)."""
+
+    def __init__(self, store: Store, client: Client, submitter: ChunkSubmitter,
+                 sink: ResultSink, reporter: ProgressReporter, cancel: CancelCheck,
+                 stop: threading.Event | None, watchdog: Watchdog | None) -> None:
+        self.store, self.client, self.submitter, self.sink = store, client, submitter, sink
+        self.reporter, self.cancel, self.stop, self.watchdog = reporter, cancel, stop, watchdog
+        self.campaign_id = sink.campaign_id
+
+    def loop(self, pending: list[int]) -> tuple[str, str | None]:
+        """Run the ``pending`` chunks to their end; ``("done" | "cancelled" | "stopped" |
+        "aborted", the watchdog's reason)``."""
+        for position, index in enumerate(pending):
+            self.store.mark_chunk_running(self.campaign_id, index)
+            self.submitter.submit(index, priority=-position)  # fair share: k-th chunk at -k
+        queue = as_completed(list(self.submitter.futures))
+        while not queue.is_empty():
+            if self.stop is not None and self.stop.is_set():
+                return "stopped", None
+            if not queue.has_ready():
+                if self.cancel.due():  # a cancel asked for through the database
+                    return "cancelled", None
+                if self.watchdog is not None and (reason := self.watchdog.check()) is not None:
+                    return "aborted", reason
+                self.reporter.flush()
+                time.sleep(WAIT_S)
+                continue
+            for fut in queue.next_batch(block=False):
+                if not self._land(fut, queue):
+                    continue
+                if self.cancel.requested():  # after each chunk: the rest is not stored
+                    return "cancelled", None
+            self.cancel.postpone()
+        return "done", None
+
+    def _land(self, fut, queue) -> bool:
+        """Store (or record as failed) the chunk of a task that ended; ``False`` when it was
+        submitted again instead."""
+        index = self.submitter.pop(fut)
+        if fut.status == "finished":
+            rec = self.sink.chunk_done(index, fetch_result(fut, self.stop, self.watchdog))
+        elif fut.status == "error":
+            exc = fut.exception()
+            logger.warning("chunk %d of %s failed twice: %r", index, self.campaign_id, exc)
+            rec = self.sink.chunk_failed(index, repr(exc))
+        elif (again := self.submitter.resubmit(index)) is not None:  # lost by the cluster
+            logger.warning("chunk %d of %s was %s; resubmitting", index, self.campaign_id,
+                           fut.status)
+            self.reporter.ended(index)
+            queue.add(again)
+            return False
+        else:
+            rec = self.sink.chunk_failed(index, f"task {fut.status} {MAX_RESUBMITS + 1} times")
+        fut.release()
+        if self.watchdog is not None:
+            self.watchdog.progress()
+        self.reporter.stored(index, rec)
+        return True
+
+
+def _subscribe(client: Client, topic: str, reporter: ProgressReporter) -> None:
+    """Feed the chunks' progress events on ``topic`` to ``reporter``."""
+
+    def handle(event) -> None:
+        _, msg = event
+        try:
+            reporter.running(int(msg["chunk"]), int(msg["simulated"]))
+        except (KeyError, TypeError, ValueError):
+            logger.debug("malformed progress event %r", msg)
+
+    client.subscribe_topic(topic, handle)
+
+
+def _unsubscribe(client: Client, topic: str) -> None:
+    try:
+        client.unsubscribe_topic(topic)
+    except Exception:  # the cluster went away: nothing to unsubscribe from
+        logger.debug("unsubscribing %s failed", topic, exc_info=True)
+
+
 def run_campaign(
     store: Store,
     campaign_id: str,
@@ -264,13 +339,16 @@ def run_campaign(
 ) -> CampaignRecord:
     """Run (or resume) campaign ``campaign_id`` to its end; returns its final record.
 
-    ``resolver`` answers ``gsc.base_from`` (default: :func:`store_resolver` of ``store``).
-    ``cancel`` (or the state ``cancelling`` in the database, checked every
-    :data:`STATE_POLL_S`) ends it ``cancelled``; ``stop`` detaches: the tasks in flight are
-    cancelled and the campaign is left ``running`` for a later resume (a service shutting
-    down). ``only_from``: start only a campaign in one of these states (a claim, one
-    transaction; else :class:`storage.repository.InvalidTransition`). ``watchdog``: asked
-    while no chunk lands; a reason from it ends the run ``failed`` with that reason.
+    ``progress``: called after each stored chunk and, at most every
+    :data:`campaigns.loop.PROGRESS_S`, when the chunks in flight simulated more realisations
+    (:class:`Progress`). ``resolver`` answers ``gsc.base_from`` (default:
+    :func:`store_resolver` of ``store``). ``cancel`` (or the state ``cancelling`` in the
+    database, checked every :data:`STATE_POLL_S`) ends it ``cancelled``; ``stop`` detaches:
+    the tasks in flight are cancelled and the campaign is left ``running`` for a later resume
+    (a service shutting down). ``only_from``: start only a campaign in one of these states (a
+    claim, one transaction; else :class:`storage.repository.InvalidTransition`).
+    ``watchdog``: asked while no chunk lands; a reason from it ends the run ``failed`` with
+    that reason.
 
     Every end is recorded: ``completed``; ``failed`` with the error (a chunk not finished, no
     chunk succeeded, the watchdog's reason, or an exception, which is raised again after the
@@ -295,133 +373,47 @@ def run_campaign(
     # and can recompute it if every worker holding it dies (scattered data would be lost)
     shared = client.submit(pass_context, context, key=f"context-{campaign_id[:8]}-{run_id}",
                            pure=False)
-    futures: dict = {}
-    resubmits = dict.fromkeys(pending, 0)
-
-    priorities: dict[int, int] = {}
-
-    def submit(index: int, priority: int | None = None):
-        if priority is not None:
-            priorities[index] = priority
-        fut = client.submit(run_chunk, spec, shared, list(rec.chunk_range(index)),
-                            key=f"chunk-{campaign_id[:8]}-{index}-{run_id}-{resubmits[index]}",
-                            retries=TASK_RETRIES, pure=False,
-                            priority=priorities.get(index, 0))
-        futures[fut] = index
-        return fut
-
-    t0 = time.perf_counter()
-    done_now = 0
-    cancelled = stopped = False
-    abort: str | None = None  # the watchdog's reason
-    next_check = time.monotonic() + STATE_POLL_S
-
-    def cancel_requested() -> bool:
-        return (cancel is not None and cancel.is_set()) or store.get_campaign(
-            campaign_id).state == "cancelling"
-
-    def fetch(fut):
-        """The chunk's table. A result lost with its worker is recomputed by dask, so wait
-        for it while asking ``stop`` and the watchdog."""
-        while True:
-            try:
-                return fut.result(timeout=RESULT_WAIT_S)
-            except TimeoutError:
-                if stop is not None and stop.is_set():
-                    raise _Detach from None
-                if watchdog is not None and (reason := watchdog.check()) is not None:
-                    raise _Abort(reason) from None
-
+    topic = f"gsc-progress-{campaign_id[:8]}-{run_id}"
+    reporter = ProgressReporter(progress, store.get_campaign(campaign_id))
+    submitter = ChunkSubmitter(client, run_chunk, spec, shared, rec, run_id,
+                               progress_topic=topic)
+    run = _Run(store, client, submitter, ResultSink(store, campaign_id), reporter,
+               CancelCheck(store, campaign_id, cancel), stop, watchdog)
+    _subscribe(client, topic, reporter)
     try:
-        for position, index in enumerate(pending):
-            store.mark_chunk_running(campaign_id, index)
-            # dask runs higher priorities first: each campaign's k-th chunk gets -k, so
-            # campaigns running at once on one cluster take turns (fair share) instead of
-            # queueing whole
-            submit(index, priority=-position)
-        queue = as_completed(list(futures))
-        while not queue.is_empty():
-            if stop is not None and stop.is_set():
-                stopped = True
-                break
-            if not queue.has_ready():
-                if time.monotonic() >= next_check:  # a cancel asked for through the database
-                    next_check = time.monotonic() + STATE_POLL_S
-                    if cancel_requested():
-                        cancelled = True
-                        break
-                if watchdog is not None and (abort := watchdog.check()) is not None:
-                    break
-                time.sleep(WAIT_S)
-                continue
-            for fut in queue.next_batch(block=False):
-                index = futures.pop(fut)
-                if fut.status == "finished":
-                    df = fetch(fut)
-                    store.write_chunk(campaign_id, index, df)
-                    counts = _chunk_counts(df)
-                    rec = store.record_chunk(campaign_id, index, wall_s=float(
-                        df["wall_time_s"].sum()), **counts)
-                    done_now += counts["rows"]
-                elif fut.status == "error":
-                    exc = fut.exception()
-                    logger.warning("chunk %d of %s failed twice: %r", index, campaign_id, exc)
-                    rec = store.record_chunk_failure(campaign_id, index, repr(exc),
-                                                     attempts=TASK_RETRIES + 1)
-                elif resubmits[index] < MAX_RESUBMITS:  # lost (cancelled by the cluster): again
-                    resubmits[index] += 1
-                    logger.warning("chunk %d of %s was %s; resubmitting", index, campaign_id,
-                                   fut.status)
-                    queue.add(submit(index))
-                    continue
-                else:
-                    rec = store.record_chunk_failure(
-                        campaign_id, index, f"task {fut.status} {MAX_RESUBMITS + 1} times",
-                        attempts=TASK_RETRIES + 1)
-                fut.release()
-                if watchdog is not None:
-                    watchdog.progress()
-                if progress is not None:
-                    rate = done_now / max(time.perf_counter() - t0, 1e-9)
-                    left = rec.total - rec.done
-                    progress(Progress(rec.total, rec.done, rec.stable, rec.unstable, rec.failed,
-                                      rec.chunks_failed, rate, left / rate if rate > 0 else None))
-                if cancel_requested():  # after each chunk: the rest of the batch is not stored
-                    cancelled = True
-                    break
-            if cancelled:
-                break
-            next_check = time.monotonic() + STATE_POLL_S
+        end, reason = run.loop(pending)
     except KeyboardInterrupt:
-        cancelled = True
-    except _Detach:
-        stopped = True
-    except _Abort as exc:
-        abort = str(exc)
+        end, reason = "cancelled", None
+    except Detached:
+        end, reason = "stopped", None
+    except Aborted as exc:
+        end, reason = "aborted", str(exc)
     except Exception as exc:  # storage refused a write, the cluster went away, ...
-        _cancel_quietly(client, [*futures, shared])
+        submitter.cancel_all()
         logger.error("campaign %s: the run failed: %s: %s", campaign_id, type(exc).__name__,
                      str(exc)[:300], exc_info=not isinstance(exc, StorageError | OSError))
         _record_failure(store, campaign_id, f"run failed: {type(exc).__name__}: "
                                             f"{str(exc)[:FIRST_ERROR_CHARS]}")
         raise
-    if cancelled or stopped or abort is not None:
-        _cancel_quietly(client, [*futures, shared])
-    if stopped:  # left running: the next run_campaign on it resumes the missing chunks
-        logger.info("campaign %s detached with %d chunk(s) in flight", campaign_id, len(futures))
+    finally:
+        _unsubscribe(client, topic)
+    return _settle(store, submitter, campaign_id, end, reason)
+
+
+def _settle(store: Store, submitter: ChunkSubmitter, campaign_id: str, end: str,
+            reason: str | None) -> CampaignRecord:
+    """Record how the loop ended (see :meth:`_Run.loop`); the tasks left are cancelled."""
+    if end != "done":
+        submitter.cancel_all()
+    if end == "stopped":  # left running: the next run_campaign on it resumes the missing chunks
+        logger.info("campaign %s detached with %d chunk(s) in flight", campaign_id,
+                    len(submitter.futures))
         return store.get_campaign(campaign_id)
-    if cancelled:
+    if end == "cancelled":
         if store.get_campaign(campaign_id).state == "running":
             store.request_cancel(campaign_id)
         return store.set_state(campaign_id, "cancelled")
-    if abort is not None:
-        logger.error("campaign %s: %s", campaign_id, abort)
-        return store.set_state(campaign_id, "failed", error=abort)
+    if end == "aborted":
+        logger.error("campaign %s: %s", campaign_id, reason)
+        return store.set_state(campaign_id, "failed", error=reason)
     return _final_state(store, campaign_id)
-
-
-def _cancel_quietly(client: Client, futures: list) -> None:
-    try:
-        client.cancel(futures)
-    except Exception:
-        logger.warning("cancelling %d task(s) failed", len(futures), exc_info=True)

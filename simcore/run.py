@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -118,11 +119,31 @@ class RunResult:
         return {f"coi_{k}": self.coi[k] for k in COI_COLUMNS}
 
 
+class ProgressObserver:
+    """Calls ``on_progress(simulated)`` at the start and after every accepted step, with the
+    realisations of the batch simulated so far: ``(B,)`` those that failed or are skipped
+    count whole, the others by the share of ``t_end`` integrated (a float in ``[0, B]``)."""
+
+    def __init__(self, t_end: float, on_progress: Callable[[float], None]) -> None:
+        self.t_end, self.on_progress = t_end, on_progress
+
+    def start(self, t: float, z: np.ndarray, offset: np.ndarray) -> None:
+        self.on_progress(0.0)
+
+    def step(self, t0: float, t1: float, z0: np.ndarray, z1: np.ndarray, offset: np.ndarray,
+             alive: np.ndarray) -> None:
+        n_alive = int(np.count_nonzero(alive))
+        self.on_progress(alive.size - n_alive + n_alive * min(1.0, t1 / self.t_end))
+
+
 def simulate(scenario: Scenario, record: bool | list[str] = True,
-             pf: PowerFlowResult | None = None) -> RunResult:
+             pf: PowerFlowResult | None = None,
+             on_progress: Callable[[float], None] | None = None) -> RunResult:
     """Run ``scenario``. ``record``: ``True`` keeps the trajectory of every variable, a list of
     names (``layout.state_names`` / ``algeb_names``, e.g. ``["v_5", "gsc_1.omega"]``) keeps
-    those, ``False`` none (campaigns: the metrics are computed on the fly).
+    those, ``False`` none (campaigns: the metrics are computed on the fly). ``on_progress``:
+    called during the time-domain run with the realisations simulated so far (see
+    :class:`ProgressObserver`).
 
     With ``scenario.screen_eigen`` the realisations that fail criterion 2 or 3 are not
     simulated: their verdict (unstable) is the same, their time-domain results are NA/NaN."""
@@ -169,6 +190,8 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
     if scenario.screen_eigen:
         eig_stable, eig_fast = eigen_criteria(ss.eigenvalues, scenario.criteria.t_min)
         simulated = eig_stable & eig_fast
+    if on_progress is not None:
+        observers.append(ProgressObserver(opt.t_end, on_progress))
     integ = TrapezoidIntegrator(system, opt).run(list(scenario.events), observers,
                                                  skip=~simulated)
     walls["simulation"] = time.perf_counter() - t0

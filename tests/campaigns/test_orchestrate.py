@@ -73,7 +73,7 @@ def make_spec(chunk_size: int = 16, n: int = N):
     )
 
 
-def failing_run_chunk(spec, context, indices):
+def failing_run_chunk(spec, context, indices, **kwargs):
     """run_chunk, except that the chunk starting at FAILING_START raises (every attempt).
 
     Module level, so the workers import it by reference; the log file's path comes from the
@@ -82,7 +82,7 @@ def failing_run_chunk(spec, context, indices):
         with open(os.environ[FAIL_LOG_ENV], "a") as f:
             f.write(f"{os.getpid()}\n")
         raise RuntimeError(f"injected failure of chunk at {FAILING_START}")
-    return run_chunk(spec, context, indices)
+    return run_chunk(spec, context, indices, **kwargs)
 
 
 @pytest.fixture(scope="module")
@@ -99,6 +99,17 @@ def client(fail_log):
         with connect(ClusterSettings(workers=2)) as c:
             c.wait_for_workers(2)
             yield c
+
+
+def stored_reports(seen: list, start: tuple[int, int] = (0, 0)) -> list:
+    """The progress reports sent when a chunk landed (stored or failed): the others report
+    the chunks in flight and leave ``done`` and ``chunks_failed`` as they were."""
+    out, last = [], start
+    for p in seen:
+        if (p.done, p.chunks_failed) != last:
+            out.append(p)
+            last = (p.done, p.chunks_failed)
+    return out
 
 
 def run(tmp_path: Path, name: str, spec, client, **kwargs):
@@ -140,7 +151,11 @@ def test_campaign_runs_to_completed(reference):
     stable = int(df["stable"].sum())
     assert (rec.stable, rec.failed, rec.unstable) == (stable, failed, N - stable - failed)
     assert rec.stable > 0 and rec.unstable > 0  # LOOSE criteria: both verdicts occur
-    # one progress report per chunk, done increasing to the total
+    # one progress report per chunk, done increasing to the total; between them, the chunks in
+    # flight move ``simulated``
+    assert [p.simulated for p in seen] == sorted(p.simulated for p in seen)
+    assert all(p.done <= p.simulated <= N for p in seen)
+    seen = stored_reports(seen)
     assert len(seen) == 4
     dones = [p.done for p in seen]
     assert dones == sorted(dones) and len(set(dones)) == 4 and dones[-1] == N
@@ -152,7 +167,8 @@ def test_cancel_keeps_finished_chunks_and_resume_completes(reference, client, tm
     _, ref, _ = reference
     cancel = threading.Event()
     store, rec = run(
-        tmp_path, "cancel", make_spec(16), client, progress=lambda p: cancel.set(), cancel=cancel
+        tmp_path, "cancel", make_spec(16), client, progress=lambda p: p.done and cancel.set(),
+        cancel=cancel
     )
     assert rec.state == "cancelled"
     assert (rec.chunks_done, rec.done) == (1, 16)  # the loop stops after the first chunk
@@ -163,7 +179,8 @@ def test_cancel_keeps_finished_chunks_and_resume_completes(reference, client, tm
     seen = []
     rec = run_campaign(store, rec.id, client, progress=seen.append)  # resume
     assert rec.state == "completed" and (rec.done, rec.chunks_done) == (N, 4)
-    assert [p.done for p in seen] == [32, 48, 64]  # only the missing chunks ran
+    # only the missing chunks ran
+    assert [p.done for p in stored_reports(seen, start=(16, 0))] == [32, 48, 64]
     df = store.read_results(rec.id)
     assert len(df) == N and df["index"].is_unique
     assert_same_verdicts(ref, df, make_spec().draw_columns)
@@ -176,7 +193,8 @@ def test_cancel_requested_through_the_database(client, tmp_path):
     """Another process's ``request_cancel`` (state ``cancelling``) stops the run too."""
     store = Store.open(tmp_path / "db-cancel")
     rec = submit_campaign(store, make_spec(16), code_version="test")
-    rec = run_campaign(store, rec.id, client, progress=lambda p: store.request_cancel(rec.id))
+    rec = run_campaign(store, rec.id, client,
+                       progress=lambda p: p.done and store.request_cancel(rec.id))
     assert rec.state == "cancelled" and (rec.chunks_done, rec.done) == (1, 16)
     assert len(store.read_results(rec.id)) == 16
 
@@ -195,7 +213,7 @@ def test_chunk_that_raises_is_retried_then_recorded_failed(client, fail_log, tmp
     assert len(fail_log.read_text().splitlines()) == 2  # first try and dask's one retry
     df = store.read_results(rec.id)
     assert len(df) == N - 16 and not df["index"].between(16, 31).any()
-    assert seen[-1].chunks_failed == 1 and len(seen) == 4
+    assert seen[-1].chunks_failed == 1 and len(stored_reports(seen)) == 4
     # given up on: a resume has nothing left to run
     assert store.pending_chunks(rec.id) == []
 
