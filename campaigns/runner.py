@@ -51,11 +51,13 @@ IDLE_POLL_S = 1.0  # s between looks at the queue when nothing wakes the runner
 @dataclass(frozen=True)
 class LiveProgress:
     """The latest progress of a campaign this runner runs: ``rate`` in realisations/s over this
-    run, ``eta_s`` in s (``None`` before the first chunk)."""
+    run, ``eta_s`` in s (``None`` before the first report), ``simulated``: realisations
+    simulated so far, the chunks in flight included (see :class:`campaigns.loop.Progress`)."""
 
     rate: float | None
     eta_s: float | None
     updated: float  # time.time()
+    simulated: int | None = None
 
 
 class CampaignRunner:
@@ -218,7 +220,8 @@ class CampaignRunner:
     def _run(self, campaign_id: str, claim_from: str) -> None:
         def progress(p: Progress) -> None:
             with self._lock:
-                self._live[campaign_id] = LiveProgress(p.rate, p.eta_s, time.time())
+                self._live[campaign_id] = LiveProgress(p.rate, p.eta_s, time.time(),
+                                                       p.simulated)
 
         watchdog = None if self.no_workers_s is None else Watchdog(self.client,
                                                                    self.no_workers_s)

@@ -3,8 +3,10 @@ stable share, numerical failures, realisations/s, elapsed and ETA), and the dask
 (port in use, nanny restarts, worker warnings) kept out of it, in ``dask.log`` in the data
 directory.
 
-The bar moves when a chunk is stored (the results land per chunk: a batched simulation
-finishes all its realisations together), and its clock and ETA tick in between.
+The bar counts realisations: it moves while a chunk runs (``Progress.simulated``: a chunk's
+realisations count by the share of ``t_end`` integrated, those that failed or were screened out
+whole, published by the workers), and the stable share and the unstable counts move when a
+chunk is stored (verdicts are known then).
 """
 
 from __future__ import annotations
@@ -61,7 +63,7 @@ class ProgressBar:
                   "rate": f"{p.rate:7.1f}/s"}
         if self._task is None:
             self._task = self._progress.add_task(self._label, total=p.total, **fields)
-        self._progress.update(self._task, completed=p.done, **fields)
+        self._progress.update(self._task, completed=p.simulated, **fields)
 
 
 @contextmanager

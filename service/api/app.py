@@ -64,8 +64,12 @@ def _open(settings: ServiceSettings, stack: contextlib.ExitStack) -> Services:
     stack.callback(runner.stop)  # first out: detach the running campaigns
     resim = ResimPool(settings.resim_workers, settings.max_resim_per_key)
     stack.callback(resim.close)
+    def simulated(campaign_id: str) -> int | None:
+        live = runner.live(campaign_id)
+        return None if live is None else live.simulated
+
     hub = EventHub(store, poll_s=settings.events_poll_s, max_streams=settings.max_streams,
-                   max_streams_per_key=settings.max_streams_per_key)
+                   max_streams_per_key=settings.max_streams_per_key, live=simulated)
     return Services(settings=settings, store=store, client=client, runner=runner, events=hub,
                     resim=resim)
 

@@ -65,6 +65,7 @@ class Feed:
     deleted: bool = False
     events: list[str] = field(default_factory=list)
     version: int = 0
+    simulated: int | None = None  # the runner's live count (chunks in flight included)
     streams: int = 0
     changed: asyncio.Condition = field(default_factory=asyncio.Condition)
     task: asyncio.Task | None = None
@@ -78,8 +79,12 @@ class EventHub:
     """The feeds of the campaigns that event streams follow, and the stream counts."""
 
     def __init__(self, store: Store, *, poll_s: float, max_streams: int,
-                 max_streams_per_key: int):
+                 max_streams_per_key: int,
+                 live: Callable[[str], int | None] | None = None):
+        """``live(campaign_id)``: realisations simulated so far by a campaign this process
+        runs (``None`` otherwise); a change of it is a change of the feed."""
         self.store = store
+        self.live = live
         self.poll_s = poll_s
         self.max_streams = max_streams
         self.max_streams_per_key = max_streams_per_key
@@ -148,8 +153,10 @@ class EventHub:
                         chunks = await run_in_threadpool(self.store.get_chunks, feed.campaign_id)
                         feed.events = progress_events(chunks)
                         chunk_key = key
-                    changed = feed.record != rec or feed.version == 0
-                    feed.record = rec
+                    simulated = self.live(feed.campaign_id) if self.live else None
+                    changed = (feed.record != rec or feed.version == 0
+                               or simulated != feed.simulated)
+                    feed.record, feed.simulated = rec, simulated
                 except NotFound:
                     feed.deleted, changed = True, True
                 except StorageError as exc:  # the database is busy or gone for a moment

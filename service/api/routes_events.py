@@ -3,7 +3,8 @@
 Events:
 
 - ``state`` (no id): the campaign as ``GET /campaigns/{id}`` shows it, sent first and whenever
-  its state or counts change.
+  its state or counts change, ``counts.simulated`` included: it moves while chunks run
+  (polled every ``events_poll_s``).
 - ``progress`` with id ``k`` (1, 2, ...): the ``k``-th chunk that finished (by finish time),
   ``{"seq", "chunk", "chunk_state", "rows", "done", "stable", "unstable", "failed",
   "chunks_finished"}`` (counts: realisations up to and including that chunk). A client that
@@ -93,7 +94,8 @@ async def _stream(svc: Services, hub: EventHub, campaign_id: str, after: int,
                     return
                 events = feed.events[after:]
                 after = max(after, len(feed.events))
-                key = (rec.state, rec.done, rec.chunks_done, rec.chunks_failed, rec.error)
+                key = (rec.state, rec.done, rec.chunks_done, rec.chunks_failed, rec.error,
+                       feed.simulated)
                 if key != last_state:
                     events.append(sse("state", svc.out(rec).model_dump(mode="json")))
                     last_state = key

@@ -24,6 +24,9 @@ class Counts(BaseModel):
                                       "(done = stable + unstable)")
     failed: int = Field(description="realisations whose simulation failed numerically "
                                     "(counted in unstable too)")
+    simulated: int = Field(description="realisations simulated so far, the chunks still "
+                                       "running included (estimated from the share of t_end "
+                                       "they integrated; equal to done when none runs)")
 
 
 class ChunkCounts(BaseModel):
@@ -48,7 +51,7 @@ class CampaignOut(BaseModel):
     state: State
     counts: Counts
     chunks: ChunkCounts
-    progress: float = Field(description="counts.done / counts.total, in [0, 1]")
+    progress: float = Field(description="counts.simulated / counts.total, in [0, 1]")
     realisations_per_s: float | None = Field(
         description="while running: over this run; after it: over the runs' wall time")
     eta_s: float | None = Field(description="seconds left (running campaigns)")
@@ -145,6 +148,7 @@ def campaign_out(rec: CampaignRecord, live: LiveProgress | None, *,
     the database refused writes (the stored state is still active): shown as ``failed``."""
     base = f"{API_PREFIX}/campaigns/{rec.id}"
     rate = eta = None
+    simulated = rec.done
     state, error = rec.state, rec.error
     if unsettled is not None and rec.state in ("running", "cancelling"):
         state = "failed"
@@ -152,6 +156,8 @@ def campaign_out(rec: CampaignRecord, live: LiveProgress | None, *,
     elif rec.state in ("running", "cancelling"):
         if live is not None:
             rate, eta = _finite(live.rate), _finite(live.eta_s)
+            if live.simulated is not None:
+                simulated = min(rec.total, max(rec.done, live.simulated))
         elif rec.started_at is not None and rec.done:
             elapsed = (datetime.now(UTC) - rec.started_at).total_seconds()
             rate = rec.done / elapsed if elapsed > 0 else None
@@ -160,9 +166,11 @@ def campaign_out(rec: CampaignRecord, live: LiveProgress | None, *,
     return CampaignOut(
         id=rec.id, name=rec.name, state=state,
         counts=Counts(total=rec.total, done=rec.done, stable=rec.stable,
-                      unstable=rec.unstable + rec.failed, failed=rec.failed),
+                      unstable=rec.unstable + rec.failed, failed=rec.failed,
+                      simulated=simulated),
         chunks=ChunkCounts(total=rec.n_chunks, done=rec.chunks_done, failed=rec.chunks_failed),
-        progress=rec.progress, realisations_per_s=rate, eta_s=eta,
+        progress=simulated / rec.total if rec.total else 1.0, realisations_per_s=rate,
+        eta_s=eta,
         created_at=rec.created_at, started_at=rec.started_at, finished_at=rec.finished_at,
         wall_s=rec.wall_s, error=error, spec_hash=rec.spec_hash,
         code_version=rec.code_version,

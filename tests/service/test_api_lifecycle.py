@@ -67,8 +67,8 @@ def test_submit_answers_202_with_location_and_the_campaign(client):
     assert r.headers["location"] == f"{API}/campaigns/{body['id']}"
     assert len(body["id"]) == 32 and body["state"] in ("queued", "running")
     assert body["name"] == "submit-check"
-    assert body["counts"] == {"total": 64, "done": 0, "stable": 0, "unstable": 0, "failed": 0} \
-        or body["state"] == "running"
+    assert body["counts"] == {"total": 64, "done": 0, "stable": 0, "unstable": 0, "failed": 0,
+                              "simulated": 0} or body["state"] == "running"
     assert body["spec"]["n_realisations"] == 64 and body["spec"]["simulation"]["t_end"] == 3.0
     assert body["spec"]["simulation"]["dt"] == 0.01  # merged, not replaced
     wait_for(client, body["id"])
@@ -254,6 +254,23 @@ def test_events_stream_progress_and_resume_with_last_event_id(client):
     assert [e["id"] for e in again if e["event"] == "progress"] == ["3", "4"]
     assert [e["data"] for e in again if e["event"] == "progress"] == [
         e["data"] for e in progress[2:]]
+
+
+def test_one_chunk_campaign_moves_in_the_campaign_object_and_the_events(client):
+    """Progress per realisation: a single chunk of 96 shows more than two values of
+    counts.simulated (and of progress) before it ends, in the SSE state events."""
+    n = 96
+    body = preset_body(n, n, seed=11, name="one-chunk", simulation={"t_end": 6.0})
+    cid = client.post(f"{API}/campaigns", json=body, headers=WRITE).json()["id"]
+    with client.stream("GET", f"{API}/campaigns/{cid}/events", headers=READ) as stream:
+        events = parse_sse("".join(stream.iter_text()))
+    states = [e["data"] for e in events if e["event"] == "state"]
+    before = [s["counts"]["simulated"] for s in states if s["counts"]["done"] == 0]
+    assert len(set(before)) > 2, before
+    assert before == sorted(before) and all(0 <= v < n for v in before)
+    assert all(s["progress"] == pytest.approx(s["counts"]["simulated"] / n) for s in states)
+    end = client.get(f"{API}/campaigns/{cid}", headers=READ).json()
+    assert end["state"] == "completed" and end["counts"]["simulated"] == end["counts"]["done"] == n
 
 
 def test_cancel_keeps_finished_chunks_and_delete_is_refused_while_running(client, data_dir):
