@@ -12,6 +12,7 @@ them in its loop:
   campaign's state ``cancelling`` in the database (read at most every :data:`STATE_POLL_S`).
 - :func:`fetch_result`: a finished task's table, asking ``stop`` and the watchdog while dask
   recomputes a result lost with its worker.
+- :func:`subscribe_progress`: the chunks' progress events (a dask topic) fed to a reporter.
 """
 
 from __future__ import annotations
@@ -272,3 +273,24 @@ def fetch_result(fut: Future, stop: threading.Event | None = None,
                 raise Detached from None
             if watchdog is not None and (reason := watchdog.check()) is not None:
                 raise Aborted(reason) from None
+
+
+def subscribe_progress(client: Client, topic: str, reporter: ProgressReporter) -> None:
+    """Feed the chunks' progress events on ``topic`` to ``reporter``."""
+
+    def handle(event) -> None:
+        _, msg = event
+        try:
+            reporter.running(int(msg["chunk"]), int(msg["simulated"]))
+        except (KeyError, TypeError, ValueError):
+            logger.debug("malformed progress event %r", msg)
+
+    client.subscribe_topic(topic, handle)
+
+
+def unsubscribe_progress(client: Client, topic: str) -> None:
+    """Stop feeding ``topic``'s events (a cluster gone meanwhile is not an error)."""
+    try:
+        client.unsubscribe_topic(topic)
+    except Exception:  # the cluster went away: nothing to unsubscribe from
+        logger.debug("unsubscribing %s failed", topic, exc_info=True)

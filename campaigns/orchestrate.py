@@ -59,6 +59,8 @@ from campaigns.loop import (
     ProgressReporter,
     ResultSink,
     fetch_result,
+    subscribe_progress,
+    unsubscribe_progress,
 )
 from campaigns.loop import chunk_counts as _chunk_counts  # noqa: F401 (tests, callers)
 from campaigns.sampling import parameter_arrays
@@ -305,26 +307,6 @@ class _Run:
         return True
 
 
-def _subscribe(client: Client, topic: str, reporter: ProgressReporter) -> None:
-    """Feed the chunks' progress events on ``topic`` to ``reporter``."""
-
-    def handle(event) -> None:
-        _, msg = event
-        try:
-            reporter.running(int(msg["chunk"]), int(msg["simulated"]))
-        except (KeyError, TypeError, ValueError):
-            logger.debug("malformed progress event %r", msg)
-
-    client.subscribe_topic(topic, handle)
-
-
-def _unsubscribe(client: Client, topic: str) -> None:
-    try:
-        client.unsubscribe_topic(topic)
-    except Exception:  # the cluster went away: nothing to unsubscribe from
-        logger.debug("unsubscribing %s failed", topic, exc_info=True)
-
-
 def run_campaign(
     store: Store,
     campaign_id: str,
@@ -379,7 +361,7 @@ def run_campaign(
                                progress_topic=topic)
     run = _Run(store, client, submitter, ResultSink(store, campaign_id), reporter,
                CancelCheck(store, campaign_id, cancel), stop, watchdog)
-    _subscribe(client, topic, reporter)
+    subscribe_progress(client, topic, reporter)
     try:
         end, reason = run.loop(pending)
     except KeyboardInterrupt:
@@ -396,7 +378,7 @@ def run_campaign(
                                             f"{str(exc)[:FIRST_ERROR_CHARS]}")
         raise
     finally:
-        _unsubscribe(client, topic)
+        unsubscribe_progress(client, topic)
     return _settle(store, submitter, campaign_id, end, reason)
 
 

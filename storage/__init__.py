@@ -1,4 +1,5 @@
-"""Campaign storage: SQLite (SQLAlchemy 2.0, WAL) for campaigns and chunks, Parquet for results.
+"""Campaign storage: SQLite (SQLAlchemy 2.0, WAL) for campaigns, chunks and tunings, Parquet for
+results.
 
 Nothing else in the product touches files or the database. Entry point: :class:`Store`
 (``Store.open(data_dir)``); :mod:`storage.parquet` holds the file layer it uses.
@@ -20,12 +21,14 @@ from storage.repository import (
     Store,
 )
 from storage.tables import CAMPAIGN_STATES, CHUNK_STATES
+from storage.tunings import TUNING_STATES, TuningRecord, TuningStore
 
 __all__ = [
     "CAMPAIGN_STATES",
     "CHUNK_STATES",
     "MAX_ATTEMPTS",
     "TRANSITIONS",
+    "TUNING_STATES",
     "CampaignBusyError",
     "CampaignRecord",
     "CaseRecord",
@@ -38,6 +41,8 @@ __all__ = [
     "ResultsError",
     "StorageError",
     "Store",
+    "TuningRecord",
+    "TuningStore",
     "create_schema",
     "make_engine",
     "session_factory",

@@ -55,6 +55,7 @@ MAX_ID_ECHO = 80
 
 def _open(settings: ServiceSettings, stack: contextlib.ExitStack) -> Services:
     store = stack.enter_context(Store.open(settings.data_dir))
+    routes_tunings.recover(store)  # tunings a stopped process left running
     cluster = ClusterSettings(scheduler=settings.scheduler,
                               workers=None if settings.scheduler else settings.workers)
     client = stack.enter_context(connect(cluster))
@@ -70,8 +71,10 @@ def _open(settings: ServiceSettings, stack: contextlib.ExitStack) -> Services:
 
     hub = EventHub(store, poll_s=settings.events_poll_s, max_streams=settings.max_streams,
                    max_streams_per_key=settings.max_streams_per_key, live=simulated)
-    return Services(settings=settings, store=store, client=client, runner=runner, events=hub,
-                    resim=resim)
+    svc = Services(settings=settings, store=store, client=client, runner=runner, events=hub,
+                   resim=resim)
+    stack.callback(svc.stopping.set)  # first out: the tunings' threads stop waiting
+    return svc
 
 
 @asynccontextmanager

@@ -109,6 +109,7 @@ class Services:
     events: EventHub
     resim: ResimPool
     cache: ProductCache = field(default_factory=ProductCache)
+    stopping: threading.Event = field(default_factory=threading.Event)  # set at shutdown
 
     def out(self, rec: CampaignRecord, *, with_spec: bool = False) -> CampaignOut:
         """``rec`` as the API shows it, with this runner's live progress."""

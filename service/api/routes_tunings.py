@@ -1,29 +1,35 @@
 """``/tunings``: minimise mu_ts subject to the stability criteria (campaigns.tune: Optuna, one
 batch of realisations per generation). Each generation is queued as a campaign and run by the
-service's own runner, on its dask cluster and storage, like any submission; the tuning itself
-lives in this process (``GET /tunings/{id}`` while the service runs; its generations stay in
-the store, linked by ``origin: {campaign: TUNING_ID, kind: "tune"}``).
+service's own runner, on its dask cluster and storage, like any submission (linked by
+``origin: {campaign: TUNING_ID, kind: "tune"}``). The tuning runs in a thread of this process;
+its record (state, generations as they end, result) is in the SQLite store
+(:class:`storage.TuningStore`), so ``GET /tunings`` and ``GET /tunings/{id}`` answer after a
+restart too. A tuning that was running when the service stopped is ``failed`` with an error
+saying so when the service starts again (:func:`recover`); its generations are kept.
 """
 
 from __future__ import annotations
 
+import json
+import logging
 import threading
-import time
 import uuid
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
+from fastapi import APIRouter, Depends, Query, Request, Response, status
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from campaigns.orchestrate import submit_campaign
 from campaigns.spec import CampaignSpec
 from campaigns.tune import tune
-from service.api.auth import read_access, write_access
-from service.api.deps import Services, services
+from service.api.auth import client_identity, read_access, write_access
+from service.api.deps import Services, check_page, services
 from service.api.schemas import API_PREFIX, Problem
 from service.api.submit import BodyError, build_spec
+from storage import Store, TuningRecord, TuningStore
 
+logger = logging.getLogger(__name__)
 router = APIRouter(tags=["tunings"])
 
 POLL_S = 0.2  # s between looks at a generation's campaign
@@ -48,10 +54,27 @@ class TuningOut(BaseModel):
     error: str | None = None
 
 
-def _registry(request: Request) -> dict[str, dict[str, Any]]:
-    if not hasattr(request.app.state, "tunings"):
-        request.app.state.tunings = {}
-    return request.app.state.tunings
+class TuningList(BaseModel):
+    items: list[TuningOut]
+    count: int = Field(description="tunings in this page")
+
+
+def _out(rec: TuningRecord) -> TuningOut:
+    return TuningOut(id=rec.id, state=rec.state, budget=rec.budget,
+                     generations=rec.generations, result=rec.result, error=rec.error)
+
+
+def recover(store: Store) -> list[str]:
+    """At start: the tunings a stopped process left ``running`` are ``failed`` (their thread
+    is gone); their ids."""
+    ids = TuningStore(store).fail_interrupted()
+    for tid in ids:
+        logger.info("tuning %s was left running: now failed (interrupted)", tid)
+    return ids
+
+
+class _Stopping(Exception):  # noqa: N818
+    """The service stops: the tuning is left ``running`` (:func:`recover` at the next start)."""
 
 
 def _run_generation(svc: Services, spec: CampaignSpec):
@@ -60,18 +83,25 @@ def _run_generation(svc: Services, spec: CampaignSpec):
     rec = submit_campaign(svc.store, spec, code_version=version())
     svc.runner.notify()
     while (rec := svc.store.get_campaign(rec.id)).state not in ENDED:
-        time.sleep(POLL_S)
+        if svc.stopping.wait(POLL_S):
+            raise _Stopping
     return rec
 
 
-def _worker(svc: Services, entry: dict[str, Any], spec: CampaignSpec, body: TuningIn) -> None:
+def _worker(svc: Services, tuning_id: str, spec: CampaignSpec, body: TuningIn) -> None:
+    tunings = TuningStore(svc.store)
     try:
-        entry["result"] = tune(svc.store, spec, body.budget,
-                               lambda s: _run_generation(svc, s), batch=body.batch,
-                               tuning_id=entry["id"], on_generation=entry["generations"].append)
-        entry["state"] = "completed"
+        result = tune(svc.store, spec, body.budget, lambda s: _run_generation(svc, s),
+                      batch=body.batch, tuning_id=tuning_id,
+                      on_generation=lambda g: tunings.add_generation(tuning_id, g))
+        tunings.finish(tuning_id, result=result)
+    except _Stopping:
+        logger.info("tuning %s left running: the service stops", tuning_id)
     except Exception as exc:  # reported through GET /tunings/{id}
-        entry["state"], entry["error"] = "failed", f"{type(exc).__name__}: {exc}"
+        try:
+            tunings.finish(tuning_id, error=f"{type(exc).__name__}: {exc}")
+        except Exception:  # the database refuses: the next start marks it interrupted
+            logger.exception("tuning %s: cannot record its failure", tuning_id)
 
 
 @router.post("/tunings", status_code=status.HTTP_202_ACCEPTED, response_model=TuningOut,
@@ -92,23 +122,34 @@ async def start(
         if isinstance(detail, list):  # name the field inside the body
             detail = [{**d, "loc": ["body", "spec", *d.get("loc", [])[1:]]} for d in detail]
         return JSONResponse({"detail": detail}, status_code=exc.status)
-    entry = {"id": uuid.uuid4().hex, "state": "running", "budget": body.budget,
-             "generations": [], "result": None, "error": None}
-    _registry(request)[entry["id"]] = entry
-    threading.Thread(target=_worker, args=(svc, entry, spec, body), daemon=True,
-                     name=f"tuning-{entry['id'][:8]}").start()
-    response.headers["Location"] = f"{API_PREFIX}/tunings/{entry['id']}"
-    return TuningOut(**entry)
+    tuning_id = uuid.uuid4().hex
+    rec = await svc.in_thread(TuningStore(svc.store).create, tuning_id=tuning_id,
+                              budget=body.budget, spec_json=json.dumps(spec.model_dump(
+                                  mode="json"), sort_keys=True),
+                              submitter=client_identity(request))
+    threading.Thread(target=_worker, args=(svc, tuning_id, spec, body), daemon=True,
+                     name=f"tuning-{tuning_id[:8]}").start()
+    response.headers["Location"] = f"{API_PREFIX}/tunings/{tuning_id}"
+    return _out(rec)
+
+
+@router.get("/tunings", response_model=TuningList, summary="tunings, newest first")
+async def index(
+    _: Annotated[object, Depends(read_access)],
+    svc: Annotated[Services, Depends(services)],
+    limit: Annotated[int, Query(ge=1)] = 50,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> TuningList:
+    check_page(limit, svc.settings)
+    rows = await svc.in_thread(TuningStore(svc.store).list, limit=limit, offset=offset)
+    return TuningList(items=[_out(r) for r in rows], count=len(rows))
 
 
 @router.get("/tunings/{tuning_id}", response_model=TuningOut,
             responses={404: {"model": Problem}}, summary="a tuning's generations and result")
-def show(
+async def show(
     tuning_id: str,
-    request: Request,
     _: Annotated[object, Depends(read_access)],
+    svc: Annotated[Services, Depends(services)],
 ) -> TuningOut:
-    entry = _registry(request).get(tuning_id)
-    if entry is None:
-        raise HTTPException(404, f"no tuning {tuning_id} in this service process")
-    return TuningOut(**{**entry, "generations": list(entry["generations"])})
+    return _out(await svc.in_thread(TuningStore(svc.store).get, tuning_id))

@@ -62,3 +62,33 @@ def test_bad_tunings_are_refused_by_field(client):
                     headers=READ)
     assert r.status_code == 403
     assert client.get(f"{API}/tunings/{'0' * 32}", headers=READ).status_code == 404
+
+
+def test_tunings_survive_a_restart_of_the_service(tmp_path):
+    """A completed tuning is read back by a new app on the same data folder; one that was
+    running when the service stopped is failed, saying so; GET /tunings lists both."""
+    settings = ServiceSettings(data_dir=tmp_path / "data", workers=1, max_concurrent=1,
+                               api_keys=f"{WRITE_KEY},{READ_KEY}:read", events_poll_s=0.1)
+    spec = {"preset": "vsm", "n_realisations": 8, "seed": 3, "simulation": SHORT,
+            "criteria": LOOSE, "parameters": RANGES}
+    with TestClient(create_app(settings)) as first:
+        tid = first.post(f"{API}/tunings", json={"spec": spec, "budget": 8, "batch": 8},
+                         headers=WRITE).json()["id"]
+        deadline = time.monotonic() + 240
+        while (done := first.get(f"{API}/tunings/{tid}", headers=READ).json())["state"] \
+                == "running":
+            assert time.monotonic() < deadline, done
+            time.sleep(0.3)
+        assert done["state"] == "completed", done["error"]
+        # a second one is still running when the service stops
+        busy = first.post(f"{API}/tunings", json={"spec": spec, "budget": 400, "batch": 200},
+                          headers=WRITE).json()["id"]
+    with TestClient(create_app(settings)) as second:
+        again = second.get(f"{API}/tunings/{tid}", headers=READ)
+        assert again.status_code == 200
+        assert again.json() == done  # generations and result, as they were
+        stopped = second.get(f"{API}/tunings/{busy}", headers=READ).json()
+        assert stopped["state"] == "failed" and "interrupted" in stopped["error"]
+        listed = second.get(f"{API}/tunings", headers=READ).json()
+        assert [t["id"] for t in listed["items"]] == [busy, tid] and listed["count"] == 2
+        assert second.get(f"{API}/tunings?limit=100000", headers=READ).status_code == 422

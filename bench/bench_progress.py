@@ -1,0 +1,108 @@
+"""Benchmark: what progress per realisation costs (issue 13, "Progress that moves").
+
+The chunks of one campaign run on an embedded ``LocalCluster`` twice per round, alternately:
+
+- baseline: ``run_chunk`` tasks without ``on_progress`` (the chunk reports nothing while it
+  runs, as before);
+- progress: the same tasks with ``on_progress=ChunkProgress(topic, index)``, the workers
+  publishing dask events, this process subscribed and feeding a ``ProgressReporter`` (what
+  ``run_campaign`` does).
+
+Prints realisations/s of both per round, the ratio progress / baseline (1.0: no cost), how many
+progress reports arrived while the chunks ran, and checks that both tables are equal.
+Then the same for one in-process ``run_chunk`` (the observer's cost alone, no events).
+
+    python bench/bench_progress.py [--n 1024] [--chunk-size 256] [--workers 2] [--t-end 10]
+                                   [--rounds 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import pandas as pd
+from distributed import wait
+
+from campaigns.chunk import pass_context, prepare, run_chunk
+from campaigns.chunk_progress import ChunkProgress
+from campaigns.loop import (
+    ChunkSubmitter,
+    ProgressReporter,
+    subscribe_progress,
+    unsubscribe_progress,
+)
+from campaigns.orchestrate import ClusterSettings, connect, submit_campaign
+from campaigns.spec import spec_from_preset
+from storage import Store
+
+
+def run_once(client, spec, context, rec, topic: str | None) -> tuple[float, pd.DataFrame, int]:
+    reports: list = []
+    reporter = ProgressReporter(reports.append, rec, min_interval_s=0.0)
+    shared = client.submit(pass_context, context, pure=False)
+    if topic:
+        subscribe_progress(client, topic, reporter)
+    sub = ChunkSubmitter(client, run_chunk, spec, shared, rec, os.urandom(4).hex(),
+                         progress_topic=topic)
+    t0 = time.perf_counter()
+    futs = [sub.submit(i, priority=-i) for i in range(rec.n_chunks)]
+    while not all(f.done() for f in futs):
+        reporter.flush()
+        time.sleep(0.05)
+    wait(futs)
+    dt = time.perf_counter() - t0
+    if topic:
+        unsubscribe_progress(client, topic)
+    table = pd.concat([f.result() for f in futs], ignore_index=True)
+    return dt, table, len(reports)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=1024)
+    ap.add_argument("--chunk-size", type=int, default=256)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--t-end", type=float, default=10.0)
+    ap.add_argument("--rounds", type=int, default=2)
+    args = ap.parse_args()
+    spec = spec_from_preset("vsm", n_realisations=args.n, chunk_size=args.chunk_size, seed=1,
+                            simulation={"t_end": args.t_end})
+    context = prepare(spec)
+
+    with tempfile.TemporaryDirectory() as tmp, Store.open(tmp) as store, \
+            connect(ClusterSettings(workers=args.workers)) as client:
+        client.wait_for_workers(args.workers)
+        rec = submit_campaign(store, spec, code_version="bench")
+        run_once(client, spec, context, rec, None)  # warm-up: workers import and compile
+        ratios = []
+        for r in range(args.rounds):
+            base_s, base, _ = run_once(client, spec, context, rec, None)
+            prog_s, prog, n_reports = run_once(client, spec, context, rec, f"bench-{r}")
+            cols = [c for c in base.columns if c != "wall_time_s"]
+            pd.testing.assert_frame_equal(base[cols], prog[cols], check_exact=True)
+            ratio = (args.n / prog_s) / (args.n / base_s)
+            ratios.append(ratio)
+            print(f"round {r + 1}: baseline {args.n / base_s:7.1f} real/s, with progress "
+                  f"{args.n / prog_s:7.1f} real/s, ratio {ratio:.3f}; {n_reports} progress "
+                  f"reports during {prog_s:.1f} s ({args.n // args.chunk_size} chunks)")
+        print(f"throughput ratio progress/baseline: mean {sum(ratios) / len(ratios):.3f}")
+    idx = list(range(min(args.chunk_size, args.n)))
+    run_chunk(spec, context, idx[:4])
+    t0 = time.perf_counter()
+    run_chunk(spec, context, idx)
+    plain = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    run_chunk(spec, context, idx, on_progress=ChunkProgress("in-process", 0))
+    observed = time.perf_counter() - t0
+    print(f"in-process chunk of {len(idx)}: {plain:.2f} s plain, {observed:.2f} s observed, "
+          f"ratio (throughput) {plain / observed:.3f}")
+
+
+if __name__ == "__main__":
+    main()
