@@ -22,6 +22,7 @@ from campaigns.spec import load_spec
 from service.api.auth import read_access
 from service.api.deps import Services, check_page, services
 from service.api.schemas import Problem, ResultsPage
+from storage.links import linked_states
 from storage.repository import CampaignRecord
 
 router = APIRouter(tags=["results"])
@@ -152,8 +153,8 @@ def _parquet(tables: Iterator[pa.Table]) -> Iterator[bytes]:
     yield sink.take()
 
 
-def _key(rec: CampaignRecord, *extra) -> tuple:
-    return (rec.id, rec.state, rec.chunks_done, rec.chunks_failed, *extra)
+def _key(rec: CampaignRecord, *extra, linked: tuple = ()) -> tuple:
+    return (rec.id, rec.state, rec.chunks_done, rec.chunks_failed, linked, *extra)
 
 
 def _has_rows(rec: CampaignRecord) -> None:
@@ -173,7 +174,8 @@ def summary(
 ) -> dict:
     rec = svc.store.get_campaign(campaign_id)
     _has_rows(rec)
-    return svc.cache.get(_key(rec, "summary", bins, top_n, threshold), lambda: campaign_summary(
+    return svc.cache.get(_key(rec, "summary", bins, top_n, threshold,
+                              linked=linked_states(svc.store, rec.id)), lambda: campaign_summary(
         svc.store, rec, bins=bins, top_n=top_n, threshold=threshold))
 
 
@@ -191,4 +193,5 @@ def report(
         with _REPORT_LOCK:
             return campaign_report(svc.store, rec)
 
-    return HTMLResponse(svc.cache.get(_key(rec, "report"), build))
+    return HTMLResponse(svc.cache.get(_key(rec, "report", linked=linked_states(
+        svc.store, rec.id, same_name=rec.name)), build))

@@ -59,3 +59,30 @@ def test_refine_queues_a_linked_weighted_campaign(client):
 def test_refine_of_an_unknown_campaign_is_404(client):
     r = client.post(f"{API}/campaigns/{'0' * 32}/refine", json={"n": 8}, headers=WRITE)
     assert r.status_code == 404
+
+
+def test_summary_cache_follows_linked_campaigns(client, monkeypatch):
+    """The cached /summary of a campaign is rebuilt when a campaign linked to it (here a
+    refinement) lands results, and only then."""
+    import service.api.routes_results as routes_results
+
+    builds = []
+    real = routes_results.campaign_summary
+
+    def counting(*args, **kwargs):
+        builds.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(routes_results, "campaign_summary", counting)
+    first = wait_for(client, client.post(f"{API}/campaigns", json=preset_body(
+        64, 32, seed=6, parameters=NARROW), headers=WRITE).json()["id"])
+    url = f"{API}/campaigns/{first['id']}/summary"
+    one = client.get(url, headers=READ).json()
+    assert client.get(url, headers=READ).json() == one and len(builds) == 1  # cached
+    r = client.post(f"{API}/campaigns/{first['id']}/refine", json={"n": 32}, headers=WRITE)
+    assert r.status_code == 202, r.text
+    assert wait_for(client, r.json()["id"])["state"] == "completed"
+    client.get(url, headers=READ)
+    assert len(builds) == 2  # a linked campaign changed: built again
+    client.get(url, headers=READ)
+    assert len(builds) == 2
