@@ -4,7 +4,7 @@ The chunks of one campaign run on an embedded ``LocalCluster`` twice per round, 
 
 - baseline: ``run_chunk`` tasks without ``on_progress`` (the chunk reports nothing while it
   runs, as before);
-- progress: the same tasks with ``on_progress=ChunkProgress(topic, index)``, the workers
+- progress: the same tasks with ``on_progress=ChunkProgress(run, index)``, the workers
   publishing dask events, this process subscribed and feeding a ``ProgressReporter`` (what
   ``run_campaign`` does).
 
@@ -49,7 +49,7 @@ def run_once(client, spec, context, rec, topic: str | None) -> tuple[float, pd.D
     if topic:
         subscribe_progress(client, topic, reporter)
     sub = ChunkSubmitter(client, run_chunk, spec, shared, rec, os.urandom(4).hex(),
-                         progress_topic=topic)
+                         progress_run=topic)
     t0 = time.perf_counter()
     futs = [sub.submit(i, priority=-i) for i in range(rec.n_chunks)]
     while not all(f.done() for f in futs):
@@ -94,14 +94,18 @@ def main() -> None:
         print(f"throughput ratio progress/baseline: mean {sum(ratios) / len(ratios):.3f}")
     idx = list(range(min(args.chunk_size, args.n)))
     run_chunk(spec, context, idx[:4])
-    t0 = time.perf_counter()
-    run_chunk(spec, context, idx)
-    plain = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    run_chunk(spec, context, idx, on_progress=ChunkProgress("in-process", 0))
-    observed = time.perf_counter() - t0
-    print(f"in-process chunk of {len(idx)}: {plain:.2f} s plain, {observed:.2f} s observed, "
-          f"ratio (throughput) {plain / observed:.3f}")
+    plain, observed = [], []
+    for _ in range(args.rounds):  # alternated; the fastest of each (least disturbed)
+        t0 = time.perf_counter()
+        run_chunk(spec, context, idx)
+        plain.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        run_chunk(spec, context, idx, on_progress=ChunkProgress("in-process", 0))
+        observed.append(time.perf_counter() - t0)
+    print(f"in-process chunk of {len(idx)}: best {min(plain):.2f} s plain, {min(observed):.2f} s "
+          f"observed, ratio (throughput) {min(plain) / min(observed):.3f}")
+    print(f"throughput ratio progress/baseline over the rounds: best-of {max(ratios):.3f}, "
+          f"median {sorted(ratios)[len(ratios) // 2]:.3f}")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,8 @@ them in its loop:
   campaign's state ``cancelling`` in the database (read at most every :data:`STATE_POLL_S`).
 - :func:`fetch_result`: a finished task's table, asking ``stop`` and the watchdog while dask
   recomputes a result lost with its worker.
-- :func:`subscribe_progress`: the chunks' progress events (a dask topic) fed to a reporter.
+- :func:`subscribe_progress`: the chunks' progress events of one run (dask events) fed to its
+  reporter.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from typing import Any
 import pandas as pd
 from distributed import Client, Future
 
-from campaigns.chunk_progress import ChunkProgress
+from campaigns.chunk_progress import PROGRESS_TOPIC, ChunkProgress
 from campaigns.spec import CampaignSpec
 from campaigns.watchdog import Watchdog
 from storage import Store
@@ -96,16 +97,16 @@ def cancel_quietly(client: Client, futures: Iterable[Future]) -> None:
 class ChunkSubmitter:
     """Submits the chunks of campaign ``record`` as tasks ``task(spec, shared, indices)``
     (:func:`campaigns.chunk.run_chunk`; ``shared``: the future of the grid context), each with
-    ``retries=TASK_RETRIES``; with ``progress_topic``, each task also gets
-    ``on_progress=ChunkProgress(progress_topic, index)``.
+    ``retries=TASK_RETRIES``; with ``progress_run``, each task also gets
+    ``on_progress=ChunkProgress(progress_run, index)``.
 
     Task keys ``chunk-<campaign>-<index>-<run_id>-<resubmit>`` are unique per run and try."""
 
     def __init__(self, client: Client, task: Callable[..., Any], spec: CampaignSpec,
                  shared: Future, record: CampaignRecord, run_id: str, *,
-                 progress_topic: str | None = None) -> None:
+                 progress_run: str | None = None) -> None:
         self.client, self.task, self.spec, self.shared = client, task, spec, shared
-        self.record, self.run_id, self.progress_topic = record, run_id, progress_topic
+        self.record, self.run_id, self.progress_run = record, run_id, progress_run
         self.futures: dict[Future, int] = {}  # in flight -> chunk index
         self._priority: dict[int, int] = {}
         self._resubmits: dict[int, int] = {}
@@ -127,8 +128,8 @@ class ChunkSubmitter:
 
     def _submit(self, index: int) -> Future:
         kwargs = {}
-        if self.progress_topic is not None:
-            kwargs["on_progress"] = ChunkProgress(self.progress_topic, index)
+        if self.progress_run is not None:
+            kwargs["on_progress"] = ChunkProgress(self.progress_run, index)
         cid = self.record.id[:8]
         fut = self.client.submit(
             self.task, self.spec, self.shared, list(self.record.chunk_range(index)), **kwargs,
@@ -275,22 +276,33 @@ def fetch_result(fut: Future, stop: threading.Event | None = None,
                 raise Aborted(reason) from None
 
 
-def subscribe_progress(client: Client, topic: str, reporter: ProgressReporter) -> None:
-    """Feed the chunks' progress events on ``topic`` to ``reporter``."""
-
-    def handle(event) -> None:
-        _, msg = event
-        try:
-            reporter.running(int(msg["chunk"]), int(msg["simulated"]))
-        except (KeyError, TypeError, ValueError):
-            logger.debug("malformed progress event %r", msg)
-
-    client.subscribe_topic(topic, handle)
+_routes: dict[str, ProgressReporter] = {}  # run -> its reporter
+_subscribed: set[str] = set()  # ids of the clients subscribed to PROGRESS_TOPIC
+_routes_lock = threading.Lock()
 
 
-def unsubscribe_progress(client: Client, topic: str) -> None:
-    """Stop feeding ``topic``'s events (a cluster gone meanwhile is not an error)."""
+def _handle_progress(event) -> None:
+    _, msg = event
     try:
-        client.unsubscribe_topic(topic)
-    except Exception:  # the cluster went away: nothing to unsubscribe from
-        logger.debug("unsubscribing %s failed", topic, exc_info=True)
+        reporter = _routes.get(msg["run"])
+        if reporter is not None:
+            reporter.running(int(msg["chunk"]), int(msg["simulated"]))
+    except (KeyError, TypeError, ValueError):
+        logger.debug("malformed progress event %r", msg)
+
+
+def subscribe_progress(client: Client, run: str, reporter: ProgressReporter) -> None:
+    """Feed the progress events of run ``run`` (see :class:`ChunkProgress`) to ``reporter``;
+    ``client`` subscribes to :data:`PROGRESS_TOPIC` once, for all its runs."""
+    with _routes_lock:
+        _routes[run] = reporter
+        if client.id in _subscribed:
+            return
+        _subscribed.add(client.id)
+    client.subscribe_topic(PROGRESS_TOPIC, _handle_progress)
+
+
+def unsubscribe_progress(client: Client, run: str) -> None:
+    """Stop feeding run ``run``'s events (the client stays subscribed for its other runs)."""
+    with _routes_lock:
+        _routes.pop(run, None)

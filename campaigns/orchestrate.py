@@ -355,10 +355,10 @@ def run_campaign(
     # and can recompute it if every worker holding it dies (scattered data would be lost)
     shared = client.submit(pass_context, context, key=f"context-{campaign_id[:8]}-{run_id}",
                            pure=False)
-    topic = f"gsc-progress-{campaign_id[:8]}-{run_id}"
+    topic = f"{campaign_id}-{run_id}"  # tags this run's progress events
     reporter = ProgressReporter(progress, store.get_campaign(campaign_id))
     submitter = ChunkSubmitter(client, run_chunk, spec, shared, rec, run_id,
-                               progress_topic=topic)
+                               progress_run=topic)
     run = _Run(store, client, submitter, ResultSink(store, campaign_id), reporter,
                CancelCheck(store, campaign_id, cancel), stop, watchdog)
     subscribe_progress(client, topic, reporter)

@@ -16,7 +16,7 @@ import pytest
 from distributed import LocalCluster
 
 from campaigns.chunk import prepare, run_chunk
-from campaigns.chunk_progress import ChunkProgress
+from campaigns.chunk_progress import PROGRESS_TOPIC, ChunkProgress
 from campaigns.loop import (
     MAX_RESUBMITS,
     TASK_RETRIES,
@@ -27,6 +27,8 @@ from campaigns.loop import (
     ProgressReporter,
     ResultSink,
     fetch_result,
+    subscribe_progress,
+    unsubscribe_progress,
 )
 from campaigns.orchestrate import ClusterSettings, connect, run_campaign, submit_campaign
 from campaigns.spec import spec_from_preset
@@ -164,12 +166,12 @@ def test_submitter_keys_priorities_resubmits_and_cancel(client, store):
     spec = small_spec(n=12, chunk=4)
     rec = submit_campaign(store, spec, code_version="test")
     shared = client.submit(lambda: "context", pure=False)
-    sub = ChunkSubmitter(client, task_echo, spec, shared, rec, "run1", progress_topic="topic-x")
+    sub = ChunkSubmitter(client, task_echo, spec, shared, rec, "run1", progress_run="run-x")
     fut = sub.submit(1, priority=-1)
     out = fut.result(timeout=60)
     assert out["indices"] == [4, 5, 6, 7] and out["shared"] == "context"
     assert out["kwargs"] == ["on_progress"] and isinstance(out["on_progress"], ChunkProgress)
-    assert (out["on_progress"].topic, out["on_progress"].index) == ("topic-x", 1)
+    assert (out["on_progress"].run, out["on_progress"].index) == ("run-x", 1)
     assert fut.key == f"chunk-{rec.id[:8]}-1-run1-0" and sub.pop(fut) == 1
     keys = []
     for _ in range(MAX_RESUBMITS):
@@ -179,7 +181,7 @@ def test_submitter_keys_priorities_resubmits_and_cancel(client, store):
     assert keys == [f"chunk-{rec.id[:8]}-1-run1-{k}" for k in range(1, MAX_RESUBMITS + 1)]
     assert sub.resubmit(1) is None  # given up
     plain = ChunkSubmitter(client, task_echo, spec, shared, rec, "run2")
-    assert plain.submit(0).result(timeout=60)["kwargs"] == []  # no topic: no progress
+    assert plain.submit(0).result(timeout=60)["kwargs"] == []  # no run tag: no progress
     slow = ChunkSubmitter(client, task_sleep, spec, shared, rec, "run3")
     f = slow.submit(2)
     slow.cancel_all()
@@ -209,21 +211,46 @@ def test_fetch_result_asks_stop_and_the_watchdog(client, store):
     assert fetch_result(client.submit(lambda: 42, pure=False)) == 42
 
 
-def send_progress(topic: str, values: list[float], interval: float) -> None:
-    report = ChunkProgress(topic, 3, min_interval_s=interval)
+def send_progress(run: str, values: list[float], interval: float) -> None:
+    report = ChunkProgress(run, 3, min_interval_s=interval)
     for v in values:
         report(v)
 
 
+def events_of(client, run: str) -> list[dict]:
+    return [m for _, m in client.get_events(PROGRESS_TOPIC) if m.get("run") == run]
+
+
 def test_chunk_progress_publishes_dask_events(client):
-    client.submit(send_progress, "t-all", [0.5, 1.7, 1.9, 3.2], 0.0, pure=False).result()
-    msgs = [{k: m[k] for k in ("chunk", "simulated")} for _, m in client.get_events("t-all")]
+    client.submit(send_progress, "r-all", [0.5, 1.7, 1.9, 3.2], 0.0, pure=False).result()
+    msgs = [{k: m[k] for k in ("chunk", "simulated")} for m in events_of(client, "r-all")]
     # whole realisations only, each count once
     assert msgs == [{"chunk": 3, "simulated": 0}, {"chunk": 3, "simulated": 1},
                     {"chunk": 3, "simulated": 3}]
-    client.submit(send_progress, "t-slow", [1, 2, 3], 60.0, pure=False).result()
-    assert [m["simulated"] for _, m in client.get_events("t-slow")] == [1]
-    send_progress("t-here", [1, 2], 0.0)  # outside a worker: nobody listens, no error
+    client.submit(send_progress, "r-slow", [1, 2, 3], 60.0, pure=False).result()
+    assert [m["simulated"] for m in events_of(client, "r-slow")] == [1]
+    send_progress("r-here", [1, 2], 0.0)  # outside a worker: nobody listens, no error
+
+
+def test_subscribed_reporters_get_their_runs_events(client, store):
+    rec = submit_campaign(store, small_spec(), code_version="test")
+    mine, other = ProgressReporter(None, rec), ProgressReporter(None, rec)
+    subscribe_progress(client, "r-mine", mine)
+    subscribe_progress(client, "r-other", other)  # one subscription serves both
+    client.submit(send_progress, "r-mine", [2, 5], 0.0, pure=False).result()
+    deadline = time.monotonic() + 30
+    while mine.current().simulated < 5:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    assert other.current().simulated == 0
+    unsubscribe_progress(client, "r-mine")
+    client.submit(send_progress, "r-mine", [7], 0.0, pure=False).result()
+    client.submit(send_progress, "r-other", [1], 0.0, pure=False).result()
+    while other.current().simulated < 1:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    assert mine.current().simulated == 5  # no longer fed
+    unsubscribe_progress(client, "r-other")
 
 
 def test_run_chunk_reports_while_it_runs_and_results_do_not_change():
