@@ -249,10 +249,10 @@ class _Run:
     """One run of one campaign: the loop over the tasks as they land, joining the parts of
     :mod:`campaigns.loop` (see :func:`run_campaign`)."""
 
-    def __init__(self, store: Store, client: Client, submitter: ChunkSubmitter,
-                 sink: ResultSink, reporter: ProgressReporter, cancel: CancelCheck,
+    def __init__(self, store: Store, submitter: ChunkSubmitter, sink: ResultSink,
+                 reporter: ProgressReporter, cancel: CancelCheck,
                  stop: threading.Event | None, watchdog: Watchdog | None) -> None:
-        self.store, self.client, self.submitter, self.sink = store, client, submitter, sink
+        self.store, self.submitter, self.sink = store, submitter, sink
         self.reporter, self.cancel, self.stop, self.watchdog = reporter, cancel, stop, watchdog
         self.campaign_id = sink.campaign_id
 
@@ -359,7 +359,7 @@ def run_campaign(
     reporter = ProgressReporter(progress, store.get_campaign(campaign_id))
     submitter = ChunkSubmitter(client, run_chunk, spec, shared, rec, run_id,
                                progress_run=topic)
-    run = _Run(store, client, submitter, ResultSink(store, campaign_id), reporter,
+    run = _Run(store, submitter, ResultSink(store, campaign_id), reporter,
                CancelCheck(store, campaign_id, cancel), stop, watchdog)
     subscribe_progress(client, topic, reporter)
     try:
