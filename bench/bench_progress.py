@@ -9,8 +9,10 @@ The chunks of one campaign run on an embedded ``LocalCluster`` twice per round, 
   ``run_campaign`` does).
 
 Prints realisations/s of both per round, the ratio progress / baseline (1.0: no cost), how many
-progress reports arrived while the chunks ran, and checks that both tables are equal.
-Then the same for one in-process ``run_chunk`` (the observer's cost alone, no events).
+progress reports arrived while the chunks ran, and checks that both tables are equal; then the
+ratio of the best round of each arm (the least disturbed on a shared machine). Then the same
+for in-process ``run_chunk`` calls (the observer's cost alone, no events), alternated, best of
+each.
 
     python bench/bench_progress.py [--n 1024] [--chunk-size 256] [--workers 2] [--t-end 10]
                                    [--rounds 2]
@@ -80,7 +82,7 @@ def main() -> None:
         client.wait_for_workers(args.workers)
         rec = submit_campaign(store, spec, code_version="bench")
         run_once(client, spec, context, rec, None)  # warm-up: workers import and compile
-        ratios = []
+        ratios, base_rates, prog_rates = [], [], []
         for r in range(args.rounds):
             base_s, base, _ = run_once(client, spec, context, rec, None)
             prog_s, prog, n_reports = run_once(client, spec, context, rec, f"bench-{r}")
@@ -88,10 +90,14 @@ def main() -> None:
             pd.testing.assert_frame_equal(base[cols], prog[cols], check_exact=True)
             ratio = (args.n / prog_s) / (args.n / base_s)
             ratios.append(ratio)
+            base_rates.append(args.n / base_s)
+            prog_rates.append(args.n / prog_s)
             print(f"round {r + 1}: baseline {args.n / base_s:7.1f} real/s, with progress "
                   f"{args.n / prog_s:7.1f} real/s, ratio {ratio:.3f}; {n_reports} progress "
                   f"reports during {prog_s:.1f} s ({args.n // args.chunk_size} chunks)")
-        print(f"throughput ratio progress/baseline: mean {sum(ratios) / len(ratios):.3f}")
+        print(f"throughput ratio progress/baseline: mean {sum(ratios) / len(ratios):.3f}; "
+              f"best of each arm {max(prog_rates):.1f} / {max(base_rates):.1f} real/s = "
+              f"{max(prog_rates) / max(base_rates):.3f}")
     idx = list(range(min(args.chunk_size, args.n)))
     run_chunk(spec, context, idx[:4])
     plain, observed = [], []
@@ -104,8 +110,6 @@ def main() -> None:
         observed.append(time.perf_counter() - t0)
     print(f"in-process chunk of {len(idx)}: best {min(plain):.2f} s plain, {min(observed):.2f} s "
           f"observed, ratio (throughput) {min(plain) / min(observed):.3f}")
-    print(f"throughput ratio progress/baseline over the rounds: best-of {max(ratios):.3f}, "
-          f"median {sorted(ratios)[len(ratios) // 2]:.3f}")
 
 
 if __name__ == "__main__":
