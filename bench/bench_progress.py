@@ -1,6 +1,7 @@
 """Benchmark: what progress per realisation costs (issue 13, "Progress that moves").
 
-The chunks of one campaign run on an embedded ``LocalCluster`` twice per round, alternately:
+The chunks of one campaign run on an embedded ``LocalCluster`` twice per round, in the order
+AB, BA, AB, ... (so that a machine getting busier or quieter favours neither arm):
 
 - baseline: ``run_chunk`` tasks without ``on_progress`` (the chunk reports nothing while it
   runs, as before);
@@ -84,8 +85,12 @@ def main() -> None:
         run_once(client, spec, context, rec, None)  # warm-up: workers import and compile
         ratios, base_rates, prog_rates = [], [], []
         for r in range(args.rounds):
-            base_s, base, _ = run_once(client, spec, context, rec, None)
-            prog_s, prog, n_reports = run_once(client, spec, context, rec, f"bench-{r}")
+            if r % 2 == 0:  # ABBA: neither arm always runs first
+                base_s, base, _ = run_once(client, spec, context, rec, None)
+                prog_s, prog, n_reports = run_once(client, spec, context, rec, f"bench-{r}")
+            else:
+                prog_s, prog, n_reports = run_once(client, spec, context, rec, f"bench-{r}")
+                base_s, base, _ = run_once(client, spec, context, rec, None)
             cols = [c for c in base.columns if c != "wall_time_s"]
             pd.testing.assert_frame_equal(base[cols], prog[cols], check_exact=True)
             ratio = (args.n / prog_s) / (args.n / base_s)
