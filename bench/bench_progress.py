@@ -104,6 +104,7 @@ def main() -> None:
               f"best of each arm {max(prog_rates):.1f} / {max(base_rates):.1f} real/s = "
               f"{max(prog_rates) / max(base_rates):.3f}")
     idx = list(range(min(args.chunk_size, args.n)))
+    steps = round(args.t_end / spec.simulation.dt)
     run_chunk(spec, context, idx[:4])
     plain, observed = [], []
     for _ in range(args.rounds):  # alternated; the fastest of each (least disturbed)
@@ -115,6 +116,29 @@ def main() -> None:
         observed.append(time.perf_counter() - t0)
     print(f"in-process chunk of {len(idx)}: best {min(plain):.2f} s plain, {min(observed):.2f} s "
           f"observed, ratio (throughput) {min(plain) / min(observed):.3f}")
+
+    # the cost per time step of the observer and the worker-side reporter (distributed imported)
+    import timeit
+
+    import numpy as np
+
+    from simcore.run import ProgressObserver
+
+    report = ChunkProgress("micro", 0)
+    report(0.0)  # imports distributed once
+    obs = ProgressObserver(args.t_end, report)
+    alive = np.ones(len(idx), bool)
+    k = 20000
+    t = [0.0]
+
+    def step() -> None:
+        t[0] += args.t_end / k
+        obs.step(t[0], t[0], None, None, None, alive)
+
+    per = timeit.timeit(step, number=k) / k
+    print(f"observer + ChunkProgress per time step (B={len(idx)}): {per * 1e6:.2f} us; "
+          f"a time step of the chunk above: {min(plain) / steps * 1e6:.0f} us "
+          f"({per / (min(plain) / steps):.2%})")
 
 
 if __name__ == "__main__":
