@@ -56,6 +56,7 @@ MAX_ID_ECHO = 80
 
 def _open(settings: ServiceSettings, stack: contextlib.ExitStack) -> Services:
     store = stack.enter_context(Store.open(settings.data_dir))
+    routes_tunings.recover(store)  # tunings a stopped process left running
     cluster = ClusterSettings(scheduler=settings.scheduler,
                               workers=None if settings.scheduler else settings.workers)
     client = stack.enter_context(connect(cluster))
@@ -65,10 +66,16 @@ def _open(settings: ServiceSettings, stack: contextlib.ExitStack) -> Services:
     stack.callback(runner.stop)  # first out: detach the running campaigns
     resim = ResimPool(settings.resim_workers, settings.max_resim_per_key)
     stack.callback(resim.close)
+    def simulated(campaign_id: str) -> int | None:
+        live = runner.live(campaign_id)
+        return None if live is None else live.simulated
+
     hub = EventHub(store, poll_s=settings.events_poll_s, max_streams=settings.max_streams,
-                   max_streams_per_key=settings.max_streams_per_key)
-    return Services(settings=settings, store=store, client=client, runner=runner, events=hub,
-                    resim=resim)
+                   max_streams_per_key=settings.max_streams_per_key, live=simulated)
+    svc = Services(settings=settings, store=store, client=client, runner=runner, events=hub,
+                   resim=resim)
+    stack.callback(svc.stopping.set)  # first out: the tunings' threads stop waiting
+    return svc
 
 
 @asynccontextmanager
