@@ -49,7 +49,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
-    from service.cli import version
+    from service.version import version
 
     overrides = {k: v for k, v in (("n_realisations", args.n), ("seed", args.seed)) if v}
     spec = spec_from_preset("dvsm", **overrides)
