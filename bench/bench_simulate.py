@@ -132,37 +132,35 @@ def kernel_unit_costs(reps: int = 20000) -> dict[str, float]:
     N = z.shape[1]
 
     @numba.njit
-    def loop(kind, n, z, x0, fterm, nx, nb, G, Bm, s0, dev, coef, st, ob, ldd, ldz, ldc, td,
-             alg):
+    def loop(kind, n, z, x0, fterm, args, td, alg):
+        nx, nb = args[0], args[1]
         r, fr, out, work = np.zeros(N), np.zeros(nx), np.zeros(N), np.zeros(2 * nb)
         J, X, piv = np.zeros((N, N)), np.zeros((N, N)), np.zeros(N, dtype=np.int64)
-        compiled._refresh(0, z[0], 0.01, nx, nb, G, Bm, s0, dev, coef, st, ob, ldd, ldz, td,
-                          alg, J, piv, X)
+        gv, lv = np.zeros(args[5].shape[0]), np.zeros(args[8].shape[0])
+        compiled._refresh(0, z[0], 0.01, args, td, alg, J, piv, X, gv, lv)
         check = 0.0  # every result is used: nothing is optimised away
         for it in range(n):
             b = it % z.shape[0]
             if kind == 0:
-                compiled._residual(b, z[b], x0[b], fterm[b], 0.01, nx, nb, G, Bm, s0, dev,
-                                   coef, st, ob, ldd, ldz, ldc, td, alg, r, fr, work)
+                compiled._residual(b, z[b], x0[b], fterm[b], 0.01, args, td, alg, r, fr, work)
                 check += r[it % N]
             elif kind == 1:
                 compiled._matvec(X, r, out)
                 check += out[it % N]
                 r[it % N] += 1e-9 * out[(it + 1) % N]
             elif kind == 2:
-                compiled._jacobian(b, z[b], nx, nb, G, Bm, s0, dev, coef, st, ob, ldd, ldz, J)
+                compiled._jacobian(b, z[b], args, J, gv, lv)
                 check += J[it % N, (it * 7) % N]
             else:
-                compiled._refresh(b, z[b], 0.01, nx, nb, G, Bm, s0, dev, coef, st, ob, ldd,
-                                  ldz, td, alg, J, piv, X)
+                compiled._refresh(b, z[b], 0.01, args, td, alg, J, piv, X, gv, lv)
                 check += X[it % N, (it * 7) % N]
         return check
 
     costs = {}
     for kind, name in enumerate(("residual", "solve", "jacobian", "refresh")):
-        loop(kind, 10, z, x0, fterm, *args, t_diag, alg)
+        loop(kind, 10, z, x0, fterm, args, t_diag, alg)
         t0 = time.perf_counter()
-        loop(kind, reps, z, x0, fterm, *args, t_diag, alg)
+        loop(kind, reps, z, x0, fterm, args, t_diag, alg)
         costs[name] = (time.perf_counter() - t0) / reps
     costs["factorisation"] = max(costs.pop("refresh") - costs["jacobian"], 0.0)
     return costs

@@ -19,32 +19,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a dependency; the numpy path still works
-    numba = None
+from simcore.jit import available, numba
+from simcore.jit import njit as _njit
+from simcore.models.gsc import gsc_jacobian, gsc_residual
+from simcore.models.loads import zip_jacobian, zip_residual
 
 SUPPORTED_MODELS = {"gsc", "zip_load"}
 
 
-def available() -> bool:
-    return numba is not None
-
-
-# reassociation lets the dot products vectorise; NaN/inf semantics stay (no "fast" flags)
-FASTMATH = {"reassoc", "contract", "arcp"}
-
-
-def _njit(fn):
-    return numba.njit(cache=True, nogil=True, fastmath=FASTMATH)(fn) if numba is not None else fn
-
-
 # ---------------------------------------------------------------------------- equations
+# ``sysargs = (nx, nb, G, Bm, gsc, gsc_rows, gsc_cols, ld, ld_rows, ld_cols)``: the network's
+# dense ``G + j Bm``, then per model its kernel parameters (``Model.kernel_params()``) and the
+# positions of its Jacobian values (``Model.jacobian_positions()``); see :class:`KernelArrays`.
 @_njit
-def _residual(b, z, x0, fterm, h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_status,
-              omega_b, ld_dev, ld_zip, ld_const, t_diag, alg, r, fr, work):
+def _residual(b, z, x0, fterm, h, sysargs, t_diag, alg, r, fr, work):
     """Step residual ``r (N,)`` and ``f (nx,)`` of realisation ``b`` at ``z (N,)``;
     ``work (2 n_bus,)`` is scratch."""
+    nx, nb, G, Bm, gsc, _, _, ld, _, _ = sysargs
     N = z.shape[0]
     for i in range(N):
         r[i] = 0.0
@@ -67,53 +58,10 @@ def _residual(b, z, x0, fterm, h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_
             ii += Bm[i, j] * vr[j] + G[i, j] * vi[j]
         g[i] -= vr[i] * ir + vi[i] * ii
         g[nb + i] -= vi[i] * ir - vr[i] * ii
-    # GSC converters
-    for k in range(gsc_dev.shape[0]):
-        s = gsc_s0 + 4 * k
-        bus = int(gsc_dev[k, 0])
-        scale, ar, ai, bf = gsc_dev[k, 1], gsc_dev[k, 2], gsc_dev[k, 3], gsc_dev[k, 4]
-        l_o, d_o, p_o, q_o = gsc_dev[k, 5], gsc_dev[k, 6], gsc_dev[k, 7], gsc_dev[k, 8]
-        l, delta, rho, omega = z[s], z[s + 1], z[s + 2], z[s + 3]
-        v = z[nx + nb + bus]
-        theta = z[nx + bus]
-        e = np.exp(l)
-        phi = delta - theta
-        ev = e * v
-        X = ev * np.cos(phi)
-        Yv = ev * np.sin(phi)
-        d_int = e * e - X
-        v2 = v * v
-        d_bus = X - v2
-        p_int = ar * d_int + ai * Yv
-        q_int = ai * d_int - ar * Yv
-        p_bus = ar * d_bus + ai * Yv
-        q_bus = ai * d_bus - ar * Yv + bf * v2
-        st = gsc_status[b, k]
-        c = gsc_coef[b, k]
-        dp = (p_o - p_int) * st
-        dq = (q_o - q_int) * st
-        w = omega - 1.0
-        dual = c[8]
-        sig1 = dq + dual * (c[9] * dp - dq)
-        sig2 = dp + dual * (dq - dp)
-        dl = l - l_o
-        dd = delta - d_o
-        fr[s] = rho
-        fr[s + 1] = omega_b * w
-        fr[s + 2] = sig1 - c[0] * rho - c[1] * w - c[4] * dl - c[5] * dd
-        fr[s + 3] = sig2 - c[2] * rho - c[3] * w - c[6] * dl - c[7] * dd
-        g[bus] += p_bus * st * scale
-        g[nb + bus] += q_bus * st * scale
-    # ZIP loads (voltage-dependent parts), then the constant demand
-    az_p, ai_p, ap_p, az_q, ai_q, ap_q = ld_zip[0], ld_zip[1], ld_zip[2], ld_zip[3], \
-        ld_zip[4], ld_zip[5]
-    for k in range(ld_dev.shape[0]):
-        bus = int(ld_dev[k, 0])
-        rr = z[nx + nb + bus] / ld_dev[k, 3]
-        g[bus] -= ld_dev[k, 1] * (az_p * rr * rr + ai_p * rr + ap_p)
-        g[nb + bus] -= ld_dev[k, 2] * (az_q * rr * rr + ai_q * rr + ap_q)
-    for i in range(2 * nb):
-        g[i] -= ld_const[b, i]
+    x = z[:nx]
+    y = z[nx:]
+    gsc_residual(b, x, y, *gsc, fr, g)
+    zip_residual(b, y, *ld, g)
     # step rows: T (x - x0) - c f - fterm
     for i in range(nx):
         cf = 1.0 if alg[b, i] else 0.5 * h
@@ -121,9 +69,17 @@ def _residual(b, z, x0, fterm, h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_
 
 
 @_njit
-def _jacobian(b, z, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_status, omega_b, ld_dev,
-              ld_zip, J):
-    """Dense ``[[f_x, f_y], [g_x, g_y]]`` ``(N, N)`` of realisation ``b`` at ``z``."""
+def _scatter(rows, cols, vals, J):
+    """``J[rows, cols] += vals`` (positions may repeat)."""
+    for k in range(rows.shape[0]):
+        J[rows[k], cols[k]] += vals[k]
+
+
+@_njit
+def _jacobian(b, z, sysargs, J, gsc_vals, ld_vals):
+    """Dense ``[[f_x, f_y], [g_x, g_y]]`` ``(N, N)`` of realisation ``b`` at ``z``;
+    ``gsc_vals, ld_vals`` are scratch of the models' Jacobian sizes."""
+    nx, nb, G, Bm, gsc, gsc_rows, gsc_cols, ld, ld_rows, ld_cols = sysargs
     N = z.shape[0]
     for i in range(N):
         for j in range(N):
@@ -152,49 +108,13 @@ def _jacobian(b, z, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_status, omega_
             J[nx + nb + i, nx + j] -= d_th.imag
             J[nx + i, nx + nb + j] -= d_v.real
             J[nx + nb + i, nx + nb + j] -= d_v.imag
-    for k in range(gsc_dev.shape[0]):
-        s = gsc_s0 + 4 * k
-        bus = int(gsc_dev[k, 0])
-        a = gsc_dev[k, 2] + 1j * gsc_dev[k, 3]
-        scale, bf = gsc_dev[k, 1], gsc_dev[k, 4]
-        l, delta = z[s], z[s + 1]
-        v = z[nx + nb + bus]
-        theta = z[nx + bus]
-        EcV = np.exp(l) * v * np.exp(1j * (delta - theta))
-        cEcV = np.conj(EcV)
-        e2 = np.exp(2 * l)
-        st = gsc_status[b, k]
-        c = gsc_coef[b, k]
-        cols = (s, s + 1, nx + nb + bus, nx + bus)  # l, delta, v, theta
-        ds_int = (a * (2 * e2 - EcV), -1j * a * EcV, -a * EcV / v, 1j * a * EcV)
-        ds_bus = (a * cEcV, -1j * a * cEcV, a * cEcV / v - 2 * a * v + 2j * bf * v,
-                  1j * a * cEcV)
-        dual = c[8] != 0
-        sgn = c[9]
-        J[s, s + 2] = 1.0
-        J[s + 1, s + 3] = omega_b
-        for m in range(4):
-            re = -ds_int[m].real * st
-            im = -ds_int[m].imag * st
-            J[s + 2, cols[m]] += sgn * re if dual else im
-            J[s + 3, cols[m]] += im if dual else re
-            J[nx + bus, cols[m]] += ds_bus[m].real * st * scale
-            J[nx + nb + bus, cols[m]] += ds_bus[m].imag * st * scale
-        J[s + 2, s] -= c[4]
-        J[s + 2, s + 1] -= c[5]
-        J[s + 3, s] -= c[6]
-        J[s + 3, s + 1] -= c[7]
-        J[s + 2, s + 2] -= c[0]
-        J[s + 2, s + 3] -= c[1]
-        J[s + 3, s + 2] -= c[2]
-        J[s + 3, s + 3] -= c[3]
-    az_p, ai_p, az_q, ai_q = ld_zip[0], ld_zip[1], ld_zip[3], ld_zip[4]
-    for k in range(ld_dev.shape[0]):
-        bus = int(ld_dev[k, 0])
-        v0 = ld_dev[k, 3]
-        rr = z[nx + nb + bus] / v0
-        J[nx + bus, nx + nb + bus] -= ld_dev[k, 1] * (2 * az_p * rr + ai_p) / v0
-        J[nx + nb + bus, nx + nb + bus] -= ld_dev[k, 2] * (2 * az_q * rr + ai_q) / v0
+    x = z[:nx]
+    y = z[nx:]
+    gsc_jacobian(b, x, y, *gsc, gsc_vals)
+    _scatter(gsc_rows, gsc_cols, gsc_vals, J)
+    if ld_rows.shape[0]:
+        zip_jacobian(b, y, *ld, ld_vals)
+        _scatter(ld_rows, ld_cols, ld_vals, J)
 
 
 # ---------------------------------------------------------------------------- linear algebra
@@ -273,12 +193,11 @@ def _matvec(A, x, out):
 
 # ---------------------------------------------------------------------------- Newton
 @_njit
-def _refresh(b, z, h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_status, omega_b, ld_dev,
-             ld_zip, t_diag, alg, LU, piv, inverse):
+def _refresh(b, z, h, sysargs, t_diag, alg, LU, piv, inverse, gsc_vals, ld_vals):
     """Inverse of the iteration matrix ``[T, 0] - c J_f ; J_g`` at ``z`` into ``inverse``
-    (NaN when singular); ``LU, piv`` are scratch."""
-    _jacobian(b, z, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_status, omega_b, ld_dev,
-              ld_zip, LU)
+    (NaN when singular); ``LU, piv, gsc_vals, ld_vals`` are scratch."""
+    _jacobian(b, z, sysargs, LU, gsc_vals, ld_vals)
+    nx = sysargs[0]
     N = z.shape[0]
     for i in range(nx):
         cf = 1.0 if alg[b, i] else 0.5 * h
@@ -295,16 +214,18 @@ def _refresh(b, z, h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_status, omeg
 
 @_njit
 def newton(z, x0, fterm, h, sel, skip, slot, inverse, factor_h, tol, max_newton, max_refresh,
-           refresh_ratio, refresh_every, diverged, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef,
-           gsc_status, omega_b, ld_dev, ld_zip, ld_const, t_diag, alg, fr_out, ok, stats):
+           refresh_ratio, refresh_every, diverged, sysargs, t_diag, alg, fr_out, ok, stats):
     """One step for realisations ``sel``: ``z (b, N)`` holds the guesses and gets the solutions;
     the rules are those of TrapezoidIntegrator._newton_impl. ``stats``: iterations, matrices,
     the largest iteration count (passes)."""
+    nx, nb = sysargs[0], sysargs[1]
     N = z.shape[1]
     r = np.empty(N)
     step = np.empty(N)
     fr = np.empty(nx)
     work = np.empty(2 * nb)
+    gsc_vals = np.empty(sysargs[5].shape[0])
+    ld_vals = np.empty(sysargs[8].shape[0])
     LU = np.empty((N, N))
     piv = np.empty(N, dtype=np.int64)
     for i in range(sel.shape[0]):
@@ -318,8 +239,7 @@ def newton(z, x0, fterm, h, sel, skip, slot, inverse, factor_h, tol, max_newton,
         zi = z[i]
         exact = False
         if not (abs(factor_h[b] - h) <= 1e-9 * max(h, 1e-300)):
-            _refresh(b, zi, h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_status, omega_b,
-                     ld_dev, ld_zip, t_diag, alg, LU, piv, inverse[w])
+            _refresh(b, zi, h, sysargs, t_diag, alg, LU, piv, inverse[w], gsc_vals, ld_vals)
             factor_h[b] = h
             stats[1] += 1
             exact = True
@@ -328,8 +248,7 @@ def newton(z, x0, fterm, h, sel, skip, slot, inverse, factor_h, tol, max_newton,
         age = 0
         refreshes = 0
         while True:
-            _residual(b, zi, x0[i], fterm[i], h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef,
-                      gsc_status, omega_b, ld_dev, ld_zip, ld_const, t_diag, alg, r, fr, work)
+            _residual(b, zi, x0[i], fterm[i], h, sysargs, t_diag, alg, r, fr, work)
             _matvec(inverse[w], r, step)
             norm = 0.0
             for j in range(N):
@@ -354,8 +273,8 @@ def newton(z, x0, fterm, h, sel, skip, slot, inverse, factor_h, tol, max_newton,
                 break
             exact = exact and bad
             if bad or norm > refresh_ratio * prev or age >= refresh_every:
-                _refresh(b, zi, h, nx, nb, G, Bm, gsc_s0, gsc_dev, gsc_coef, gsc_status,
-                         omega_b, ld_dev, ld_zip, t_diag, alg, LU, piv, inverse[w])
+                _refresh(b, zi, h, sysargs, t_diag, alg, LU, piv, inverse[w], gsc_vals,
+                         ld_vals)
                 factor_h[b] = h
                 stats[1] += 1
                 refreshes += 1
@@ -408,24 +327,22 @@ def extrapolate_numpy(buf: np.ndarray, slots: np.ndarray, w: np.ndarray, rows: n
 # ---------------------------------------------------------------------------- Python side
 @dataclass
 class KernelArrays:
-    """The system's parameters as the kernel reads them (rebuilt after every event)."""
+    """The system's parameters as the kernel reads them (rebuilt after every event): the
+    network's dense ``Y``, then each model's own kernel parameters and Jacobian positions."""
 
     nx: int
     nb: int
     G: np.ndarray
     Bm: np.ndarray
-    gsc_s0: int
-    gsc_dev: np.ndarray  # (n, 9): bus, scale, a.re, a.im, b_f, l_o, delta_o, p_o, q_o
-    gsc_coef: np.ndarray  # (B, n, 10): D11 D12 D21 D22 K11 K12 K21 K22 dual dual_sign
-    gsc_status: np.ndarray  # (B, n)
-    omega_b: float
-    ld_dev: np.ndarray  # (n_load, 4): bus, P0, Q0, v0 (voltage-dependent loads only)
-    ld_zip: np.ndarray  # (6,): a_z, a_i, a_p of P, then of Q
-    ld_const: np.ndarray  # (B, 2 n_bus): voltage-independent demand in the P and Q balances
+    gsc: tuple  # GSCModel.kernel_params()
+    gsc_pos: tuple[np.ndarray, np.ndarray]  # GSCModel.jacobian_positions()
+    ld: tuple  # ZIPLoadModel.kernel_params()
+    ld_pos: tuple[np.ndarray, np.ndarray]
 
     def args(self) -> tuple:
-        return (self.nx, self.nb, self.G, self.Bm, self.gsc_s0, self.gsc_dev, self.gsc_coef,
-                self.gsc_status, self.omega_b, self.ld_dev, self.ld_zip, self.ld_const)
+        """``sysargs`` of the kernel functions."""
+        return (self.nx, self.nb, self.G, self.Bm, self.gsc, *self.gsc_pos, self.ld,
+                *self.ld_pos)
 
 
 def supports(system) -> bool:
@@ -440,29 +357,18 @@ def kernel_arrays(system) -> KernelArrays:
     lay = system.layout
     net = system.network
     gsc = system.model("gsc")
-    sp = gsc.setpoints
-    gsc_dev = np.stack([gsc.bus_pos.astype(float), gsc.scale, gsc.a.real, gsc.a.imag,
-                        gsc.filt.b, sp["l_o"], sp["delta_o"], sp["p_o"], sp["q_o"]], axis=1)
-    loads = system.model("zip_load") if system.has_model("zip_load") else None
-    if loads is None:
-        ld_dev, ld_zip = np.zeros((0, 4)), np.zeros(6)
-        ld_const = np.zeros((system.B, 2 * lay.n_bus))
-    else:
-        ld_const = loads.constant_demand()
-        if loads.constant_power:  # included in ld_const
-            ld_dev, ld_zip = np.zeros((0, 4)), np.zeros(6)
-        else:
-            ld_dev = np.stack([loads.bus_pos.astype(float), loads.p0, loads.q0, loads.v0], 1)
-            ld_zip = np.array([*loads.coeffs.p, *loads.coeffs.q], dtype=float)
+    if system.has_model("zip_load"):
+        loads = system.model("zip_load")
+        ld, ld_pos = loads.kernel_params(), loads.jacobian_positions()
+    else:  # no loads: an empty constant demand
+        empty = np.zeros(0)
+        ld = (lay.n_bus, np.zeros(0, dtype=np.int64), empty, empty, empty, np.zeros(6),
+              np.zeros((system.B, 2 * lay.n_bus)))
+        ld_pos = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     return KernelArrays(
         nx=lay.nx, nb=lay.n_bus,
         G=np.ascontiguousarray(net.Y.real), Bm=np.ascontiguousarray(net.Y.imag),
-        gsc_s0=int(gsc.x_idx[0, 0]), gsc_dev=np.ascontiguousarray(gsc_dev),
-        gsc_coef=np.ascontiguousarray(gsc.packed_coefficients(last=True)),
-        gsc_status=np.ascontiguousarray(gsc.status, dtype=float), omega_b=float(gsc.omega_b),
-        ld_dev=np.ascontiguousarray(ld_dev), ld_zip=ld_zip,
-        ld_const=np.ascontiguousarray(ld_const),
-    )
+        gsc=gsc.kernel_params(), gsc_pos=gsc.jacobian_positions(), ld=ld, ld_pos=ld_pos)
 
 
 def residual(arrays: KernelArrays, z: np.ndarray, x0: np.ndarray, fterm: np.ndarray,
@@ -473,14 +379,15 @@ def residual(arrays: KernelArrays, z: np.ndarray, x0: np.ndarray, fterm: np.ndar
     a = arrays.args()
     work = np.empty(2 * arrays.nb)
     for i, b in enumerate(sel):
-        _residual(int(b), z[i], x0[i], fterm[i], h, *a, t_diag, alg, r[i], fr[i], work)
+        _residual(int(b), z[i], x0[i], fterm[i], h, a, t_diag, alg, r[i], fr[i], work)
     return r, fr
 
 
 def jacobian(arrays: KernelArrays, z: np.ndarray, sel: np.ndarray) -> np.ndarray:
     """Dense Jacobians ``(b, N, N)`` through the kernel (for tests)."""
     J = np.empty((z.shape[0], z.shape[1], z.shape[1]))
-    a = arrays.args()[:-1]  # no constant demand
+    a = arrays.args()
+    gsc_vals, ld_vals = np.empty(arrays.gsc_pos[0].size), np.empty(arrays.ld_pos[0].size)
     for i, b in enumerate(sel):
-        _jacobian(int(b), z[i], *a, J[i])
+        _jacobian(int(b), z[i], a, J[i], gsc_vals, ld_vals)
     return J

@@ -497,7 +497,7 @@ class TrapezoidIntegrator:
             z, np.ascontiguousarray(x0), np.ascontiguousarray(fterm), float(h),
             np.ascontiguousarray(sel, dtype=np.int64), skip, self.slot, self.factor,
             self.factor_h, opt.newton_tol, opt.max_newton, opt.max_refresh,
-            opt.refresh_ratio, REFRESH_EVERY, DIVERGED, *self.kernel.args(),
+            opt.refresh_ratio, REFRESH_EVERY, DIVERGED, self.kernel.args(),
             self.mass.Tt, alg, fr_out, ok, counts)
         self.stats.newton_iterations += int(counts[0])
         self.stats.jacobian_updates += int(counts[1])

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from simcore.dae import Block, EvalContext, Layout
+from simcore.jit import njit
 
 STATES = ("l", "delta", "rho", "omega")
 
@@ -122,7 +123,7 @@ class GSCModel:
         self._unique_bus_groups = _groups_with_unique_buses(self.bus_pos)
         self._buses_unique = len(self._unique_bus_groups) == 1
         self._packed: np.ndarray | None = None  # parameters are fixed for the model's life
-        self._terms: tuple | None = None  # the D, K terms that are non-zero somewhere
+        self._dev: np.ndarray | None = None  # kernel parameters (set-points: after init)
         self._pattern: dict | None = None  # static Jacobian positions
         self._bus_slice = _as_slice(self.bus_pos)  # basic indexing where the buses are a range
 
@@ -147,156 +148,72 @@ class GSCModel:
         x0[:, 0] = self.setpoints["l_o"]
         x0[:, 1] = self.setpoints["delta_o"]
         x0[:, 3] = 1.0
+        self._dev = None
         return x0
 
     # ---------------------------------------------------------------- equations
-    def _unpack(self, ctx: EvalContext, copy: bool = False):
-        """``l, delta, rho, omega, v, theta``, each ``(b, n)``; the states are strided views of
-        ``ctx.x`` unless ``copy`` (contiguous arrays: faster arithmetic on large batches)."""
-        s0 = self.x_idx[0, 0]
-        xv = ctx.x[:, s0 : s0 + 4 * self.n].reshape(-1, self.n, 4)  # a view: states are contiguous
-        v = ctx.v[:, self.bus_pos]
-        theta = ctx.theta[:, self.bus_pos]
-        if copy:
-            return (*(xv[..., k].copy() for k in range(4)), v, theta)
-        return xv[..., 0], xv[..., 1], xv[..., 2], xv[..., 3], v, theta
-
-    def _powers(self, l, delta, v, theta):
-        E = np.exp(l + 1j * delta)
-        V = v * np.exp(1j * theta)
-        EcV = E * np.conj(V)
-        s_int = self.a * (np.exp(2 * l) - EcV)  # p + jq at the internal node, device base
-        s_bus = self.a * (np.conj(EcV) - v**2) + 1j * self.filt.b * v**2  # into the bus
-        return E, V, EcV, s_int, s_bus
-
-    def _powers_real(self, l, delta, v, theta):
-        """``p, q`` at the internal node and ``P, Q`` into the bus (device base), in real
-        arithmetic: the same formulas as :meth:`_powers`, with ``a = 1/conj(z_f) = ar + j ai``."""
-        e = np.exp(l)
-        phi = delta - theta
-        ev = e * v
-        X, Yv = ev * np.cos(phi), ev * np.sin(phi)  # E conj(V) = X + j Yv
-        ar, ai = self.a.real, self.a.imag
-        d_int = e * e - X
-        v2 = v * v
-        d_bus = X - v2
-        aiY, arY = ai * Yv, ar * Yv
-        p_int = ar * d_int + aiY
-        q_int = ai * d_int - arY
-        p_bus = ar * d_bus + aiY
-        q_bus = ai * d_bus - arY + self.filt.b * v2
-        return p_int, q_int, p_bus, q_bus
+    def _unpack(self, ctx: EvalContext):
+        """``l, delta, v, theta``, each ``(b, n)`` (strided views of ``ctx``)."""
+        xv = ctx.x[:, self.x_idx]
+        return xv[..., 0], xv[..., 1], ctx.v[:, self.bus_pos], ctx.theta[:, self.bus_pos]
 
     def internal_power(self, ctx: EvalContext) -> np.ndarray:
         """``p + jq`` at the internal node, ``(b, n)`` pu device base (zero once tripped)."""
-        l, delta, _, _, v, theta = self._unpack(ctx)
-        return self._powers(l, delta, v, theta)[3] * self.status[ctx.sel]
+        l, delta, v, theta = self._unpack(ctx)
+        EcV = np.exp(l + 1j * delta) * np.conj(v * np.exp(1j * theta))
+        return self.a * (np.exp(2 * l) - EcV) * self.status[ctx.sel]
 
-    def packed_coefficients(self, last: bool = False) -> np.ndarray:
-        """``(10, B, n)`` D11, D12, D21, D22, K11, K12, K21, K22, dual, dual_sign (built
-        once); with ``last`` the same as ``(B, n, 10)``."""
+    def packed_coefficients(self) -> np.ndarray:
+        """``(B, n, 10)``: D11, D12, D21, D22, K11, K12, K21, K22, dual, dual_sign (built
+        once; the kernels' ``coef``)."""
         if self._packed is None:
             prm = self.params
-            packed = np.concatenate(
+            self._packed = np.ascontiguousarray(np.concatenate(
                 [prm.D.reshape(*prm.D.shape[:2], 4), prm.K.reshape(*prm.K.shape[:2], 4),
-                 prm.dual[..., None].astype(float), prm.dual_sign[..., None]], axis=-1)
-            self._packed = np.ascontiguousarray(np.moveaxis(packed, -1, 0))
-            self._packed_last = packed
-        return self._packed_last if last else self._packed
+                 prm.dual[..., None].astype(float), prm.dual_sign[..., None]], axis=-1))
+        return self._packed
 
-    def _coefficients(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`packed_coefficients` of ``ctx.sel``, ``(10, b, n)``; and ``status (b, n)``."""
-        if ctx.full:
-            return self.packed_coefficients(), self.status
-        # a first-axis gather (cheap), returned as a (10, b, n) view
-        return (self.packed_coefficients(last=True)[ctx.sel].transpose(2, 0, 1),
-                self.status[ctx.sel])
+    def kernel_params(self) -> tuple:
+        """The arguments :func:`gsc_residual` and :func:`gsc_jacobian` take after ``b, x,
+        y``: ``(n_bus, x_idx, dev, coef, status, omega_b)``; ``status`` is the model's own
+        array (a trip shows at once)."""
+        if self._dev is None:
+            sp = self.setpoints
+            self._dev = np.ascontiguousarray(np.stack(
+                [self.bus_pos.astype(float), self.scale, self.a.real, self.a.imag, self.filt.b,
+                 sp["l_o"], sp["delta_o"], sp["p_o"], sp["q_o"]], axis=1))
+            self._x_idx = np.ascontiguousarray(self.x_idx, dtype=np.int64)
+        return (self.layout.n_bus, self._x_idx, self._dev, self.packed_coefficients(),
+                self.status, float(self.omega_b))
 
-    def _control_terms(self) -> tuple[tuple[tuple[int, int], ...], ...]:
-        """Per row of ``sigma - D [rho, w] - K [dl, dd]``: the (coefficient, variable) pairs
-        whose coefficient is non-zero in some realisation (variables 0..3 = rho, w, dl, dd).
-        A coefficient that is zero everywhere contributes an exact zero and is skipped."""
-        if self._terms is None:
-            c = self.packed_coefficients()
-            rows = (((0, 0), (1, 1), (4, 2), (5, 3)), ((2, 0), (3, 1), (6, 2), (7, 3)))
-            self._terms = tuple(tuple((k, var) for k, var in row if np.any(c[k] != 0))
-                                for row in rows)
-        return self._terms
+    def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns ``(22 n,)`` of the values :func:`gsc_jacobian` writes."""
+        pat = self._jacobian_pattern()
+        return pat["rows"], pat["cols"]
 
     def residual(self, ctx: EvalContext) -> None:
-        c, status = self._coefficients(ctx)
-        dual = c[8]
-        l, delta, rho, omega, v, theta = self._unpack(ctx, copy=True)
-        p_int, q_int, p_bus, q_bus = self._powers_real(l, delta, v, theta)
-        sp = self.setpoints
-        dp = (sp["p_o"] - p_int) * status
-        dq = (sp["q_o"] - q_int) * status
-        w = omega - 1.0
-        variables = (rho, w, l - sp["l_o"], delta - sp["delta_o"])
-        s0 = self.x_idx[0, 0]
-        fv = ctx.f[:, s0 : s0 + 4 * self.n].reshape(-1, self.n, 4)
-        fv[..., 0] = rho
-        fv[..., 1] = self.omega_b * w
-        sigma = (dq + dual * (c[9] * dp - dq), dp + dual * (dq - dp))
-        for i, terms in enumerate(self._control_terms()):
-            acc = sigma[i]
-            for k, j in terms:
-                acc = acc - c[k] * variables[j]
-            fv[..., 2 + i] = acc
-        w_bus = status * self.scale
-        ctx.add_bus_power_real(self.bus_pos, p_bus * w_bus, q_bus * w_bus, self._buses_unique,
-                               self._bus_slice)
+        _residual_batch(_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), ctx.f, ctx.g)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
-        c = self.packed_coefficients(last=True)
-        c, status = (c, self.status) if ctx.full else (c[ctx.sel], self.status[ctx.sel])
-        dual = c[..., 8:9] != 0
-        sign = c[..., 9:10]
-        b = ctx.x.shape[0]
-        l, delta, _, _, v, theta = self._unpack(ctx)
-        EcV = np.exp(l + 1j * delta) * np.conj(v * np.exp(1j * theta))  # as in _powers
-        k = self._jacobian_constants()
-        e2 = np.exp(2 * l)
-        cEcV = np.conj(EcV)
-        # d s_int / d (l, delta, v, theta), device base
-        ds_int = np.stack([self.a * (2 * e2 - EcV), k["-ja"] * EcV, k["-a"] * EcV / v,
-                           k["ja"] * EcV], -1)
-        ds_bus = np.stack([self.a * cEcV, k["-ja"] * cEcV,
-                           self.a * cEcV / v - k["2a"] * v + k["2jb"] * v, k["ja"] * cEcV], -1
-                          ) * (status * self.scale)[..., None]
-        # per device, in the order of _jacobian_pattern
-        main = np.empty((b, self.n, 18))
-        main[..., 0] = 1.0
-        main[..., 1] = self.omega_b
-        # sigma_1, sigma_2 derivatives: -dq, -dp (VSM) or -s dp, -dq (dual, s = dual_sign)
-        re, im = -ds_int.real, -ds_int.imag
-        main[..., 2:6] = np.where(dual, sign * re, im) * status[..., None]
-        main[..., 6:10] = np.where(dual, im, re) * status[..., None]
-        main[..., 2:4] -= c[..., 4:6]  # K11, K12
-        main[..., 6:8] -= c[..., 6:8]  # K21, K22
-        np.negative(c[..., 0:4], out=main[..., 10:14])  # D11, D12, D21, D22
-        bus = ds_bus.view(np.float64)  # (b, n, 8): re, im of each derivative
-        main[..., 14:18] = bus[..., :4]
+        b, n = ctx.x.shape[0], self.n
+        vals = np.empty((b, 22 * n))
+        _jacobian_batch(_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), vals)
         pattern = self._jacobian_pattern()
-        out = [Block(pattern["rows"], pattern["cols"], main.reshape(b, -1), pattern["flat"])]
+        main = 18 * n
+        out = [Block(pattern["rows"][:main], pattern["cols"][:main], vals[:, :main],
+                     pattern["flat"][:main])]
+        bus = vals[:, main:].reshape(b, n, 4)
         for grp in pattern["groups"]:  # bus v/theta entries: a block must not repeat a position
-            vals = bus[:, :, 4:] if self._buses_unique else bus[:, grp["devices"], 4:]
-            out.append(Block(grp["rows"], grp["cols"], vals.reshape(b, -1), grp["flat"]))
+            v = bus if self._buses_unique else bus[:, grp["devices"]]
+            out.append(Block(grp["rows"], grp["cols"], v.reshape(b, -1), grp["flat"]))
         return out
 
-    def _jacobian_constants(self) -> dict[str, np.ndarray]:
-        """Per-device complex factors of the Jacobian, ``(n,)`` (computed once)."""
-        if not hasattr(self, "_jac_k"):
-            a = self.a
-            self._jac_k = {"-ja": -1j * a, "-a": -a, "ja": 1j * a, "2a": 2 * a,
-                           "2jb": 2j * self.filt.b}
-        return self._jac_k
-
     def _jacobian_pattern(self) -> dict:
-        """Static positions of the Jacobian entries (built once): per device 14 ``f`` entries
-        (``l, delta`` rows; ``rho, omega`` rows x ``l, delta, v, theta``; ``rho, omega`` rows x
-        ``rho, omega``) and 4 bus entries in ``l, delta``, then per group of distinct buses the
-        4 bus entries in ``v, theta``."""
+        """Static positions of the Jacobian entries (built once), in the order of
+        :func:`gsc_jacobian`: per device 14 ``f`` entries (``l, delta`` rows; ``rho, omega``
+        rows x ``l, delta, v, theta``; ``rho, omega`` rows x ``rho, omega``) and 4 bus entries in
+        ``l, delta``; then per device the 4 bus entries in ``v, theta``. ``groups`` splits the
+        latter into groups of distinct buses (a block must not repeat a position)."""
         if self._pattern is not None:
             return self._pattern
         lay = self.layout
@@ -313,7 +230,10 @@ class GSCModel:
             cols += [cx[i, 2], cx[i, 3]] * 2
             rows += [pr[i], qr[i], pr[i], qr[i]]
             cols += [cx[i, 0], cx[i, 0], cx[i, 1], cx[i, 1]]
-        rows_a, cols_a = np.array(rows), np.array(cols)
+        for i in range(self.n):
+            rows += [pr[i], qr[i], pr[i], qr[i]]
+            cols += [vc[i], vc[i], tc[i], tc[i]]
+        rows_a, cols_a = np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64)
         groups = []
         for devices in self._unique_bus_groups:
             g_rows = np.stack([pr[devices], qr[devices], pr[devices], qr[devices]], -1).ravel()
@@ -353,6 +273,123 @@ class GSCModel:
 
     def angle_columns(self) -> np.ndarray:
         return self.x_idx[:, 1]
+
+
+# ---------------------------------------------------------------------------- kernels
+# The equations, once, for one realisation ``b``: ``x (nx,)`` and ``y (ny,)`` its variables
+# (``y = [theta, v, ...]``), ``f (nx,)`` and ``g (ny,)`` its residuals. Parameters
+# (GSCModel.kernel_params): ``x_idx (n, 4)`` the state columns l, delta, rho, omega; ``dev (n, 9)``
+# bus position, device-to-system scale, Re and Im of a = 1/conj(z_f), b_f, l_o, delta_o, p_o,
+# q_o; ``coef (B, n, 10)`` D11 D12 D21 D22 K11 K12 K21 K22 dual dual_sign; ``status (B, n)``.
+
+
+@njit
+def gsc_residual(b, x, y, nb, x_idx, dev, coef, status, omega_b, f, g):
+    """Writes the converters' ``f`` rows and adds their injections to the bus balances."""
+    for k in range(dev.shape[0]):
+        bus = int(dev[k, 0])
+        scale, ar, ai, bf = dev[k, 1], dev[k, 2], dev[k, 3], dev[k, 4]
+        l_o, d_o, p_o, q_o = dev[k, 5], dev[k, 6], dev[k, 7], dev[k, 8]
+        il, idl, ir, iw = x_idx[k, 0], x_idx[k, 1], x_idx[k, 2], x_idx[k, 3]
+        l, delta, rho, omega = x[il], x[idl], x[ir], x[iw]
+        theta = y[bus]
+        v = y[nb + bus]
+        # p + jq at the internal node, P + jQ into the bus (device base), E conj(V) = X + j Yv
+        e = np.exp(l)
+        phi = delta - theta
+        ev = e * v
+        X = ev * np.cos(phi)
+        Yv = ev * np.sin(phi)
+        d_int = e * e - X
+        v2 = v * v
+        d_bus = X - v2
+        p_int = ar * d_int + ai * Yv
+        q_int = ai * d_int - ar * Yv
+        p_bus = ar * d_bus + ai * Yv
+        q_bus = ai * d_bus - ar * Yv + bf * v2
+        st = status[b, k]
+        c = coef[b, k]
+        dp = (p_o - p_int) * st
+        dq = (q_o - q_int) * st
+        w = omega - 1.0
+        dual = c[8]
+        sig1 = dq + dual * (c[9] * dp - dq)
+        sig2 = dp + dual * (dq - dp)
+        dl = l - l_o
+        dd = delta - d_o
+        f[il] = rho
+        f[idl] = omega_b * w
+        f[ir] = sig1 - c[0] * rho - c[1] * w - c[4] * dl - c[5] * dd
+        f[iw] = sig2 - c[2] * rho - c[3] * w - c[6] * dl - c[7] * dd
+        ws = st * scale
+        g[bus] += p_bus * ws
+        g[nb + bus] += q_bus * ws
+
+
+@njit
+def gsc_jacobian(b, x, y, nb, x_idx, dev, coef, status, omega_b, vals):
+    """The Jacobian entries ``vals (22 n,)`` at GSCModel.jacobian_positions."""
+    n = dev.shape[0]
+    for k in range(n):
+        bus = int(dev[k, 0])
+        scale, bf = dev[k, 1], dev[k, 4]
+        a = dev[k, 2] + 1j * dev[k, 3]
+        l, delta = x[x_idx[k, 0]], x[x_idx[k, 1]]
+        theta = y[bus]
+        v = y[nb + bus]
+        EcV = np.exp(l) * v * np.exp(1j * (delta - theta))
+        cEcV = np.conj(EcV)
+        e2 = np.exp(2 * l)
+        st = status[b, k]
+        c = coef[b, k]
+        ws = st * scale
+        # d s_int, d s_bus / d (l, delta, v, theta), device base
+        ds_int = (a * (2 * e2 - EcV), -1j * a * EcV, -a * EcV / v, 1j * a * EcV)
+        ds_bus = (a * cEcV, -1j * a * cEcV, a * cEcV / v - 2 * a * v + 2j * bf * v,
+                  1j * a * cEcV)
+        dual = c[8] != 0
+        sgn = c[9]
+        m0 = 18 * k
+        vals[m0] = 1.0
+        vals[m0 + 1] = omega_b
+        # sigma_1, sigma_2 rows: -dq, -dp (VSM) or -s dp, -dq (dual, s = dual_sign)
+        for m in range(4):
+            re = -ds_int[m].real * st
+            im = -ds_int[m].imag * st
+            vals[m0 + 2 + m] = sgn * re if dual else im
+            vals[m0 + 6 + m] = im if dual else re
+        vals[m0 + 2] -= c[4]
+        vals[m0 + 3] -= c[5]
+        vals[m0 + 6] -= c[6]
+        vals[m0 + 7] -= c[7]
+        for m in range(4):
+            vals[m0 + 10 + m] = -c[m]
+        vals[m0 + 14] = ds_bus[0].real * ws
+        vals[m0 + 15] = ds_bus[0].imag * ws
+        vals[m0 + 16] = ds_bus[1].real * ws
+        vals[m0 + 17] = ds_bus[1].imag * ws
+        b0 = 18 * n + 4 * k
+        vals[b0] = ds_bus[2].real * ws
+        vals[b0 + 1] = ds_bus[2].imag * ws
+        vals[b0 + 2] = ds_bus[3].real * ws
+        vals[b0 + 3] = ds_bus[3].imag * ws
+
+
+@njit
+def _residual_batch(sel, X, Y, nb, x_idx, dev, coef, status, omega_b, F, G):
+    for i in range(sel.shape[0]):
+        gsc_residual(sel[i], X[i], Y[i], nb, x_idx, dev, coef, status, omega_b, F[i], G[i])
+
+
+@njit
+def _jacobian_batch(sel, X, Y, nb, x_idx, dev, coef, status, omega_b, vals):
+    for i in range(sel.shape[0]):
+        gsc_jacobian(sel[i], X[i], Y[i], nb, x_idx, dev, coef, status, omega_b, vals[i])
+
+
+def _sel(sel: np.ndarray) -> np.ndarray:
+    """``sel`` as the kernels take it (int64)."""
+    return sel if sel.dtype == np.int64 else sel.astype(np.int64)
 
 
 def _groups_with_unique_buses(bus_pos: np.ndarray) -> list[np.ndarray]:

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from simcore.dae import Block, EvalContext, Layout, bus_power_block
-from simcore.models.gsc import ModelError
+from simcore.dae import Block, EvalContext, Layout
+from simcore.jit import njit
+from simcore.models.gsc import ModelError, _groups_with_unique_buses, _sel
 
 LOAD_MODELS = {"p": (0.0, 0.0, 1.0), "i": (0.0, 1.0, 0.0), "z": (1.0, 0.0, 0.0)}
 
@@ -51,7 +52,6 @@ class ZIPLoadModel:
         self.coeffs = coeffs
         self.v0 = np.ones(self.bus_pos.size)
         self._extra = np.zeros((B, layout.n_bus), dtype=complex)  # constant-power steps, pu sys
-        self._unique = np.unique(self.bus_pos).size == self.bus_pos.size
         self.constant_power = coeffs == ZIPCoefficients()
         self._g_const: np.ndarray | None = None  # (B, 2 n_bus) constant demand, see residual
 
@@ -97,21 +97,40 @@ class ZIPLoadModel:
             assert self._g_const.shape[1] == 2 * n
         return self._g_const
 
+    def kernel_params(self) -> tuple:
+        """The arguments :func:`zip_residual` and :func:`zip_jacobian` take after ``b, y``:
+        ``(n_bus, bus, p0, q0, v0, shares, const)``; no voltage-dependent loads (``bus``
+        empty) when every load is constant power (its demand is in ``const``)."""
+        if self.constant_power:
+            bus, p0, q0, v0 = (np.zeros(0, dtype=np.int64), *np.zeros((3, 0)))
+        else:
+            bus, p0, q0, v0 = self.bus_pos.astype(np.int64), self.p0, self.q0, self.v0
+        shares = np.array([*self.coeffs.p, *self.coeffs.q], dtype=float)
+        return (self.layout.n_bus, bus, p0, q0, v0, shares, self.constant_demand())
+
+    def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns ``(2 n_load,)`` of the values :func:`zip_jacobian` writes (none
+        for constant power)."""
+        if self.constant_power:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        lay, pos = self.layout, self.bus_pos
+        rows = np.concatenate([lay.p_row(pos), lay.q_row(pos)]).astype(np.int64)
+        return rows, np.concatenate([lay.v_col(pos)] * 2).astype(np.int64)
+
     def residual(self, ctx: EvalContext) -> None:
-        if not self.constant_power:
-            s, _ = self.demand(ctx.v)
-            ctx.add_bus_power(self.bus_pos, -s, self._unique)
-        const = self.constant_demand()
-        ctx.g[:, : 2 * self.layout.n_bus] -= const if ctx.full else const[ctx.sel]
+        _residual_batch(_sel(ctx.sel), ctx.y, *self.kernel_params(), ctx.g)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         if self.constant_power:
             return []
-        _, ds_dv = self.demand(ctx.v)
+        b, n = ctx.y.shape[0], self.bus_pos.size
+        vals = np.empty((b, 2 * n))
+        _jacobian_batch(_sel(ctx.sel), ctx.y, *self.kernel_params(), vals)
+        rows, cols = self.jacobian_positions()
         blocks: list[Block] = []
-        for group in _unique_groups(self.bus_pos):
-            pos = self.bus_pos[group]
-            blocks += bus_power_block(self.layout, pos, self.layout.v_col(pos), -ds_dv[:, group])
+        for group in _groups_with_unique_buses(self.bus_pos):
+            for part in (group, n + group):  # P rows, then Q rows
+                blocks.append(Block(rows[part], cols[part], vals[:, part]))
         return blocks
 
     def mass_blocks(self, B: int) -> list[Block]:
@@ -121,7 +140,42 @@ class ZIPLoadModel:
         return np.zeros(self._extra.shape[0], dtype=bool)
 
 
-def _unique_groups(bus_pos: np.ndarray) -> list[np.ndarray]:
-    from simcore.models.gsc import _groups_with_unique_buses
+# ---------------------------------------------------------------------------- kernels
+# The equations, once, for one realisation ``b`` (see simcore.models.gsc): ``y = [theta, v,
+# ...]``, ``g (ny,)``; ``shares (6,)`` a_z, a_i, a_p of P, then of Q; ``const (B, 2 n_bus)``.
 
-    return _groups_with_unique_buses(bus_pos)
+
+@njit
+def zip_residual(b, y, nb, bus, p0, q0, v0, shares, const, g):
+    """Subtracts the voltage-dependent demand, then the constant demand, from the balances."""
+    az_p, ai_p, ap_p, az_q, ai_q, ap_q = (shares[0], shares[1], shares[2], shares[3],
+                                          shares[4], shares[5])
+    for k in range(bus.shape[0]):
+        i = bus[k]
+        r = y[nb + i] / v0[k]
+        g[i] -= p0[k] * (az_p * r * r + ai_p * r + ap_p)
+        g[nb + i] -= q0[k] * (az_q * r * r + ai_q * r + ap_q)
+    for i in range(2 * nb):
+        g[i] -= const[b, i]
+
+
+@njit
+def zip_jacobian(b, y, nb, bus, p0, q0, v0, shares, const, vals):
+    """``vals (2 n_load,)``: d(-P)/dv of every load, then d(-Q)/dv."""
+    n = bus.shape[0]
+    for k in range(n):
+        r = y[nb + bus[k]] / v0[k]
+        vals[k] = -(p0[k] * (2 * shares[0] * r + shares[1]) / v0[k])
+        vals[n + k] = -(q0[k] * (2 * shares[3] * r + shares[4]) / v0[k])
+
+
+@njit
+def _residual_batch(sel, Y, nb, bus, p0, q0, v0, shares, const, G):
+    for i in range(sel.shape[0]):
+        zip_residual(sel[i], Y[i], nb, bus, p0, q0, v0, shares, const, G[i])
+
+
+@njit
+def _jacobian_batch(sel, Y, nb, bus, p0, q0, v0, shares, const, vals):
+    for i in range(sel.shape[0]):
+        zip_jacobian(sel[i], Y[i], nb, bus, p0, q0, v0, shares, const, vals[i])
