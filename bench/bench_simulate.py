@@ -133,11 +133,12 @@ def kernel_unit_costs(reps: int = 20000) -> dict[str, float]:
 
     @numba.njit
     def loop(kind, n, z, x0, fterm, args, td, alg):
-        nx, nb = args[0], args[1]
-        r, fr, out, work = np.zeros(N), np.zeros(nx), np.zeros(N), np.zeros(2 * nb)
+        nx = args[0]
+        r, fr, out = np.zeros(N), np.zeros(nx), np.zeros(N)
         J, X, piv = np.zeros((N, N)), np.zeros((N, N)), np.zeros(N, dtype=np.int64)
-        gv, lv = np.zeros(args[5].shape[0]), np.zeros(args[8].shape[0])
-        compiled._refresh(0, z[0], 0.01, args, td, alg, J, piv, X, gv, lv)
+        scratch = compiled._scratch(args)
+        work = scratch[0]
+        compiled._refresh(0, z[0], 0.01, args, td, alg, J, piv, X, scratch)
         check = 0.0  # every result is used: nothing is optimised away
         for it in range(n):
             b = it % z.shape[0]
@@ -149,10 +150,10 @@ def kernel_unit_costs(reps: int = 20000) -> dict[str, float]:
                 check += out[it % N]
                 r[it % N] += 1e-9 * out[(it + 1) % N]
             elif kind == 2:
-                compiled._jacobian(b, z[b], args, J, gv, lv)
+                compiled._jacobian(b, z[b], args, J, *scratch)
                 check += J[it % N, (it * 7) % N]
             else:
-                compiled._refresh(b, z[b], 0.01, args, td, alg, J, piv, X, gv, lv)
+                compiled._refresh(b, z[b], 0.01, args, td, alg, J, piv, X, scratch)
                 check += X[it % N, (it * 7) % N]
         return check
 

@@ -6,11 +6,14 @@ the number of passes. This kernel runs the same Newton iteration one realisation
 compiled code: the residual, the Jacobian, an LU factorisation with partial pivoting and the
 solves are loops over a few dozen numbers, so a realisation costs what its own iterations cost.
 
-It is a second implementation of the same equations (simcore.models.gsc, simcore.models.loads,
-simcore.dae.NetworkModel) and of the same Newton rules (TrapezoidIntegrator._newton_impl): the
-tests compare residuals and Jacobians with the numpy models at random points, and runs with both
-back-ends. Systems with any other model, extra algebraic variables or a non-diagonal mass matrix
-use the numpy path (:func:`kernel_for` returns None).
+The equations are not restated here: the residual and the Jacobian entries are the models' own
+kernels (simcore.network, simcore.models.gsc, simcore.models.loads: ``*_residual``,
+``*_jacobian``), the same functions the numpy batched path runs over its batch; each model also
+gives its parameters (``kernel_params()``) and the positions of its Jacobian entries
+(``jacobian_positions()``). This module adds the step rows, the dense assembly and the Newton
+rules (those of TrapezoidIntegrator._newton_impl; the tests run both back-ends). Systems with
+any other model, extra algebraic variables or a non-diagonal mass matrix use the numpy path
+(:func:`supports` is False).
 """
 
 from __future__ import annotations
@@ -23,43 +26,31 @@ from simcore.jit import available, numba
 from simcore.jit import njit as _njit
 from simcore.models.gsc import gsc_jacobian, gsc_residual
 from simcore.models.loads import zip_jacobian, zip_residual
+from simcore.network import network_jacobian, network_residual
 
 SUPPORTED_MODELS = {"gsc", "zip_load"}
 
 
 # ---------------------------------------------------------------------------- equations
-# ``sysargs = (nx, nb, G, Bm, gsc, gsc_rows, gsc_cols, ld, ld_rows, ld_cols)``: the network's
-# dense ``G + j Bm``, then per model its kernel parameters (``Model.kernel_params()``) and the
-# positions of its Jacobian values (``Model.jacobian_positions()``); see :class:`KernelArrays`.
+# ``sysargs = (nx, net, net_rows, net_cols, gsc, gsc_rows, gsc_cols, ld, ld_rows, ld_cols)``:
+# per model (the network first) its kernel parameters (``kernel_params()``, whose first entry
+# is ``n_bus``) and the positions of its Jacobian values (``jacobian_positions()``); see
+# :class:`KernelArrays`. The equations are the models' own kernels; this module adds the step
+# rows, the dense assembly and the Newton iteration.
 @_njit
 def _residual(b, z, x0, fterm, h, sysargs, t_diag, alg, r, fr, work):
     """Step residual ``r (N,)`` and ``f (nx,)`` of realisation ``b`` at ``z (N,)``;
-    ``work (2 n_bus,)`` is scratch."""
-    nx, nb, G, Bm, gsc, _, _, ld, _, _ = sysargs
+    ``work (4, n_bus)`` is scratch."""
+    nx, net, _, _, gsc, _, _, ld, _, _ = sysargs
     N = z.shape[0]
     for i in range(N):
         r[i] = 0.0
     for i in range(nx):
         fr[i] = 0.0
     g = r[nx:]
-    # network: g_P -= Re(V conj(Y V)), g_Q -= Im(...)
-    vr = work[:nb]
-    vi = work[nb:]
-    for i in range(nb):
-        v = z[nx + nb + i]
-        th = z[nx + i]
-        vr[i] = v * np.cos(th)
-        vi[i] = v * np.sin(th)
-    for i in range(nb):
-        ir = 0.0
-        ii = 0.0
-        for j in range(nb):
-            ir += G[i, j] * vr[j] - Bm[i, j] * vi[j]
-            ii += Bm[i, j] * vr[j] + G[i, j] * vi[j]
-        g[i] -= vr[i] * ir + vi[i] * ii
-        g[nb + i] -= vi[i] * ir - vr[i] * ii
     x = z[:nx]
     y = z[nx:]
+    network_residual(y, *net, work, g)
     gsc_residual(b, x, y, *gsc, fr, g)
     zip_residual(b, y, *ld, g)
     # step rows: T (x - x0) - c f - fterm
@@ -76,40 +67,18 @@ def _scatter(rows, cols, vals, J):
 
 
 @_njit
-def _jacobian(b, z, sysargs, J, gsc_vals, ld_vals):
-    """Dense ``[[f_x, f_y], [g_x, g_y]]`` ``(N, N)`` of realisation ``b`` at ``z``;
-    ``gsc_vals, ld_vals`` are scratch of the models' Jacobian sizes."""
-    nx, nb, G, Bm, gsc, gsc_rows, gsc_cols, ld, ld_rows, ld_cols = sysargs
+def _jacobian(b, z, sysargs, J, work, net_vals, gsc_vals, ld_vals):
+    """Dense ``[[f_x, f_y], [g_x, g_y]]`` ``(N, N)`` of realisation ``b`` at ``z``; ``work,
+    net_vals, gsc_vals, ld_vals`` are scratch (``(4, n_bus)`` and the models' value sizes)."""
+    nx, net, net_rows, net_cols, gsc, gsc_rows, gsc_cols, ld, ld_rows, ld_cols = sysargs
     N = z.shape[0]
     for i in range(N):
         for j in range(N):
             J[i, j] = 0.0
-    V = np.empty(nb, dtype=np.complex128)
-    S = np.empty(nb, dtype=np.complex128)
-    for i in range(nb):
-        V[i] = z[nx + nb + i] * np.exp(1j * z[nx + i])
-    for i in range(nb):
-        cur = 0j
-        for j in range(nb):
-            cur += (G[i, j] + 1j * Bm[i, j]) * V[j]
-        S[i] = V[i] * np.conj(cur)
-    for i in range(nb):
-        for j in range(nb):
-            y = G[i, j] + 1j * Bm[i, j]
-            if y == 0:
-                continue
-            term = V[i] * np.conj(y * V[j])
-            d_th = -1j * term
-            d_v = term / z[nx + nb + j]
-            if i == j:
-                d_th += 1j * S[i]
-                d_v += S[i] / z[nx + nb + i]
-            J[nx + i, nx + j] -= d_th.real
-            J[nx + nb + i, nx + j] -= d_th.imag
-            J[nx + i, nx + nb + j] -= d_v.real
-            J[nx + nb + i, nx + nb + j] -= d_v.imag
     x = z[:nx]
     y = z[nx:]
+    network_jacobian(y, *net, work, net_vals)
+    _scatter(net_rows, net_cols, net_vals, J)
     gsc_jacobian(b, x, y, *gsc, gsc_vals)
     _scatter(gsc_rows, gsc_cols, gsc_vals, J)
     if ld_rows.shape[0]:
@@ -193,10 +162,17 @@ def _matvec(A, x, out):
 
 # ---------------------------------------------------------------------------- Newton
 @_njit
-def _refresh(b, z, h, sysargs, t_diag, alg, LU, piv, inverse, gsc_vals, ld_vals):
+def _scratch(sysargs):
+    """``(work (4, n_bus), network, GSC and load Jacobian values)`` for :func:`_jacobian`."""
+    return (np.empty((4, sysargs[1][0])), np.empty(sysargs[2].shape[0]),
+            np.empty(sysargs[5].shape[0]), np.empty(sysargs[8].shape[0]))
+
+
+@_njit
+def _refresh(b, z, h, sysargs, t_diag, alg, LU, piv, inverse, scratch):
     """Inverse of the iteration matrix ``[T, 0] - c J_f ; J_g`` at ``z`` into ``inverse``
-    (NaN when singular); ``LU, piv, gsc_vals, ld_vals`` are scratch."""
-    _jacobian(b, z, sysargs, LU, gsc_vals, ld_vals)
+    (NaN when singular); ``LU, piv`` and ``scratch`` (:func:`_scratch`) are scratch."""
+    _jacobian(b, z, sysargs, LU, *scratch)
     nx = sysargs[0]
     N = z.shape[0]
     for i in range(nx):
@@ -218,14 +194,13 @@ def newton(z, x0, fterm, h, sel, skip, slot, inverse, factor_h, tol, max_newton,
     """One step for realisations ``sel``: ``z (b, N)`` holds the guesses and gets the solutions;
     the rules are those of TrapezoidIntegrator._newton_impl. ``stats``: iterations, matrices,
     the largest iteration count (passes)."""
-    nx, nb = sysargs[0], sysargs[1]
+    nx = sysargs[0]
     N = z.shape[1]
     r = np.empty(N)
     step = np.empty(N)
     fr = np.empty(nx)
-    work = np.empty(2 * nb)
-    gsc_vals = np.empty(sysargs[5].shape[0])
-    ld_vals = np.empty(sysargs[8].shape[0])
+    scratch = _scratch(sysargs)
+    work = scratch[0]
     LU = np.empty((N, N))
     piv = np.empty(N, dtype=np.int64)
     for i in range(sel.shape[0]):
@@ -239,7 +214,7 @@ def newton(z, x0, fterm, h, sel, skip, slot, inverse, factor_h, tol, max_newton,
         zi = z[i]
         exact = False
         if not (abs(factor_h[b] - h) <= 1e-9 * max(h, 1e-300)):
-            _refresh(b, zi, h, sysargs, t_diag, alg, LU, piv, inverse[w], gsc_vals, ld_vals)
+            _refresh(b, zi, h, sysargs, t_diag, alg, LU, piv, inverse[w], scratch)
             factor_h[b] = h
             stats[1] += 1
             exact = True
@@ -273,8 +248,7 @@ def newton(z, x0, fterm, h, sel, skip, slot, inverse, factor_h, tol, max_newton,
                 break
             exact = exact and bad
             if bad or norm > refresh_ratio * prev or age >= refresh_every:
-                _refresh(b, zi, h, sysargs, t_diag, alg, LU, piv, inverse[w], gsc_vals,
-                         ld_vals)
+                _refresh(b, zi, h, sysargs, t_diag, alg, LU, piv, inverse[w], scratch)
                 factor_h[b] = h
                 stats[1] += 1
                 refreshes += 1
@@ -327,21 +301,21 @@ def extrapolate_numpy(buf: np.ndarray, slots: np.ndarray, w: np.ndarray, rows: n
 # ---------------------------------------------------------------------------- Python side
 @dataclass
 class KernelArrays:
-    """The system's parameters as the kernel reads them (rebuilt after every event): the
-    network's dense ``Y``, then each model's own kernel parameters and Jacobian positions."""
+    """The system's parameters as the kernel reads them (rebuilt after every event): per model,
+    the network first, its own kernel parameters and Jacobian positions."""
 
     nx: int
     nb: int
-    G: np.ndarray
-    Bm: np.ndarray
+    net: tuple  # NetworkModel.kernel_params()
+    net_pos: tuple[np.ndarray, np.ndarray]  # NetworkModel.jacobian_positions()
     gsc: tuple  # GSCModel.kernel_params()
-    gsc_pos: tuple[np.ndarray, np.ndarray]  # GSCModel.jacobian_positions()
+    gsc_pos: tuple[np.ndarray, np.ndarray]
     ld: tuple  # ZIPLoadModel.kernel_params()
     ld_pos: tuple[np.ndarray, np.ndarray]
 
     def args(self) -> tuple:
         """``sysargs`` of the kernel functions."""
-        return (self.nx, self.nb, self.G, self.Bm, self.gsc, *self.gsc_pos, self.ld,
+        return (self.nx, self.net, *self.net_pos, self.gsc, *self.gsc_pos, self.ld,
                 *self.ld_pos)
 
 
@@ -366,8 +340,7 @@ def kernel_arrays(system) -> KernelArrays:
               np.zeros((system.B, 2 * lay.n_bus)))
         ld_pos = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     return KernelArrays(
-        nx=lay.nx, nb=lay.n_bus,
-        G=np.ascontiguousarray(net.Y.real), Bm=np.ascontiguousarray(net.Y.imag),
+        nx=lay.nx, nb=lay.n_bus, net=net.kernel_params(), net_pos=net.jacobian_positions(),
         gsc=gsc.kernel_params(), gsc_pos=gsc.jacobian_positions(), ld=ld, ld_pos=ld_pos)
 
 
@@ -377,7 +350,7 @@ def residual(arrays: KernelArrays, z: np.ndarray, x0: np.ndarray, fterm: np.ndar
     r = np.empty_like(z)
     fr = np.empty((z.shape[0], arrays.nx))
     a = arrays.args()
-    work = np.empty(2 * arrays.nb)
+    work = np.empty((4, arrays.nb))
     for i, b in enumerate(sel):
         _residual(int(b), z[i], x0[i], fterm[i], h, a, t_diag, alg, r[i], fr[i], work)
     return r, fr
@@ -387,7 +360,7 @@ def jacobian(arrays: KernelArrays, z: np.ndarray, sel: np.ndarray) -> np.ndarray
     """Dense Jacobians ``(b, N, N)`` through the kernel (for tests)."""
     J = np.empty((z.shape[0], z.shape[1], z.shape[1]))
     a = arrays.args()
-    gsc_vals, ld_vals = np.empty(arrays.gsc_pos[0].size), np.empty(arrays.ld_pos[0].size)
+    scratch = _scratch(a)
     for i, b in enumerate(sel):
-        _jacobian(int(b), z[i], a, J[i], gsc_vals, ld_vals)
+        _jacobian(int(b), z[i], a, J[i], *scratch)
     return J

@@ -19,6 +19,8 @@ from typing import Protocol
 import numpy as np
 
 from simcore.network import Network
+from simcore.network import _jacobian_batch as network_jacobian_batch
+from simcore.network import _residual_batch as network_residual_batch
 
 
 @dataclass
@@ -141,93 +143,57 @@ class Model(Protocol):
     def angle_stiff(self) -> np.ndarray: ...
 
 
-def bus_power_block(
-    layout: Layout, bus_pos: np.ndarray, cols: np.ndarray, ds: np.ndarray
-) -> list[Block]:
-    """Jacobian blocks of bus injections ``s`` w.r.t. variables at ``cols``: ``ds`` (b, k) complex.
-
-    Entry ``j`` is ``d s_j / d z_{cols[j]}`` added to the balances of bus ``bus_pos[j]``.
-    Positions must not repeat within one call."""
-    return [
-        Block(layout.p_row(bus_pos), cols, ds.real),
-        Block(layout.q_row(bus_pos), cols, ds.imag),
-    ]
-
-
-NETWORK_SPARSE_ABOVE = 150  # buses: larger networks keep Y sparse (CSR products, no dense Y)
-
-
 class NetworkModel:
-    """The network's power flows, subtracted from every bus balance.
+    """The network's power flows ``S = V conj(Y V)``, subtracted from every bus balance.
 
-    Up to ``NETWORK_SPARSE_ABOVE`` buses ``Y`` is dense and the residual a dense matrix
-    product (the small grids' arithmetic, kept bit for bit); above, ``Y`` stays sparse (CSR)
-    and ``I = Y V`` is a sparse product: memory and time grow with the branches, not ``n^2``.
+    The equations are the kernels of simcore.network (one realisation each, compiled), over
+    the stored entries of ``Y``: memory and time grow with the branches, not ``n^2``; the
+    compiled Newton kernel (simcore.compiled) calls the same functions.
     """
 
     def __init__(self, network: Network, layout: Layout):
         self.layout = layout
         self.set_network(network)
 
-    @property
-    def sparse(self) -> bool:
-        return self.network.n_bus > NETWORK_SPARSE_ABOVE
-
     def set_network(self, network: Network) -> None:
         self.network = network
         self._Y: np.ndarray | None = None
-        if self.sparse:
-            from simcore.sparse import CSRAdmittance  # simcore.sparse imports this module
-
-            self._Ys = network.sparse()
-            self._csr = CSRAdmittance(self._Ys)
-        else:
-            self._GT = np.ascontiguousarray(self.Y.real.T)
-            self._BT = np.ascontiguousarray(self.Y.imag.T)
-        self._diag = network.diagonal_positions
+        self._params = (
+            network.n_bus, np.ascontiguousarray(network.rows, dtype=np.int64),
+            np.ascontiguousarray(network.cols, dtype=np.int64),
+            np.ascontiguousarray(network.values.real), np.ascontiguousarray(network.values.imag),
+            np.ascontiguousarray(network.diagonal_positions, dtype=np.int64))
         self._pattern: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def Y(self) -> np.ndarray:
-        """Dense ``Y (n_bus, n_bus)`` complex (built on first use for a sparse network)."""
+        """Dense ``Y (n_bus, n_bus)`` complex (built on first use)."""
         if self._Y is None:
             self._Y = self.network.dense()
         return self._Y
 
-    def _term(self, ctx: EvalContext) -> tuple[np.ndarray, np.ndarray]:
-        V = ctx.v * np.exp(1j * ctx.theta)
-        if self.sparse:
-            return V, V * np.conj((self._Ys @ V.T).T)
-        S = V * np.conj(V @ self.Y.T)
-        return V, S
+    def kernel_params(self) -> tuple:
+        """The arguments of simcore.network's ``network_residual`` and ``network_jacobian``
+        after ``y``: ``(n_bus, rows, cols, gy, by, diag)`` (then ``work (4, n_bus)``)."""
+        return self._params
 
-    def residual(self, ctx: EvalContext) -> None:
-        n = self.layout.n_bus
-        if self.sparse:  # the same formula in one compiled loop (simcore.sparse)
-            self._csr.subtract_injections(ctx.v, ctx.theta, ctx.g[:, :n], ctx.g[:, n : 2 * n])
-            return
-        # real arithmetic: V = Vr + j Vi, I = Y V, S = V conj(I) (faster than complex exp)
-        v, theta = ctx.v.copy(), ctx.theta.copy()  # contiguous: faster arithmetic below
-        vr, vi = v * np.cos(theta), v * np.sin(theta)
-        ir = vr @ self._GT - vi @ self._BT
-        ii = vr @ self._BT + vi @ self._GT
-        ctx.g[:, :n] -= vr * ir + vi * ii
-        ctx.g[:, n : 2 * n] -= vi * ir - vr * ii
-
-    def jacobian(self, ctx: EvalContext) -> list[Block]:
-        net, lay = self.network, self.layout
-        V, S = self._term(ctx)
-        term = V[:, net.rows] * np.conj(net.values * V[:, net.cols])
-        d_theta = -1j * term
-        d_v = term / ctx.v[:, net.cols]
-        d_theta[:, self._diag] += 1j * S
-        d_v[:, self._diag] += S / ctx.v
-        if self._pattern is None:  # P and Q rows x theta and v columns, over Y's pattern
+    def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns ``(4 nnz,)`` of the values ``network_jacobian`` writes: P and Q rows
+        x theta columns, then x v columns, over ``Y``'s pattern."""
+        if self._pattern is None:
+            net, lay = self.network, self.layout
             rows = np.concatenate([lay.p_row(net.rows), lay.q_row(net.rows)] * 2)
             cols = np.concatenate([lay.theta_col(net.cols)] * 2 + [lay.v_col(net.cols)] * 2)
+            rows, cols = rows.astype(np.int64), cols.astype(np.int64)
             self._pattern = (rows, cols, rows * lay.n + cols)
-        k = net.rows.size
-        vals = np.empty((d_v.shape[0], 4 * k))
-        for j, part in enumerate((d_theta.real, d_theta.imag, d_v.real, d_v.imag)):
-            np.negative(part, out=vals[:, j * k : (j + 1) * k])
-        return [Block(*self._pattern[:2], vals, self._pattern[2])]
+        return self._pattern[:2]
+
+    def residual(self, ctx: EvalContext) -> None:
+        work = np.empty((4, self.network.n_bus))
+        network_residual_batch(ctx.y, *self._params, work, ctx.g)
+
+    def jacobian(self, ctx: EvalContext) -> list[Block]:
+        rows, cols = self.jacobian_positions()
+        vals = np.empty((ctx.y.shape[0], rows.size))
+        network_jacobian_batch(ctx.y, *self._params, np.empty((4, self.network.n_bus)), vals)
+        return [Block(rows, cols, vals, self._pattern[2])]

@@ -12,6 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from simcore.case import Case
+from simcore.jit import njit
 
 
 @dataclass(frozen=True)
@@ -114,3 +115,82 @@ def injection_jacobian(
     d_theta[..., diag] += 1j * S
     d_v[..., diag] += S / v
     return d_theta, d_v, S
+
+
+# ---------------------------------------------------------------------------- kernels
+# The dynamic simulation's network equations, once, for one realisation (the DAE's
+# simcore.dae.NetworkModel over a batch, and the compiled Newton kernel simcore.compiled):
+# ``y = [theta, v, ...]``, ``g (ny,)`` its residual; the admittance over the fixed pattern of
+# :class:`Network` (``rows, cols (nnz,)``, ``gy, by (nnz,)`` its real and imaginary parts,
+# ``diag (n_bus,)`` the position of each diagonal entry, :attr:`Network.diagonal_positions`).
+
+
+@njit
+def _currents(y, nb, rows, cols, gy, by, vr, vi, ir, ii):
+    """``V = vr + j vi`` and ``I = Y V = ir + j ii``, each ``(n_bus,)``, into the scratch."""
+    for i in range(nb):
+        v = y[nb + i]
+        th = y[i]
+        vr[i] = v * np.cos(th)
+        vi[i] = v * np.sin(th)
+        ir[i] = 0.0
+        ii[i] = 0.0
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        j = cols[k]
+        ir[i] += gy[k] * vr[j] - by[k] * vi[j]
+        ii[i] += by[k] * vr[j] + gy[k] * vi[j]
+
+
+@njit
+def network_residual(y, nb, rows, cols, gy, by, diag, work, g):
+    """``g_P -= Re S``, ``g_Q -= Im S`` with ``S = V conj(Y V)``; ``work (4, n_bus)`` scratch."""
+    vr, vi, ir, ii = work[0], work[1], work[2], work[3]
+    _currents(y, nb, rows, cols, gy, by, vr, vi, ir, ii)
+    for i in range(nb):
+        g[i] -= vr[i] * ir[i] + vi[i] * ii[i]
+        g[nb + i] -= vi[i] * ir[i] - vr[i] * ii[i]
+
+
+@njit
+def network_jacobian(y, nb, rows, cols, gy, by, diag, work, vals):
+    """``vals (4 nnz,)``: ``-dP/dtheta, -dQ/dtheta, -dP/dv, -dQ/dv`` over the pattern
+    (:meth:`simcore.dae.NetworkModel.jacobian_positions`): ``dS_i/dtheta_j = j S_i delta_ij -
+    j V_i conj(Y_ij V_j)``, ``dS_i/dv_j = V_i conj(Y_ij V_j) / v_j + delta_ij S_i / v_i``."""
+    vr, vi, ir, ii = work[0], work[1], work[2], work[3]
+    _currents(y, nb, rows, cols, gy, by, vr, vi, ir, ii)
+    K = rows.shape[0]
+    for k in range(K):
+        i = rows[k]
+        j = cols[k]
+        Vi = vr[i] + 1j * vi[i]
+        term = Vi * np.conj((gy[k] + 1j * by[k]) * (vr[j] + 1j * vi[j]))
+        d_th = -1j * term
+        d_v = term / y[nb + j]
+        vals[k] = -d_th.real
+        vals[K + k] = -d_th.imag
+        vals[2 * K + k] = -d_v.real
+        vals[3 * K + k] = -d_v.imag
+    for i in range(nb):
+        k = diag[i]
+        if k < 0:
+            continue
+        S = (vr[i] + 1j * vi[i]) * (ir[i] - 1j * ii[i])
+        d_th = 1j * S
+        d_v = S / y[nb + i]
+        vals[k] -= d_th.real
+        vals[K + k] -= d_th.imag
+        vals[2 * K + k] -= d_v.real
+        vals[3 * K + k] -= d_v.imag
+
+
+@njit
+def _residual_batch(Y, nb, rows, cols, gy, by, diag, work, G):
+    for i in range(Y.shape[0]):
+        network_residual(Y[i], nb, rows, cols, gy, by, diag, work, G[i])
+
+
+@njit
+def _jacobian_batch(Y, nb, rows, cols, gy, by, diag, work, vals):
+    for i in range(Y.shape[0]):
+        network_jacobian(Y[i], nb, rows, cols, gy, by, diag, work, vals[i])

@@ -25,11 +25,6 @@ import scipy.sparse as sp
 
 from simcore.dae import Block
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a dependency; scipy's products still work
-    numba = None
-
 
 class JacobianPattern:
     """CSC structure of an ``n x n`` Jacobian and each block's positions in its value array."""
@@ -164,57 +159,3 @@ class IterationPattern:
             data[:, self.pos_ab] += T_pairs[..., 0, 1]
             data[:, self.pos_ba] += T_pairs[..., 1, 0]
         return data
-
-
-# ----------------------------------------------------------------------------- Y V products
-def _injection_loop(indptr, indices, g, bm, v, theta, vr, vi, out_p, out_q):
-    """``out_p -= Re S``, ``out_q -= Im S`` with ``S = V conj(Y V)``, ``V = v exp(j theta)``
-    (the network's formula, simcore.dae.NetworkModel), row by row; ``vr, vi (n,)`` scratch."""
-    n = indptr.size - 1
-    for k in range(v.shape[0]):
-        for i in range(n):
-            vr[i] = v[k, i] * np.cos(theta[k, i])
-            vi[i] = v[k, i] * np.sin(theta[k, i])
-        for i in range(n):
-            sr = 0.0
-            si = 0.0
-            for p in range(indptr[i], indptr[i + 1]):
-                j = indices[p]
-                sr += g[p] * vr[j] - bm[p] * vi[j]
-                si += bm[p] * vr[j] + g[p] * vi[j]
-            out_p[k, i] -= vr[i] * sr + vi[i] * si
-            out_q[k, i] -= vi[i] * sr - vr[i] * si
-
-
-if numba is not None:
-    _injection_loop = numba.njit(cache=True, nogil=True)(_injection_loop)
-
-
-class CSRAdmittance:
-    """The network's injections ``S = V conj(Y V)`` for a sparse ``Y`` (CSR), subtracted from
-    the bus balances: one compiled loop over the stored entries (scipy's products when numba
-    is missing); at ``b = 1`` this replaces some twenty numpy operations."""
-
-    def __init__(self, Y: sp.spmatrix):
-        Y = sp.csr_matrix(Y)
-        Y.sum_duplicates()
-        self.indptr = Y.indptr.astype(np.int64)
-        self.indices = Y.indices.astype(np.int64)
-        self.g = np.ascontiguousarray(Y.data.real)
-        self.b = np.ascontiguousarray(Y.data.imag)
-        self._G = sp.csr_matrix((self.g, Y.indices, Y.indptr), shape=Y.shape)
-        self._B = sp.csr_matrix((self.b, Y.indices, Y.indptr), shape=Y.shape)
-        self._scratch = np.empty((2, Y.shape[0]))
-
-    def subtract_injections(self, v: np.ndarray, theta: np.ndarray, g_p: np.ndarray,
-                            g_q: np.ndarray) -> None:
-        """``g_p -= P``, ``g_q -= Q`` (each ``(b, n)``, views allowed) at ``v, theta (b, n)``."""
-        if numba is None:
-            vr, vi = v * np.cos(theta), v * np.sin(theta)
-            ir = (self._G @ vr.T - self._B @ vi.T).T
-            ii = (self._B @ vr.T + self._G @ vi.T).T
-            g_p -= vr * ir + vi * ii
-            g_q -= vi * ir - vr * ii
-            return
-        _injection_loop(self.indptr, self.indices, self.g, self.b, v, theta,
-                        self._scratch[0], self._scratch[1], g_p, g_q)

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from campaigns.presets import get_preset
-from simcore import klu, sparse
+from simcore import klu
 from simcore.build import GSCSpec, build_system
 from simcore.build_machines import MachineSpec
 from simcore.cases import load_case
-from simcore.dae import NETWORK_SPARSE_ABOVE, EvalContext
+from simcore.dae import EvalContext
 from simcore.events import BranchOutage, DeviceTrip, LoadStep
 from simcore.integrate import SPARSE_ABOVE, IntegratorOptions, TrapezoidIntegrator
 from simcore.linsolve import SparseLUSolver
@@ -128,16 +128,11 @@ def test_mass_diagonal_is_none_for_a_coupled_M(case):
     assert system.mass_diagonal() is None
 
 
-@pytest.mark.parametrize("compiled_loop", [True, False])
-def test_sparse_network_arithmetic_matches_the_injections(case300, monkeypatch, compiled_loop):
-    """Above NETWORK_SPARSE_ABOVE buses the residual is a CSR loop (compiled, or scipy's
-    products without numba): equal to the complex injections of simcore.network (a separate
-    formula) to round-off; only the P and Q rows change."""
-    if not compiled_loop:
-        monkeypatch.setattr(sparse, "numba", None)
-    assert case300.n_bus > NETWORK_SPARSE_ABOVE
+def test_sparse_network_arithmetic_matches_the_injections(case300):
+    """The network kernel (a loop over Y's stored entries, simcore.network) equals the complex
+    injections of simcore.network.injections (a separate formula, scipy's sparse product) to
+    round-off; only the P and Q rows change."""
     system = build_system(case300, vsm(2, len(case300.generators)), B=2)
-    assert system.network.sparse
     x, y = perturbed(system)
     g0 = np.random.default_rng(5).standard_normal(y.shape)
     ctx = EvalContext(x=x, y=y, sel=np.arange(2), layout=system.layout, g=g0.copy())
