@@ -22,11 +22,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from simcore.jit import available, numba
+from simcore import network as _network
+from simcore.jit import available, drop_stale_cache, numba
 from simcore.jit import njit as _njit
+from simcore.models import gsc as _gsc
+from simcore.models import loads as _loads
 from simcore.models.gsc import gsc_jacobian, gsc_residual
 from simcore.models.loads import zip_jacobian, zip_residual
 from simcore.network import network_jacobian, network_residual
+
+drop_stale_cache(__file__, _network.__file__, _gsc.__file__, _loads.__file__)
 
 SUPPORTED_MODELS = {"gsc", "zip_load"}
 

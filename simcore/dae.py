@@ -147,8 +147,9 @@ class NetworkModel:
     """The network's power flows ``S = V conj(Y V)``, subtracted from every bus balance.
 
     The equations are the kernels of simcore.network (one realisation each, compiled), over
-    the stored entries of ``Y``: memory and time grow with the branches, not ``n^2``; the
-    compiled Newton kernel (simcore.compiled) calls the same functions.
+    the stored entries of ``Y`` (kept row by row, CSR): memory and time grow with the
+    branches, not ``n^2``; the compiled Newton kernel (simcore.compiled) calls the same
+    functions.
     """
 
     def __init__(self, network: Network, layout: Layout):
@@ -158,11 +159,17 @@ class NetworkModel:
     def set_network(self, network: Network) -> None:
         self.network = network
         self._Y: np.ndarray | None = None
-        self._params = (
-            network.n_bus, np.ascontiguousarray(network.rows, dtype=np.int64),
-            np.ascontiguousarray(network.cols, dtype=np.int64),
-            np.ascontiguousarray(network.values.real), np.ascontiguousarray(network.values.imag),
-            np.ascontiguousarray(network.diagonal_positions, dtype=np.int64))
+        n = network.n_bus
+        order = np.lexsort((network.cols, network.rows))  # row by row (CSR)
+        self._rows, self._cols = network.rows[order], network.cols[order]
+        vals = network.values[order]
+        diag = np.full(n, -1, dtype=np.int64)
+        on_diag = np.nonzero(self._rows == self._cols)[0]
+        diag[self._rows[on_diag]] = on_diag
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(self._rows, minlength=n), out=indptr[1:])
+        self._params = (n, indptr, self._cols.astype(np.int64), np.ascontiguousarray(vals.real),
+                        np.ascontiguousarray(vals.imag), diag)
         self._pattern: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
@@ -174,16 +181,16 @@ class NetworkModel:
 
     def kernel_params(self) -> tuple:
         """The arguments of simcore.network's ``network_residual`` and ``network_jacobian``
-        after ``y``: ``(n_bus, rows, cols, gy, by, diag)`` (then ``work (4, n_bus)``)."""
+        after ``y``: ``(n_bus, indptr, cols, gy, by, diag)`` (then ``work (4, n_bus)``)."""
         return self._params
 
     def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
         """Rows and columns ``(4 nnz,)`` of the values ``network_jacobian`` writes: P and Q rows
         x theta columns, then x v columns, over ``Y``'s pattern."""
         if self._pattern is None:
-            net, lay = self.network, self.layout
-            rows = np.concatenate([lay.p_row(net.rows), lay.q_row(net.rows)] * 2)
-            cols = np.concatenate([lay.theta_col(net.cols)] * 2 + [lay.v_col(net.cols)] * 2)
+            r, c, lay = self._rows, self._cols, self.layout
+            rows = np.concatenate([lay.p_row(r), lay.q_row(r)] * 2)
+            cols = np.concatenate([lay.theta_col(c)] * 2 + [lay.v_col(c)] * 2)
             rows, cols = rows.astype(np.int64), cols.astype(np.int64)
             self._pattern = (rows, cols, rows * lay.n + cols)
         return self._pattern[:2]

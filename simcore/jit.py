@@ -8,6 +8,9 @@ the decorator returns the plain Python function: the same arithmetic, much slowe
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 try:
     import numba
 except ImportError:  # pragma: no cover - numba is a dependency; plain Python still works
@@ -25,3 +28,30 @@ def available() -> bool:
 def njit(fn):
     """``numba.njit`` with the project's flags (cached, no GIL, FASTMATH), or ``fn`` as is."""
     return numba.njit(cache=True, nogil=True, fastmath=FASTMATH)(fn) if numba is not None else fn
+
+
+def drop_stale_cache(module_file: str, *deps: str) -> None:
+    """Numba keys a module's on-disk cache on that module's own file: a kernel that calls
+    (and inlines) kernels of other modules would keep their old code after they change. Call
+    this at the top of such a module, before its ``@njit`` functions, with the files of the
+    modules whose kernels it calls: when their content changed since the cache was written,
+    the module's cache files (``__pycache__/<module>.*.nbi|nbc``) are removed (numba then
+    compiles afresh and writes them again)."""
+    if numba is None:
+        return
+    src = Path(module_file)
+    cache = src.parent / "__pycache__"
+    digest = hashlib.sha256(b"".join(Path(d).read_bytes() for d in deps)).hexdigest()
+    stamp = cache / f"{src.stem}.deps"
+    try:
+        if stamp.read_text() == digest:
+            return
+    except OSError:
+        pass
+    try:
+        for old in (*cache.glob(f"{src.stem}.*.nbi"), *cache.glob(f"{src.stem}.*.nbc")):
+            old.unlink(missing_ok=True)
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # a read-only install keeps whatever cache it shipped with
+        pass

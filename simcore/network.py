@@ -120,77 +120,80 @@ def injection_jacobian(
 # ---------------------------------------------------------------------------- kernels
 # The dynamic simulation's network equations, once, for one realisation (the DAE's
 # simcore.dae.NetworkModel over a batch, and the compiled Newton kernel simcore.compiled):
-# ``y = [theta, v, ...]``, ``g (ny,)`` its residual; the admittance over the fixed pattern of
-# :class:`Network` (``rows, cols (nnz,)``, ``gy, by (nnz,)`` its real and imaginary parts,
-# ``diag (n_bus,)`` the position of each diagonal entry, :attr:`Network.diagonal_positions`).
+# ``y = [theta, v, ...]``, ``g (ny,)`` its residual; the admittance in CSR form over the fixed
+# pattern of :class:`Network` (``indptr (n_bus + 1,)``, ``cols, gy, by (nnz,)``: column, real
+# and imaginary part of each stored entry, row by row; ``diag (n_bus,)``: the position of each
+# diagonal entry, -1 where none); ``work (4, n_bus)`` is scratch.
 
 
 @njit
-def _currents(y, nb, rows, cols, gy, by, vr, vi, ir, ii):
-    """``V = vr + j vi`` and ``I = Y V = ir + j ii``, each ``(n_bus,)``, into the scratch."""
+def _voltages(y, nb, vr, vi):
     for i in range(nb):
         v = y[nb + i]
         th = y[i]
         vr[i] = v * np.cos(th)
         vi[i] = v * np.sin(th)
-        ir[i] = 0.0
-        ii[i] = 0.0
-    for k in range(rows.shape[0]):
-        i = rows[k]
-        j = cols[k]
-        ir[i] += gy[k] * vr[j] - by[k] * vi[j]
-        ii[i] += by[k] * vr[j] + gy[k] * vi[j]
 
 
 @njit
-def network_residual(y, nb, rows, cols, gy, by, diag, work, g):
-    """``g_P -= Re S``, ``g_Q -= Im S`` with ``S = V conj(Y V)``; ``work (4, n_bus)`` scratch."""
-    vr, vi, ir, ii = work[0], work[1], work[2], work[3]
-    _currents(y, nb, rows, cols, gy, by, vr, vi, ir, ii)
+def network_residual(y, nb, indptr, cols, gy, by, diag, work, g):
+    """``g_P -= Re S``, ``g_Q -= Im S`` with ``S = V conj(Y V)``, ``V = v exp(j theta)``."""
+    vr, vi = work[0], work[1]
+    _voltages(y, nb, vr, vi)
     for i in range(nb):
-        g[i] -= vr[i] * ir[i] + vi[i] * ii[i]
-        g[nb + i] -= vi[i] * ir[i] - vr[i] * ii[i]
+        ir = 0.0
+        ii = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            j = cols[k]
+            ir += gy[k] * vr[j] - by[k] * vi[j]
+            ii += by[k] * vr[j] + gy[k] * vi[j]
+        g[i] -= vr[i] * ir + vi[i] * ii
+        g[nb + i] -= vi[i] * ir - vr[i] * ii
 
 
 @njit
-def network_jacobian(y, nb, rows, cols, gy, by, diag, work, vals):
+def network_jacobian(y, nb, indptr, cols, gy, by, diag, work, vals):
     """``vals (4 nnz,)``: ``-dP/dtheta, -dQ/dtheta, -dP/dv, -dQ/dv`` over the pattern
     (:meth:`simcore.dae.NetworkModel.jacobian_positions`): ``dS_i/dtheta_j = j S_i delta_ij -
     j V_i conj(Y_ij V_j)``, ``dS_i/dv_j = V_i conj(Y_ij V_j) / v_j + delta_ij S_i / v_i``."""
-    vr, vi, ir, ii = work[0], work[1], work[2], work[3]
-    _currents(y, nb, rows, cols, gy, by, vr, vi, ir, ii)
-    K = rows.shape[0]
-    for k in range(K):
-        i = rows[k]
-        j = cols[k]
-        Vi = vr[i] + 1j * vi[i]
-        term = Vi * np.conj((gy[k] + 1j * by[k]) * (vr[j] + 1j * vi[j]))
-        d_th = -1j * term
-        d_v = term / y[nb + j]
-        vals[k] = -d_th.real
-        vals[K + k] = -d_th.imag
-        vals[2 * K + k] = -d_v.real
-        vals[3 * K + k] = -d_v.imag
+    vr, vi, inv = work[0], work[1], work[2]
+    _voltages(y, nb, vr, vi)
     for i in range(nb):
+        inv[i] = 1.0 / y[nb + i]
+    K = cols.shape[0]
+    for i in range(nb):
+        ir = 0.0
+        ii = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            j = cols[k]
+            # term = V_i conj(Y_ij V_j) = (vr_i + j vi_i)(cr - j ci), Y_ij V_j = cr + j ci
+            cr = gy[k] * vr[j] - by[k] * vi[j]
+            ci = by[k] * vr[j] + gy[k] * vi[j]
+            ir += cr
+            ii += ci
+            t_re = vr[i] * cr + vi[i] * ci
+            t_im = vi[i] * cr - vr[i] * ci
+            vals[k] = -t_im  # -Re(-j term)
+            vals[K + k] = t_re  # -Im(-j term)
+            vals[2 * K + k] = -t_re * inv[j]
+            vals[3 * K + k] = -t_im * inv[j]
         k = diag[i]
-        if k < 0:
-            continue
-        S = (vr[i] + 1j * vi[i]) * (ir[i] - 1j * ii[i])
-        d_th = 1j * S
-        d_v = S / y[nb + i]
-        vals[k] -= d_th.real
-        vals[K + k] -= d_th.imag
-        vals[2 * K + k] -= d_v.real
-        vals[3 * K + k] -= d_v.imag
+        if k >= 0:
+            s_re = vr[i] * ir + vi[i] * ii  # S_i = V_i conj(I_i)
+            s_im = vi[i] * ir - vr[i] * ii
+            vals[k] += s_im  # -Re(j S)
+            vals[K + k] -= s_re  # -Im(j S)
+            vals[2 * K + k] -= s_re * inv[i]
+            vals[3 * K + k] -= s_im * inv[i]
 
 
 @njit
-def _residual_batch(Y, nb, rows, cols, gy, by, diag, work, G):
+def _residual_batch(Y, nb, indptr, cols, gy, by, diag, work, G):
     for i in range(Y.shape[0]):
-        network_residual(Y[i], nb, rows, cols, gy, by, diag, work, G[i])
+        network_residual(Y[i], nb, indptr, cols, gy, by, diag, work, G[i])
 
 
 @njit
-def _jacobian_batch(Y, nb, rows, cols, gy, by, diag, work, vals):
+def _jacobian_batch(Y, nb, indptr, cols, gy, by, diag, work, vals):
     for i in range(Y.shape[0]):
-        network_jacobian(Y[i], nb, rows, cols, gy, by, diag, work, vals[i])
+        network_jacobian(Y[i], nb, indptr, cols, gy, by, diag, work, vals[i])

@@ -32,6 +32,17 @@ class BlockBuilder:
             rows = np.concatenate([np.asarray(r, dtype=int) for r, _, _ in entries])
             cols = np.concatenate([np.asarray(c, dtype=int) for _, c, _ in entries])
             self._groups = _split(rows, cols, self.layout.n)
+        return self.blocks_of(vals)
+
+    def positioned(self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> list[Block]:
+        """Blocks of the values ``vals (b, k)`` a compiled kernel wrote at ``rows, cols (k,)``
+        (the same positions at every call)."""
+        if self._groups is None:
+            self._groups = _split(np.asarray(rows, dtype=int), np.asarray(cols, dtype=int),
+                                  self.layout.n)
+        return self.blocks_of(vals)
+
+    def blocks_of(self, vals: np.ndarray) -> list[Block]:
         out = []
         for idx, rows, cols, flat in self._groups:
             out.append(Block(rows, cols, vals if idx is None else vals[:, idx], flat))

@@ -344,8 +344,9 @@ def gsc_jacobian(b, x, y, nb, x_idx, dev, coef, status, omega_b, vals):
         c = coef[b, k]
         ws = st * scale
         # d s_int, d s_bus / d (l, delta, v, theta), device base
-        ds_int = (a * (2 * e2 - EcV), -1j * a * EcV, -a * EcV / v, 1j * a * EcV)
-        ds_bus = (a * cEcV, -1j * a * cEcV, a * cEcV / v - 2 * a * v + 2j * bf * v,
+        inv_v = 1.0 / v
+        ds_int = (a * (2 * e2 - EcV), -1j * a * EcV, -a * EcV * inv_v, 1j * a * EcV)
+        ds_bus = (a * cEcV, -1j * a * cEcV, a * cEcV * inv_v - 2 * a * v + 2j * bf * v,
                   1j * a * cEcV)
         dual = c[8] != 0
         sgn = c[9]

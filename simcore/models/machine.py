@@ -30,10 +30,27 @@ from typing import ClassVar
 import numpy as np
 
 from simcore.dae import Block, EvalContext, Layout
+from simcore.jit import njit
 from simcore.machines_data import MachineData
-from simcore.models.blocks import BlockBuilder, Entry
+from simcore.models.blocks import BlockBuilder
+from simcore.models.gsc import _sel
 
 ALGEBS = ("id", "iq", "pm", "vf")
+PARAMS = ("H", "D", "ra", "xd", "xq", "x1d", "x1q", "x2d", "x2q", "t1d0", "t1q0", "t2d0",
+          "t2q0", "sat_a", "sat_b", "gd", "gq")
+"""Columns of the kernels' packed parameters ``prm (B, n, 17)`` (zero where a model has none)."""
+(H, D, RA, XD, XQ, X1D, X1Q, X2D, X2Q, T1D0, T1Q0, T2D0, T2Q0, SAT_A, SAT_B, GD, GQ) = range(17)
+CORE_ENTRIES = (
+    ("delta", "omega"), ("omega", "omega"), ("omega", "pm"), ("omega", "id"), ("omega", "iq"),
+    ("omega", "delta"), ("omega", "theta"), ("omega", "v"),
+    ("id", "delta"), ("id", "theta"), ("id", "v"), ("id", "id"), ("id", "iq"),
+    ("iq", "delta"), ("iq", "theta"), ("iq", "v"), ("iq", "iq"), ("iq", "id"),
+    ("pm", "pm"), ("vf", "vf"),
+    ("P", "delta"), ("P", "theta"), ("P", "v"), ("P", "id"), ("P", "iq"),
+    ("Q", "delta"), ("Q", "theta"), ("Q", "v"), ("Q", "id"), ("Q", "iq"),
+)
+"""(row, column) of the Jacobian entries every machine has, in :func:`machine_jacobian`'s order
+(``P, Q``: the bus balances; ``theta, v``: the bus variables)."""
 
 
 class SynchronousMachine:
@@ -94,9 +111,7 @@ class SynchronousMachine:
         return np.zeros(self.B, dtype=bool)
 
     # ------------------------------------------------------------------ stator reactances
-    def stator_x(self, p: dict) -> tuple[np.ndarray, np.ndarray]:
-        """``X_d, X_q`` of the algebraic stator (subclasses)."""
-        raise NotImplementedError
+    STATOR_X: ClassVar[tuple[str, str]] = ("x1d", "x1d")  # parameters giving X_d, X_q
 
     # ------------------------------------------------------------------ initialisation
     def init(self, v: np.ndarray, theta: np.ndarray, s_gen_sys: np.ndarray):
@@ -131,126 +146,52 @@ class SynchronousMachine:
         raise NotImplementedError
 
     # ------------------------------------------------------------------ equations
-    def _params(self, ctx: EvalContext) -> dict:
-        if ctx.full:
-            return self.p
-        return {k: v[ctx.sel] for k, v in self.p.items()}
+    # kernels of the subclass (its file): residual and Jacobian of one realisation
+    KERNELS: ClassVar[tuple] = ()
+    EXTRA: ClassVar[tuple[tuple[str, str], ...]] = ()  # (row, column) of the subclass's entries
 
-    def _unpack(self, ctx: EvalContext):
-        s0, ns = self.x_idx[0, 0], len(self.STATES)
-        xv = ctx.x[:, s0 : s0 + ns * self.n].reshape(-1, self.n, ns)
-        y0 = self.y_idx[0, 0]
-        yv = ctx.y[:, y0 : y0 + 4 * self.n].reshape(-1, self.n, 4)
-        v = ctx.v[:, self.bus_pos]
-        theta = ctx.theta[:, self.bus_pos]
-        return xv, yv, v, theta
+    def kernel_params(self) -> tuple:
+        """The arguments of the machine kernels after ``b, x, y`` (see
+        :func:`machine_residual`); parameters re-read from ``self.p`` when it changed."""
+        key = (*(id(self.p.get(k)) for k in PARAMS), *map(id, self.setpoints.values()))
+        if getattr(self, "_kp_key", None) != key:
+            prm = np.zeros((self.B, self.n, len(PARAMS)))
+            for j, k in enumerate(PARAMS):
+                if k in self.p:
+                    prm[..., j] = self.p[k]
+            emf = np.array([-1 if e is None else self.STATES.index(e)
+                            for e in (self.E_D, self.E_Q)], dtype=np.int64)
+            sp = self.setpoints
+            self._kp = (prm, emf, np.array([PARAMS.index(c) for c in self.STATOR_X],
+                                           dtype=np.int64),
+                        np.asarray(sp.get("e1q", np.zeros(self.n)), dtype=float),
+                        np.ascontiguousarray(np.stack([sp["pm_0"], sp["vf_0"]], -1)))
+            self._kp_key = key
+        return (self.layout.n_bus, np.ascontiguousarray(self.x_idx, dtype=np.int64),
+                np.ascontiguousarray(self.y_idx, dtype=np.int64),
+                self.bus_pos.astype(np.int64), self._kp[0], self._kp[1], self._kp[2],
+                self._kp[3], self.scale, self.status, self._kp[4], float(self.omega_b))
 
-    def _emf(self, xv) -> tuple[np.ndarray, np.ndarray]:
-        ed = 0.0 if self.E_D is None else xv[..., self.STATES.index(self.E_D)]
-        eq = (self.setpoints["e1q"] if self.E_Q is None
-              else xv[..., self.STATES.index(self.E_Q)])
-        return ed, eq
+    def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns of the values the kernel writes: entry-major, ``(e n + k)`` for
+        entry ``e`` of device ``k``; the entries of :data:`CORE_ENTRIES`, then ``EXTRA``."""
+        lay = self.layout
+        cols = {s: self.col(s) for s in self.STATES}
+        cols.update({a: self.algeb_col(a) for a in ALGEBS})
+        cols.update({"theta": lay.theta_col(self.bus_pos), "v": lay.v_col(self.bus_pos),
+                     "P": lay.p_row(self.bus_pos), "Q": lay.q_row(self.bus_pos)})
+        pairs = CORE_ENTRIES + self.EXTRA
+        rows = np.concatenate([cols[r] for r, _ in pairs]).astype(np.int64)
+        return rows, np.concatenate([cols[c] for _, c in pairs]).astype(np.int64)
 
     def residual(self, ctx: EvalContext) -> None:
-        p = self._params(ctx)
-        xv, yv, v, theta = self._unpack(ctx)
-        delta, omega = xv[..., 0], xv[..., 1]
-        id_, iq, pm, vf = yv[..., 0], yv[..., 1], yv[..., 2], yv[..., 3]
-        phi = delta - theta
-        vd, vq = v * np.sin(phi), v * np.cos(phi)
-        ed, eq = self._emf(xv)
-        Xd, Xq = self.stator_x(p)
-        ra = p["ra"]
-        pe = (vq + ra * iq) * iq + (vd + ra * id_) * id_
-        s0, ns = self.x_idx[0, 0], len(self.STATES)
-        fv = ctx.f[:, s0 : s0 + ns * self.n].reshape(-1, self.n, ns)
-        off = self._tripped(ctx)
-        stator_d = vd + ra * id_ - ed - Xq * iq
-        stator_q = vq + ra * iq - eq + Xd * id_
-        pm_in = pm
-        if off is not None:  # open breaker: no stator current, no turbine power
-            stator_d, stator_q = np.where(off, id_, stator_d), np.where(off, iq, stator_q)
-            pm_in = np.where(off, 0.0, pm)
-        fv[..., 0] = self.omega_b * (omega - 1.0)
-        fv[..., 1] = pm_in - pe - p["D"] * (omega - 1.0)
-        self.rotor_residual(fv, xv, p, id_, iq, vf)
-        y0 = self.y_idx[0, 0]
-        gv = ctx.g[:, y0 : y0 + 4 * self.n].reshape(-1, self.n, 4)
-        gv[..., 0] += stator_d
-        gv[..., 1] += stator_q
-        gv[..., 2] += self.setpoints["pm_0"] - pm
-        gv[..., 3] += self.setpoints["vf_0"] - vf
-        w = self.scale * self.status[ctx.sel]
-        P, Q = vd * id_ + vq * iq, vq * id_ - vd * iq
-        ctx.add_bus_power_real(self.bus_pos, P * w, Q * w, self._unique)
-
-    def _tripped(self, ctx: EvalContext) -> np.ndarray | None:
-        """``(b, n)`` True where the machine is tripped; None where none is (the common case:
-        the equations are then evaluated exactly as without trips)."""
-        off = self.status[ctx.sel] == 0
-        return off if off.any() else None
-
-    def rotor_residual(self, fv, xv, p, id_, iq, vf) -> None:
-        """Write the rotor rows of ``fv`` (subclasses)."""
-
-    def rotor_entries(self, xv, p, id_, iq) -> list[Entry]:
-        """Jacobian entries of the rotor rows (subclasses)."""
-        return []
+        self.KERNELS[2](_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), ctx.f, ctx.g)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
-        p = self._params(ctx)
-        b = ctx.x.shape[0]
-        lay = self.layout
-        xv, yv, v, theta = self._unpack(ctx)
-        delta = xv[..., 0]
-        id_, iq = yv[..., 0], yv[..., 1]
-        phi = delta - theta
-        vd, vq = v * np.sin(phi), v * np.cos(phi)
-        Xd, Xq = self.stator_x(p)
-        ra = p["ra"]
-        cd, cw = self.col("delta"), self.col("omega")
-        cid, ciq, cpm, cvf = (self.algeb_col(a) for a in ALGEBS)
-        cth, cv = lay.theta_col(self.bus_pos), lay.v_col(self.bus_pos)
-        pr, qr = lay.p_row(self.bus_pos), lay.q_row(self.bus_pos)
-        # pe derivatives
-        pe_d = vq * id_ - vd * iq
-        pe_v = (vq * iq + vd * id_) / v
-        off = self._tripped(ctx)
-        keep = (lambda val: val) if off is None else (lambda val: np.where(off, 0.0, val))
-        diag = (lambda val: val) if off is None else (lambda val: np.where(off, 1.0, val))
-        ent: list[Entry] = [
-            (cd, cw, self.omega_b),
-            (cw, cw, -p["D"]),
-            (cw, cpm, keep(1.0)),
-            (cw, cid, -(vd + 2 * ra * id_)),
-            (cw, ciq, -(vq + 2 * ra * iq)),
-            (cw, cd, -pe_d),
-            (cw, cth, pe_d),
-            (cw, cv, -pe_v),
-            # d-axis stator (tripped: 0 = id)
-            (cid, cd, keep(vq)), (cid, cth, keep(-vq)), (cid, cv, keep(vd / v)),
-            (cid, cid, diag(ra)), (cid, ciq, keep(-Xq)),
-            # q-axis stator (tripped: 0 = iq)
-            (ciq, cd, keep(-vd)), (ciq, cth, keep(vd)), (ciq, cv, keep(vq / v)),
-            (ciq, ciq, diag(ra)), (ciq, cid, keep(Xd)),
-            (cpm, cpm, -1.0),
-            (cvf, cvf, -1.0),
-        ]
-        if self.E_D is not None:
-            ent.append((cid, self.col(self.E_D), keep(-1.0)))
-        if self.E_Q is not None:
-            ent.append((ciq, self.col(self.E_Q), keep(-1.0)))
-        ent += self.rotor_entries(xv, p, id_, iq)
-        w = self.scale * self.status[ctx.sel]
-        P, Q = vd * id_ + vq * iq, vq * id_ - vd * iq
-        dP_d, dQ_d = vq * id_ - vd * iq, -vd * id_ - vq * iq
-        ent += [
-            (pr, cd, w * dP_d), (pr, cth, -w * dP_d), (pr, cv, w * P / v),
-            (pr, cid, w * vd), (pr, ciq, w * vq),
-            (qr, cd, w * dQ_d), (qr, cth, -w * dQ_d), (qr, cv, w * Q / v),
-            (qr, cid, w * vq), (qr, ciq, -w * vd),
-        ]
-        return self._builder.blocks(ent, b)
+        rows, cols = self.jacobian_positions()
+        vals = np.empty((ctx.x.shape[0], rows.size))
+        self.KERNELS[3](_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), vals)
+        return self._builder.positioned(rows, cols, vals)
 
     def kinematic_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``delta' = Omega_b omega + const``: (rows, drivers, coefficients)."""
@@ -281,3 +222,108 @@ def saturation(p: dict, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``S(e) = sat_a exp(sat_b e)`` and its derivative (zero when ``sat_a = 0``)."""
     s = p["sat_a"] * np.exp(p["sat_b"] * e)
     return s, p["sat_b"] * s
+
+
+# ---------------------------------------------------------------------------- kernels
+# What every machine shares, once, for one realisation ``b`` (see simcore.models.gsc): the
+# swing equation, the algebraic stator, the pm/vf rows and the injections. The subclass's
+# kernels (its file) call these and add the rotor rows. Parameters
+# (SynchronousMachine.kernel_params): ``x_idx (n, ns)`` state columns (delta, omega first),
+# ``y_idx (n, 4)`` positions in ``y`` of id, iq, pm, vf, ``bus (n,)``, ``prm (B, n, 17)``
+# (:data:`PARAMS`), ``emf (2,)`` the state index of E_d, E_q (-1: zero, resp. ``e1q_c``),
+# ``xcols (2,)`` the columns of ``prm`` giving X_d, X_q, ``e1q_c (n,)`` the classical constant
+# emf, ``scale (n,)``, ``status (B, n)``, ``setp (n, 2)`` pm_0, vf_0.
+
+
+@njit
+def machine_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                     setp, omega_b, f, g):
+    """Swing and stator rows, pm/vf rows and injections of every machine; a tripped machine
+    has ``0 = id``, ``0 = iq`` and no turbine power."""
+    for k in range(bus.shape[0]):
+        p = prm[b, k]
+        i = bus[k]
+        delta = x[x_idx[k, 0]]
+        omega = x[x_idx[k, 1]]
+        id_, iq, pm, vf = y[y_idx[k, 0]], y[y_idx[k, 1]], y[y_idx[k, 2]], y[y_idx[k, 3]]
+        v = y[nb + i]
+        phi = delta - y[i]
+        vd = v * np.sin(phi)
+        vq = v * np.cos(phi)
+        ed = 0.0 if emf[0] < 0 else x[x_idx[k, emf[0]]]
+        eq = e1q_c[k] if emf[1] < 0 else x[x_idx[k, emf[1]]]
+        Xd, Xq, ra = p[xcols[0]], p[xcols[1]], p[RA]
+        pe = (vq + ra * iq) * iq + (vd + ra * id_) * id_
+        stator_d = vd + ra * id_ - ed - Xq * iq
+        stator_q = vq + ra * iq - eq + Xd * id_
+        pm_in = pm
+        if status[b, k] == 0:  # open breaker: no stator current, no turbine power
+            stator_d, stator_q, pm_in = id_, iq, 0.0
+        f[x_idx[k, 0]] = omega_b * (omega - 1.0)
+        f[x_idx[k, 1]] = pm_in - pe - p[D] * (omega - 1.0)
+        g[y_idx[k, 0]] += stator_d
+        g[y_idx[k, 1]] += stator_q
+        g[y_idx[k, 2]] += setp[k, 0] - pm
+        g[y_idx[k, 3]] += setp[k, 1] - vf
+        w = scale[k] * status[b, k]
+        g[i] += (vd * id_ + vq * iq) * w
+        g[nb + i] += (vq * id_ - vd * iq) * w
+
+
+@njit
+def machine_jacobian(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                     setp, omega_b, vals):
+    """The :data:`CORE_ENTRIES` of every machine into ``vals`` (entry-major: ``e n + k``)."""
+    n = bus.shape[0]
+    for k in range(n):
+        p = prm[b, k]
+        i = bus[k]
+        delta = x[x_idx[k, 0]]
+        id_, iq = y[y_idx[k, 0]], y[y_idx[k, 1]]
+        v = y[nb + i]
+        phi = delta - y[i]
+        vd = v * np.sin(phi)
+        vq = v * np.cos(phi)
+        Xd, Xq, ra = p[xcols[0]], p[xcols[1]], p[RA]
+        on = status[b, k] != 0
+        keep = 1.0 if on else 0.0
+        pe_d = vq * id_ - vd * iq
+        pe_v = (vq * iq + vd * id_) / v
+        vals[k] = omega_b
+        vals[n + k] = -p[D]
+        vals[2 * n + k] = keep
+        vals[3 * n + k] = -(vd + 2 * ra * id_)
+        vals[4 * n + k] = -(vq + 2 * ra * iq)
+        vals[5 * n + k] = -pe_d
+        vals[6 * n + k] = pe_d
+        vals[7 * n + k] = -pe_v
+        vals[8 * n + k] = vq * keep
+        vals[9 * n + k] = -vq * keep
+        vals[10 * n + k] = vd / v * keep
+        vals[11 * n + k] = ra if on else 1.0
+        vals[12 * n + k] = -Xq * keep
+        vals[13 * n + k] = -vd * keep
+        vals[14 * n + k] = vd * keep
+        vals[15 * n + k] = vq / v * keep
+        vals[16 * n + k] = ra if on else 1.0
+        vals[17 * n + k] = Xd * keep
+        vals[18 * n + k] = -1.0
+        vals[19 * n + k] = -1.0
+        w = scale[k] * status[b, k]
+        P = vd * id_ + vq * iq
+        Q = vq * id_ - vd * iq
+        dP_d = vq * id_ - vd * iq
+        dQ_d = -vd * id_ - vq * iq
+        vals[20 * n + k] = w * dP_d
+        vals[21 * n + k] = -w * dP_d
+        vals[22 * n + k] = w * P / v
+        vals[23 * n + k] = w * vd
+        vals[24 * n + k] = w * vq
+        vals[25 * n + k] = w * dQ_d
+        vals[26 * n + k] = -w * dQ_d
+        vals[27 * n + k] = w * Q / v
+        vals[28 * n + k] = w * vq
+        vals[29 * n + k] = -w * vd
+
+
+N_CORE = len(CORE_ENTRIES)

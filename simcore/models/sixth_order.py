@@ -14,8 +14,29 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from simcore.models.machine import SynchronousMachine, saturation
+import numpy as np
 
+from simcore.jit import drop_stale_cache, njit
+from simcore.models import machine as _machine
+from simcore.models.machine import (
+    GD,
+    GQ,
+    N_CORE,
+    SAT_A,
+    SAT_B,
+    X1D,
+    X1Q,
+    X2D,
+    X2Q,
+    XD,
+    XQ,
+    SynchronousMachine,
+    machine_jacobian,
+    machine_residual,
+    saturation,
+)
+
+drop_stale_cache(__file__, _machine.__file__)  # its kernels call the machine's
 
 class SixthOrderMachine(SynchronousMachine):
     name = "sixth_order"
@@ -32,8 +53,11 @@ class SixthOrderMachine(SynchronousMachine):
         self.p["gd"] = p["t2d0"] * p["x2d"] * (p["xd"] - p["x1d"]) / (p["t1d0"] * p["x1d"])
         self.p["gq"] = p["t2q0"] * p["x2q"] * (p["xq"] - p["x1q"]) / (p["t1q0"] * p["x1q"])
 
-    def stator_x(self, p):
-        return p["x2d"], p["x2q"]
+    STATOR_X = ("x2d", "x2q")
+    EXTRA = (("id", "e2d"), ("iq", "e2q"),
+             ("e1q", "e1q"), ("e1q", "id"), ("e1q", "vf"), ("e1d", "e1d"), ("e1d", "iq"),
+             ("e2q", "e2q"), ("e2q", "e1q"), ("e2q", "id"),
+             ("e2d", "e2d"), ("e2d", "e1d"), ("e2d", "iq"))
 
     def init_rotor(self, x0, p, vd, vq, id_, iq, e_mag):
         e2d = vd + p["ra"] * id_ - p["x2q"] * iq
@@ -44,21 +68,67 @@ class SixthOrderMachine(SynchronousMachine):
         s, _ = saturation(p, e1q)
         return e1q + s + (p["xd"] - p["x1d"] - p["gd"]) * id_
 
-    def rotor_residual(self, fv, xv, p, id_, iq, vf):
-        e1q, e1d, e2q, e2d = xv[..., 2], xv[..., 3], xv[..., 4], xv[..., 5]
-        s, _ = saturation(p, e1q)
-        fv[..., 2] = -e1q - s - (p["xd"] - p["x1d"] - p["gd"]) * id_ + vf
-        fv[..., 3] = -e1d + (p["xq"] - p["x1q"] - p["gq"]) * iq
-        fv[..., 4] = -e2q + e1q - (p["x1d"] - p["x2d"] + p["gd"]) * id_
-        fv[..., 5] = -e2d + e1d + (p["x1q"] - p["x2q"] + p["gq"]) * iq
 
-    def rotor_entries(self, xv, p, id_, iq):
-        _, ds = saturation(p, xv[..., 2])
-        c1q, c1d, c2q, c2d = (self.col(s) for s in ("e1q", "e1d", "e2q", "e2d"))
-        cid, ciq, cvf = self.algeb_col("id"), self.algeb_col("iq"), self.algeb_col("vf")
-        return [
-            (c1q, c1q, -1.0 - ds), (c1q, cid, -(p["xd"] - p["x1d"] - p["gd"])), (c1q, cvf, 1.0),
-            (c1d, c1d, -1.0), (c1d, ciq, p["xq"] - p["x1q"] - p["gq"]),
-            (c2q, c2q, -1.0), (c2q, c1q, 1.0), (c2q, cid, -(p["x1d"] - p["x2d"] + p["gd"])),
-            (c2d, c2d, -1.0), (c2d, c1d, 1.0), (c2d, ciq, p["x1q"] - p["x2q"] + p["gq"]),
-        ]
+# ---------------------------------------------------------------------------- kernels
+# One realisation (see simcore.models.machine): the shared rows, then the rotor's.
+@njit
+def sixth_order_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale,
+                         status, setp, omega_b, f, g):
+    machine_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                     setp, omega_b, f, g)
+    for k in range(bus.shape[0]):
+        p = prm[b, k]
+        e1q, e1d, e2q, e2d = (x[x_idx[k, 2]], x[x_idx[k, 3]], x[x_idx[k, 4]],
+                              x[x_idx[k, 5]])
+        id_, iq, vf = y[y_idx[k, 0]], y[y_idx[k, 1]], y[y_idx[k, 3]]
+        s = p[SAT_A] * np.exp(p[SAT_B] * e1q)
+        f[x_idx[k, 2]] = -e1q - s - (p[XD] - p[X1D] - p[GD]) * id_ + vf
+        f[x_idx[k, 3]] = -e1d + (p[XQ] - p[X1Q] - p[GQ]) * iq
+        f[x_idx[k, 4]] = -e2q + e1q - (p[X1D] - p[X2D] + p[GD]) * id_
+        f[x_idx[k, 5]] = -e2d + e1d + (p[X1Q] - p[X2Q] + p[GQ]) * iq
+
+
+@njit
+def sixth_order_jacobian(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale,
+                         status, setp, omega_b, vals):
+    machine_jacobian(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                     setp, omega_b, vals)
+    n = bus.shape[0]
+    e0 = N_CORE * n
+    for k in range(n):
+        p = prm[b, k]
+        keep = 1.0 if status[b, k] != 0 else 0.0
+        ds = p[SAT_B] * (p[SAT_A] * np.exp(p[SAT_B] * x[x_idx[k, 2]]))
+        vals[e0 + k] = -keep
+        vals[e0 + n + k] = -keep
+        vals[e0 + 2 * n + k] = -1.0 - ds
+        vals[e0 + 3 * n + k] = -(p[XD] - p[X1D] - p[GD])
+        vals[e0 + 4 * n + k] = 1.0
+        vals[e0 + 5 * n + k] = -1.0
+        vals[e0 + 6 * n + k] = p[XQ] - p[X1Q] - p[GQ]
+        vals[e0 + 7 * n + k] = -1.0
+        vals[e0 + 8 * n + k] = 1.0
+        vals[e0 + 9 * n + k] = -(p[X1D] - p[X2D] + p[GD])
+        vals[e0 + 10 * n + k] = -1.0
+        vals[e0 + 11 * n + k] = 1.0
+        vals[e0 + 12 * n + k] = p[X1Q] - p[X2Q] + p[GQ]
+
+
+@njit
+def _residual_batch(sel, X, Y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                    setp, omega_b, F, G):
+    for i in range(sel.shape[0]):
+        sixth_order_residual(sel[i], X[i], Y[i], nb, x_idx, y_idx, bus, prm, emf, xcols,
+                             e1q_c, scale, status, setp, omega_b, F[i], G[i])
+
+
+@njit
+def _jacobian_batch(sel, X, Y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                    setp, omega_b, vals):
+    for i in range(sel.shape[0]):
+        sixth_order_jacobian(sel[i], X[i], Y[i], nb, x_idx, y_idx, bus, prm, emf, xcols,
+                             e1q_c, scale, status, setp, omega_b, vals[i])
+
+
+SixthOrderMachine.KERNELS = (sixth_order_residual, sixth_order_jacobian, _residual_batch,
+                             _jacobian_batch)

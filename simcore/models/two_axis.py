@@ -14,8 +14,25 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from simcore.models.machine import SynchronousMachine, saturation
+import numpy as np
 
+from simcore.jit import drop_stale_cache, njit
+from simcore.models import machine as _machine
+from simcore.models.machine import (
+    N_CORE,
+    SAT_A,
+    SAT_B,
+    X1D,
+    X1Q,
+    XD,
+    XQ,
+    SynchronousMachine,
+    machine_jacobian,
+    machine_residual,
+    saturation,
+)
+
+drop_stale_cache(__file__, _machine.__file__)  # its kernels call the machine's
 
 class TwoAxisMachine(SynchronousMachine):
     name = "two_axis"
@@ -26,8 +43,9 @@ class TwoAxisMachine(SynchronousMachine):
     E_Q = "e1q"
     MASS: ClassVar[dict[str, str]] = {"e1q": "t1d0", "e1d": "t1q0"}
 
-    def stator_x(self, p):
-        return p["x1d"], p["x1q"]
+    STATOR_X = ("x1d", "x1q")
+    EXTRA = (("id", "e1d"), ("iq", "e1q"),
+             ("e1q", "e1q"), ("e1q", "id"), ("e1q", "vf"), ("e1d", "e1d"), ("e1d", "iq"))
 
     def init_rotor(self, x0, p, vd, vq, id_, iq, e_mag):
         e1d = vd + p["ra"] * id_ - p["x1q"] * iq
@@ -36,17 +54,58 @@ class TwoAxisMachine(SynchronousMachine):
         s, _ = saturation(p, e1q)
         return e1q + s + (p["xd"] - p["x1d"]) * id_
 
-    def rotor_residual(self, fv, xv, p, id_, iq, vf):
-        e1q, e1d = xv[..., 2], xv[..., 3]
-        s, _ = saturation(p, e1q)
-        fv[..., 2] = -e1q - s - (p["xd"] - p["x1d"]) * id_ + vf
-        fv[..., 3] = -e1d + (p["xq"] - p["x1q"]) * iq
 
-    def rotor_entries(self, xv, p, id_, iq):
-        _, ds = saturation(p, xv[..., 2])
-        cq, cd = self.col("e1q"), self.col("e1d")
-        cid, ciq, cvf = self.algeb_col("id"), self.algeb_col("iq"), self.algeb_col("vf")
-        return [
-            (cq, cq, -1.0 - ds), (cq, cid, -(p["xd"] - p["x1d"])), (cq, cvf, 1.0),
-            (cd, cd, -1.0), (cd, ciq, p["xq"] - p["x1q"]),
-        ]
+# ---------------------------------------------------------------------------- kernels
+# One realisation (see simcore.models.machine): the shared rows, then the rotor's.
+@njit
+def two_axis_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                      setp, omega_b, f, g):
+    machine_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                     setp, omega_b, f, g)
+    for k in range(bus.shape[0]):
+        p = prm[b, k]
+        e1q, e1d = x[x_idx[k, 2]], x[x_idx[k, 3]]
+        id_, iq, vf = y[y_idx[k, 0]], y[y_idx[k, 1]], y[y_idx[k, 3]]
+        s = p[SAT_A] * np.exp(p[SAT_B] * e1q)
+        f[x_idx[k, 2]] = -e1q - s - (p[XD] - p[X1D]) * id_ + vf
+        f[x_idx[k, 3]] = -e1d + (p[XQ] - p[X1Q]) * iq
+
+
+@njit
+def two_axis_jacobian(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                      setp, omega_b, vals):
+    machine_jacobian(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                     setp, omega_b, vals)
+    n = bus.shape[0]
+    e0 = N_CORE * n
+    for k in range(n):
+        p = prm[b, k]
+        keep = 1.0 if status[b, k] != 0 else 0.0
+        ds = p[SAT_B] * (p[SAT_A] * np.exp(p[SAT_B] * x[x_idx[k, 2]]))
+        vals[e0 + k] = -keep
+        vals[e0 + n + k] = -keep
+        vals[e0 + 2 * n + k] = -1.0 - ds
+        vals[e0 + 3 * n + k] = -(p[XD] - p[X1D])
+        vals[e0 + 4 * n + k] = 1.0
+        vals[e0 + 5 * n + k] = -1.0
+        vals[e0 + 6 * n + k] = p[XQ] - p[X1Q]
+
+
+@njit
+def _residual_batch(sel, X, Y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                    setp, omega_b, F, G):
+    for i in range(sel.shape[0]):
+        two_axis_residual(sel[i], X[i], Y[i], nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c,
+                          scale, status, setp, omega_b, F[i], G[i])
+
+
+@njit
+def _jacobian_batch(sel, X, Y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
+                    setp, omega_b, vals):
+    for i in range(sel.shape[0]):
+        two_axis_jacobian(sel[i], X[i], Y[i], nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c,
+                          scale, status, setp, omega_b, vals[i])
+
+
+TwoAxisMachine.KERNELS = (two_axis_residual, two_axis_jacobian, _residual_batch,
+                          _jacobian_batch)
