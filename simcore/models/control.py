@@ -16,6 +16,7 @@ import numpy as np
 
 from simcore.dae import Block, EvalContext, Layout
 from simcore.models.blocks import BlockBuilder
+from simcore.models.gsc import _sel
 
 
 class ControlModel:
@@ -45,6 +46,44 @@ class ControlModel:
         self.limits_active = True
         self.setpoints: dict[str, np.ndarray] = {}
         self._builder = BlockBuilder(layout)
+
+    # kernels of the subclass (its file): (residual, Jacobian, their batch loops); see
+    # simcore.models.gsc for the convention. ``KERNEL_PARAMS``: the columns of ``prm (B, n, k)``.
+    KERNELS: ClassVar[tuple] = ()
+    KERNEL_PARAMS: ClassVar[tuple[str, ...]] = ()
+
+    def packed_params(self) -> np.ndarray:
+        """``(B, n, len(KERNEL_PARAMS))``, re-read from ``self.p`` when it changed."""
+        key = tuple(id(self.p[k]) for k in self.KERNEL_PARAMS)
+        if getattr(self, "_prm_key", None) != key:
+            self._prm = np.ascontiguousarray(
+                np.stack([self.p[k] for k in self.KERNEL_PARAMS], axis=-1), dtype=float)
+            self._prm_key = key
+        return self._prm
+
+    def kernel_params(self) -> tuple:
+        """The arguments of the subclass's kernels after ``b, x, y`` (subclasses)."""
+        raise NotImplementedError
+
+    def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns of the values the Jacobian kernel writes (subclasses)."""
+        raise NotImplementedError
+
+    def residual(self, ctx: EvalContext) -> None:
+        self.KERNELS[2](_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), ctx.f, ctx.g)
+
+    def jacobian(self, ctx: EvalContext) -> list[Block]:
+        rows, cols = self.jacobian_positions()
+        vals = np.empty((ctx.x.shape[0], rows.size))
+        self.KERNELS[3](_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), vals)
+        return self._builder.positioned(rows, cols, vals)
+
+    def _positions(self, entries) -> tuple[np.ndarray, np.ndarray]:
+        """Entry-major ``(rows, cols)`` of ``[(rows (n,), cols (n,)), ...]`` (built once)."""
+        if getattr(self, "_pos", None) is None:
+            self._pos = (np.concatenate([r for r, _ in entries]).astype(np.int64),
+                         np.concatenate([c for _, c in entries]).astype(np.int64))
+        return self._pos
 
     def col(self, state: str) -> np.ndarray:
         return self.x_idx[:, self.STATES.index(state)]
@@ -76,12 +115,3 @@ class ControlModel:
     def active_limits(self, x: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
         """``{"<label>.<limit>": (B,) bool}``: limits binding at ``(x, y)`` (subclasses)."""
         return {}
-
-
-def clip_with_slope(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, active: bool):
-    """``clip(u, lo, hi)`` and its derivative (1 inside, 0 on a limit); no clipping when
-    ``active`` is False."""
-    if not active:
-        return u, np.ones_like(u)
-    out = np.clip(u, lo, hi)
-    return out, ((u > lo) & (u < hi)).astype(float)

@@ -22,7 +22,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from simcore.dae import EvalContext
+from simcore.jit import njit
 from simcore.models.control import ControlModel
 
 AW_BAND = 0.02  # pu: vr slows down over this band below vr_max (above vr_min)
@@ -50,61 +50,26 @@ class ExciterDC1Model(ControlModel):
         self.setpoints = {"vref_0": vref, "vf_0": vf0.copy()}
         return np.stack([vm, vr, rf, efd], -1), vref[:, None]
 
-    def _limited(self, p, vr, raw):
-        """``vr``'s right-hand side with the anti-windup limiter, and its derivatives
-        ``(d/d raw, d/d vr)``. While the amplifier pushes up (``raw > 0``) the right-hand side
-        is scaled by ``min(1, (vr_max - vr) / AW_BAND)``: ``vr`` slows down over the last
-        ``AW_BAND`` below the limit and stops on it (beyond it, it is pulled back); pushing
-        down, the same at ``vr_min``. The right-hand side stays continuous (a step reaching the
-        limit has a solution) and ``vr`` leaves the limit as soon as the input reverses."""
-        if not self.limits_active:
-            return raw, np.ones(raw.shape), np.zeros(raw.shape)
-        a_hi = (p["vr_max"] - vr) / AW_BAND
-        a_lo = (vr - p["vr_min"]) / AW_BAND
-        up = raw > 0
-        a = np.where(up, a_hi, a_lo)
-        scale = np.minimum(1.0, a)
-        on = a < 1.0
-        d_vr = np.where(on, np.where(up, -1.0, 1.0) / AW_BAND, 0.0) * raw
-        return scale * raw, scale, d_vr
+    KERNEL_PARAMS = ("Ka", "Kf", "Tf", "Ke", "Ae", "Be", "vr_max", "vr_min")
 
-    def _rhs(self, ctx: EvalContext, p):
-        xv = self._states(ctx.x)
-        vm, vr, rf, efd = (xv[..., k] for k in range(4))
-        vref = ctx.y[:, self.y_idx[:, 0]]
-        raw = p["Ka"] * (vref - vm + rf - p["Kf"] / p["Tf"] * efd) - vr
-        return vm, vr, rf, efd, raw
+    def kernel_params(self) -> tuple:
+        """``(n_bus, x_idx, vref_y, bus, vf_y, prm, setp, limits)``: ``setp (n, 2)`` vref_0,
+        vf_0; ``limits`` whether the anti-windup limiter acts."""
+        sp = self.setpoints
+        return (self.layout.n_bus, np.ascontiguousarray(self.x_idx, dtype=np.int64),
+                self.y_idx[:, 0].astype(np.int64), self.bus_pos.astype(np.int64),
+                self.vf_y.astype(np.int64), self.packed_params(),
+                np.ascontiguousarray(np.stack([sp["vref_0"], sp["vf_0"]], -1)),
+                bool(self.limits_active))
 
-    def residual(self, ctx: EvalContext) -> None:
-        p = self._params(ctx)
-        vm, vr, rf, efd, raw = self._rhs(ctx, p)
-        fv = self._states(ctx.f)
-        fv[..., 0] = ctx.v[:, self.bus_pos] - vm
-        fv[..., 1] = self._limited(p, vr, raw)[0]
-        fv[..., 2] = -rf + p["Kf"] / p["Tf"] * efd
-        fv[..., 3] = vr - (p["Ke"] + p["Ae"] * np.exp(p["Be"] * efd)) * efd
-        ctx.g[:, self.y_idx[:, 0]] += self.setpoints["vref_0"] - ctx.y[:, self.y_idx[:, 0]]
-        ctx.g[:, self.vf_y] += efd - self.setpoints["vf_0"]
-
-    def jacobian(self, ctx: EvalContext):
-        p = self._params(ctx)
-        b = ctx.x.shape[0]
-        _, vr, _, efd, raw = self._rhs(ctx, p)
-        _, free, d_vr = self._limited(p, vr, raw)
+    def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
         c_vm, c_vr, c_rf, c_efd = (self.col(s) for s in self.STATES)
         c_ref = self.algeb_col("vref")
-        ka, kf_tf = p["Ka"], p["Kf"] / p["Tf"]
-        se = p["Ae"] * np.exp(p["Be"] * efd)
-        ent = [
-            (c_vm, self.layout.v_col(self.bus_pos), 1.0), (c_vm, c_vm, -1.0),
-            (c_vr, c_ref, free * ka), (c_vr, c_vm, -free * ka), (c_vr, c_rf, free * ka),
-            (c_vr, c_efd, -free * ka * kf_tf), (c_vr, c_vr, -free + d_vr),
-            (c_rf, c_rf, -1.0), (c_rf, c_efd, kf_tf),
-            (c_efd, c_vr, 1.0), (c_efd, c_efd, -(p["Ke"] + se * (1.0 + p["Be"] * efd))),
-            (c_ref, c_ref, -1.0),
-            (self.layout.nx + self.vf_y, c_efd, 1.0),
-        ]
-        return self.blocks(ent, b)
+        return self._positions([
+            (c_vm, self.layout.v_col(self.bus_pos)), (c_vm, c_vm),
+            (c_vr, c_ref), (c_vr, c_vm), (c_vr, c_rf), (c_vr, c_efd), (c_vr, c_vr),
+            (c_rf, c_rf), (c_rf, c_efd), (c_efd, c_vr), (c_efd, c_efd), (c_ref, c_ref),
+            (self.layout.nx + self.vf_y, c_efd)])
 
     def active_limits(self, x, y):
         xv = self._states(x)
@@ -114,3 +79,83 @@ class ExciterDC1Model(ControlModel):
             out[f"{lab}.vr_max"] = vr[:, k] >= self.p["vr_max"][:, k]
             out[f"{lab}.vr_min"] = vr[:, k] <= self.p["vr_min"][:, k]
         return out
+
+
+# ---------------------------------------------------------------------------- kernels
+# One realisation ``b`` (see simcore.models.gsc); parameters ExciterDC1Model.kernel_params.
+KA, KF, TF, KE, AE, BE, VR_MAX, VR_MIN = range(8)
+
+
+@njit
+def _limiter(p, vr, raw, limits):
+    """``vr``'s right-hand side with the anti-windup limiter and its derivatives ``(d/d raw,
+    d/d vr)``: while the amplifier pushes up (``raw > 0``) the right-hand side is scaled by
+    ``min(1, (vr_max - vr) / AW_BAND)``, so ``vr`` slows down over the last ``AW_BAND`` below
+    the limit and stops on it; pushing down, the same at ``vr_min``. Continuous, and ``vr``
+    leaves the limit as soon as the input reverses."""
+    if not limits:
+        return raw, 1.0, 0.0
+    up = raw > 0
+    a = (p[VR_MAX] - vr) / AW_BAND if up else (vr - p[VR_MIN]) / AW_BAND
+    scale = 1.0 if a >= 1.0 else a  # NaN stays NaN
+    d_vr = ((-1.0 if up else 1.0) / AW_BAND if a < 1.0 else 0.0) * raw
+    return scale * raw, scale, d_vr
+
+
+@njit
+def dc1_residual(b, x, y, nb, x_idx, vref_y, bus, vf_y, prm, setp, limits, f, g):
+    for k in range(bus.shape[0]):
+        p = prm[b, k]
+        vm, vr, rf, efd = x[x_idx[k, 0]], x[x_idx[k, 1]], x[x_idx[k, 2]], x[x_idx[k, 3]]
+        vref = y[vref_y[k]]
+        kf_tf = p[KF] / p[TF]
+        raw = p[KA] * (vref - vm + rf - kf_tf * efd) - vr
+        f[x_idx[k, 0]] = y[nb + bus[k]] - vm
+        f[x_idx[k, 1]] = _limiter(p, vr, raw, limits)[0]
+        f[x_idx[k, 2]] = -rf + kf_tf * efd
+        f[x_idx[k, 3]] = vr - (p[KE] + p[AE] * np.exp(p[BE] * efd)) * efd
+        g[vref_y[k]] += setp[k, 0] - vref
+        g[vf_y[k]] += efd - setp[k, 1]
+
+
+@njit
+def dc1_jacobian(b, x, y, nb, x_idx, vref_y, bus, vf_y, prm, setp, limits, vals):
+    """``vals`` entry-major (``e n + k``) at ExciterDC1Model.jacobian_positions."""
+    n = bus.shape[0]
+    for k in range(n):
+        p = prm[b, k]
+        vm, vr, rf, efd = x[x_idx[k, 0]], x[x_idx[k, 1]], x[x_idx[k, 2]], x[x_idx[k, 3]]
+        ka, kf_tf = p[KA], p[KF] / p[TF]
+        raw = ka * (y[vref_y[k]] - vm + rf - kf_tf * efd) - vr
+        _, free, d_vr = _limiter(p, vr, raw, limits)
+        se = p[AE] * np.exp(p[BE] * efd)
+        vals[k] = 1.0
+        vals[n + k] = -1.0
+        vals[2 * n + k] = free * ka
+        vals[3 * n + k] = -free * ka
+        vals[4 * n + k] = free * ka
+        vals[5 * n + k] = -free * ka * kf_tf
+        vals[6 * n + k] = -free + d_vr
+        vals[7 * n + k] = -1.0
+        vals[8 * n + k] = kf_tf
+        vals[9 * n + k] = 1.0
+        vals[10 * n + k] = -(p[KE] + se * (1.0 + p[BE] * efd))
+        vals[11 * n + k] = -1.0
+        vals[12 * n + k] = 1.0
+
+
+@njit
+def _residual_batch(sel, X, Y, nb, x_idx, vref_y, bus, vf_y, prm, setp, limits, F, G):
+    for i in range(sel.shape[0]):
+        dc1_residual(sel[i], X[i], Y[i], nb, x_idx, vref_y, bus, vf_y, prm, setp, limits,
+                     F[i], G[i])
+
+
+@njit
+def _jacobian_batch(sel, X, Y, nb, x_idx, vref_y, bus, vf_y, prm, setp, limits, vals):
+    for i in range(sel.shape[0]):
+        dc1_jacobian(sel[i], X[i], Y[i], nb, x_idx, vref_y, bus, vf_y, prm, setp, limits,
+                     vals[i])
+
+
+ExciterDC1Model.KERNELS = (dc1_residual, dc1_jacobian, _residual_batch, _jacobian_batch)

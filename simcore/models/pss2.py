@@ -18,7 +18,8 @@ from typing import ClassVar
 import numpy as np
 
 from simcore.dae import EvalContext
-from simcore.models.control import ControlModel, clip_with_slope
+from simcore.jit import njit
+from simcore.models.control import ControlModel
 
 
 class PSS2Model(ControlModel):
@@ -44,33 +45,21 @@ class PSS2Model(ControlModel):
         y3 = v3 + r3 * y2
         return v1, v2, v3, w, y2, y3, r1, r3
 
-    def residual(self, ctx: EvalContext) -> None:
-        p = self._params(ctx)
-        _, v2, v3, w, y2, y3, r1, r3 = self._chain(ctx, p)
-        fv = self._states(ctx.f)
-        fv[..., 0] = -w
-        fv[..., 1] = (1 - r1) * w - v2
-        fv[..., 2] = (1 - r3) * y2 - v3
-        vs, _ = clip_with_slope(y3, p["vs_min"], p["vs_max"], self.limits_active)
-        ctx.g[:, self.vref_y] += vs
+    KERNEL_PARAMS = ("Kw", "T1", "T2", "T3", "T4", "vs_min", "vs_max")
 
-    def jacobian(self, ctx: EvalContext):
-        p = self._params(ctx)
-        *_, y3, r1, r3 = self._chain(ctx, p)
-        _, s = clip_with_slope(y3, p["vs_min"], p["vs_max"], self.limits_active)
-        kw = p["Kw"]
+    def kernel_params(self) -> tuple:
+        """``(x_idx, omega_cols, vref_y, prm, limits)``."""
+        return (np.ascontiguousarray(self.x_idx, dtype=np.int64),
+                self.omega_cols.astype(np.int64), self.vref_y.astype(np.int64),
+                self.packed_params(), bool(self.limits_active))
+
+    def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
         c1, c2, c3 = (self.col(k) for k in self.STATES)
         cw = self.omega_cols
-        a1, a3 = 1 - r1, 1 - r3
         rows = self.layout.nx + self.vref_y
-        ent = [
-            (c1, cw, -kw), (c1, c1, -1.0),
-            (c2, cw, a1 * kw), (c2, c1, a1), (c2, c2, -1.0),
-            (c3, cw, a3 * r1 * kw), (c3, c1, a3 * r1), (c3, c2, a3), (c3, c3, -1.0),
-            (rows, c3, s), (rows, c2, s * r3), (rows, c1, s * r3 * r1),
-            (rows, cw, s * r3 * r1 * kw),
-        ]
-        return self.blocks(ent, ctx.x.shape[0])
+        return self._positions([
+            (c1, cw), (c1, c1), (c2, cw), (c2, c1), (c2, c2), (c3, cw), (c3, c1), (c3, c2),
+            (c3, c3), (rows, c3), (rows, c2), (rows, c1), (rows, cw)])
 
     def active_limits(self, x, y):
         ctx = EvalContext(x=x, y=y, sel=np.arange(x.shape[0]), layout=self.layout, full=True)
@@ -80,3 +69,71 @@ class PSS2Model(ControlModel):
             out[f"{lab}.vs_max"] = y3[:, k] >= self.p["vs_max"][:, k]
             out[f"{lab}.vs_min"] = y3[:, k] <= self.p["vs_min"][:, k]
         return out
+
+
+# ---------------------------------------------------------------------------- kernels
+# One realisation ``b`` (see simcore.models.gsc); parameters PSS2Model.kernel_params.
+KW, T1, T2, T3, T4, VS_MIN, VS_MAX = range(7)
+
+
+@njit
+def pss2_residual(b, x, y, x_idx, omega_cols, vref_y, prm, limits, f, g):
+    for k in range(vref_y.shape[0]):
+        p = prm[b, k]
+        v1, v2, v3 = x[x_idx[k, 0]], x[x_idx[k, 1]], x[x_idx[k, 2]]
+        w = p[KW] * (x[omega_cols[k]] - 1.0) + v1
+        r1, r3 = p[T1] / p[T2], p[T3] / p[T4]
+        y2 = v2 + r1 * w
+        y3 = v3 + r3 * y2
+        f[x_idx[k, 0]] = -w
+        f[x_idx[k, 1]] = (1 - r1) * w - v2
+        f[x_idx[k, 2]] = (1 - r3) * y2 - v3
+        vs = y3
+        if limits and y3 == y3:  # clip (NaN stays NaN)
+            vs = min(max(y3, p[VS_MIN]), p[VS_MAX])
+        g[vref_y[k]] += vs
+
+
+@njit
+def pss2_jacobian(b, x, y, x_idx, omega_cols, vref_y, prm, limits, vals):
+    """``vals`` entry-major (``e n + k``) at PSS2Model.jacobian_positions."""
+    n = vref_y.shape[0]
+    for k in range(n):
+        p = prm[b, k]
+        v1, v2, v3 = x[x_idx[k, 0]], x[x_idx[k, 1]], x[x_idx[k, 2]]
+        kw = p[KW]
+        w = kw * (x[omega_cols[k]] - 1.0) + v1
+        r1, r3 = p[T1] / p[T2], p[T3] / p[T4]
+        y3 = v3 + r3 * (v2 + r1 * w)
+        s = 1.0
+        if limits:
+            s = 1.0 if (y3 > p[VS_MIN] and y3 < p[VS_MAX]) else 0.0
+        a1, a3 = 1 - r1, 1 - r3
+        vals[k] = -kw
+        vals[n + k] = -1.0
+        vals[2 * n + k] = a1 * kw
+        vals[3 * n + k] = a1
+        vals[4 * n + k] = -1.0
+        vals[5 * n + k] = a3 * r1 * kw
+        vals[6 * n + k] = a3 * r1
+        vals[7 * n + k] = a3
+        vals[8 * n + k] = -1.0
+        vals[9 * n + k] = s
+        vals[10 * n + k] = s * r3
+        vals[11 * n + k] = s * r3 * r1
+        vals[12 * n + k] = s * r3 * r1 * kw
+
+
+@njit
+def _residual_batch(sel, X, Y, x_idx, omega_cols, vref_y, prm, limits, F, G):
+    for i in range(sel.shape[0]):
+        pss2_residual(sel[i], X[i], Y[i], x_idx, omega_cols, vref_y, prm, limits, F[i], G[i])
+
+
+@njit
+def _jacobian_batch(sel, X, Y, x_idx, omega_cols, vref_y, prm, limits, vals):
+    for i in range(sel.shape[0]):
+        pss2_jacobian(sel[i], X[i], Y[i], x_idx, omega_cols, vref_y, prm, limits, vals[i])
+
+
+PSS2Model.KERNELS = (pss2_residual, pss2_jacobian, _residual_batch, _jacobian_batch)
