@@ -47,6 +47,9 @@ def _residual(b, z, x0, fterm, h, sysargs, t_diag, alg, r, fr, work):
     """Step residual ``r (N,)`` and ``f (nx,)`` of realisation ``b`` at ``z (N,)``;
     ``work (4, n_bus)`` is scratch."""
     nx, net, _, _, gsc, _, _, ld, _, _ = sysargs
+    nb, indptr, ycols, gy, by, diag = net
+    _, x_idx, dev, coef, status, omega_b = gsc
+    _, ld_bus, p0, q0, v0, shares, const = ld
     N = z.shape[0]
     for i in range(N):
         r[i] = 0.0
@@ -55,9 +58,9 @@ def _residual(b, z, x0, fterm, h, sysargs, t_diag, alg, r, fr, work):
     g = r[nx:]
     x = z[:nx]
     y = z[nx:]
-    network_residual(y, *net, work, g)
-    gsc_residual(b, x, y, *gsc, fr, g)
-    zip_residual(b, y, *ld, g)
+    network_residual(y, nb, indptr, ycols, gy, by, diag, work, g)
+    gsc_residual(b, x, y, nb, x_idx, dev, coef, status, omega_b, fr, g)
+    zip_residual(b, y, nb, ld_bus, p0, q0, v0, shares, const, g)
     # step rows: T (x - x0) - c f - fterm
     for i in range(nx):
         cf = 1.0 if alg[b, i] else 0.5 * h
@@ -76,18 +79,21 @@ def _jacobian(b, z, sysargs, J, work, net_vals, gsc_vals, ld_vals):
     """Dense ``[[f_x, f_y], [g_x, g_y]]`` ``(N, N)`` of realisation ``b`` at ``z``; ``work,
     net_vals, gsc_vals, ld_vals`` are scratch (``(4, n_bus)`` and the models' value sizes)."""
     nx, net, net_rows, net_cols, gsc, gsc_rows, gsc_cols, ld, ld_rows, ld_cols = sysargs
+    nb, indptr, ycols, gy, by, diag = net
+    _, x_idx, dev, coef, status, omega_b = gsc
+    _, ld_bus, p0, q0, v0, shares, const = ld
     N = z.shape[0]
     for i in range(N):
         for j in range(N):
             J[i, j] = 0.0
     x = z[:nx]
     y = z[nx:]
-    network_jacobian(y, *net, work, net_vals)
+    network_jacobian(y, nb, indptr, ycols, gy, by, diag, work, net_vals)
     _scatter(net_rows, net_cols, net_vals, J)
-    gsc_jacobian(b, x, y, *gsc, gsc_vals)
+    gsc_jacobian(b, x, y, nb, x_idx, dev, coef, status, omega_b, gsc_vals)
     _scatter(gsc_rows, gsc_cols, gsc_vals, J)
     if ld_rows.shape[0]:
-        zip_jacobian(b, y, *ld, ld_vals)
+        zip_jacobian(b, y, nb, ld_bus, p0, q0, v0, shares, const, ld_vals)
         _scatter(ld_rows, ld_cols, ld_vals, J)
 
 

@@ -30,6 +30,15 @@ def njit(fn):
     return numba.njit(cache=True, nogil=True, fastmath=FASTMATH)(fn) if numba is not None else fn
 
 
+def kernel(fn):
+    """:func:`njit` for a model's per-realisation kernel: also inlined into its callers (numba
+    IR), so the compiled Newton loop pays no call or reference-count overhead per model.
+    Callers pass its arguments one by one (numba does not inline ``f(*args)``)."""
+    if numba is None:
+        return fn
+    return numba.njit(cache=True, nogil=True, fastmath=FASTMATH, inline="always")(fn)
+
+
 def drop_stale_cache(module_file: str, *deps: str) -> None:
     """Numba keys a module's on-disk cache on that module's own file: a kernel that calls
     (and inlines) kernels of other modules would keep their old code after they change. Call

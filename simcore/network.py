@@ -12,7 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from simcore.case import Case
-from simcore.jit import njit
+from simcore.jit import kernel, njit
 
 
 @dataclass(frozen=True)
@@ -126,7 +126,7 @@ def injection_jacobian(
 # diagonal entry, -1 where none); ``work (4, n_bus)`` is scratch.
 
 
-@njit
+@kernel
 def _voltages(y, nb, vr, vi):
     for i in range(nb):
         v = y[nb + i]
@@ -135,7 +135,7 @@ def _voltages(y, nb, vr, vi):
         vi[i] = v * np.sin(th)
 
 
-@njit
+@kernel
 def network_residual(y, nb, indptr, cols, gy, by, diag, work, g):
     """``g_P -= Re S``, ``g_Q -= Im S`` with ``S = V conj(Y V)``, ``V = v exp(j theta)``."""
     vr, vi = work[0], work[1]
@@ -151,7 +151,7 @@ def network_residual(y, nb, indptr, cols, gy, by, diag, work, g):
         g[nb + i] -= vi[i] * ir - vr[i] * ii
 
 
-@njit
+@kernel
 def network_jacobian(y, nb, indptr, cols, gy, by, diag, work, vals):
     """``vals (4 nnz,)``: ``-dP/dtheta, -dQ/dtheta, -dP/dv, -dQ/dv`` over the pattern
     (:meth:`simcore.dae.NetworkModel.jacobian_positions`): ``dS_i/dtheta_j = j S_i delta_ij -

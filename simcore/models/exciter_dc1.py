@@ -22,7 +22,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from simcore.jit import njit
+from simcore.jit import kernel, njit
 from simcore.models.control import ControlModel
 
 AW_BAND = 0.02  # pu: vr slows down over this band below vr_max (above vr_min)
@@ -86,7 +86,7 @@ class ExciterDC1Model(ControlModel):
 KA, KF, TF, KE, AE, BE, VR_MAX, VR_MIN = range(8)
 
 
-@njit
+@kernel
 def _limiter(p, vr, raw, limits):
     """``vr``'s right-hand side with the anti-windup limiter and its derivatives ``(d/d raw,
     d/d vr)``: while the amplifier pushes up (``raw > 0``) the right-hand side is scaled by
@@ -102,7 +102,7 @@ def _limiter(p, vr, raw, limits):
     return scale * raw, scale, d_vr
 
 
-@njit
+@kernel
 def dc1_residual(b, x, y, nb, x_idx, vref_y, bus, vf_y, prm, setp, limits, f, g):
     for k in range(bus.shape[0]):
         p = prm[b, k]
@@ -118,7 +118,7 @@ def dc1_residual(b, x, y, nb, x_idx, vref_y, bus, vf_y, prm, setp, limits, f, g)
         g[vf_y[k]] += efd - setp[k, 1]
 
 
-@njit
+@kernel
 def dc1_jacobian(b, x, y, nb, x_idx, vref_y, bus, vf_y, prm, setp, limits, vals):
     """``vals`` entry-major (``e n + k``) at ExciterDC1Model.jacobian_positions."""
     n = bus.shape[0]

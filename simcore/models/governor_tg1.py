@@ -18,7 +18,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from simcore.jit import njit
+from simcore.jit import kernel, njit
 from simcore.models.control import ControlModel
 
 
@@ -73,7 +73,7 @@ class GovernorTG1Model(ControlModel):
 R, TC, T3, T4, T5, T_MIN, T_MAX = range(7)
 
 
-@njit
+@kernel
 def _tin(p, raw, limits):
     """``clip(raw, t_min, t_max)`` and its slope (1 inside, 0 on a limit); as is without
     limits."""
@@ -84,7 +84,7 @@ def _tin(p, raw, limits):
     return out, 1.0 if (raw > p[T_MIN] and raw < p[T_MAX]) else 0.0
 
 
-@njit
+@kernel
 def tg1_residual(b, x, y, x_idx, omega_cols, pm_y, prm, setp, limits, f, g):
     for k in range(pm_y.shape[0]):
         p = prm[b, k]
@@ -97,7 +97,7 @@ def tg1_residual(b, x, y, x_idx, omega_cols, pm_y, prm, setp, limits, f, g):
         g[pm_y[k]] += tg3 + r4 * (tg2 + r3 * tg1) - setp[k, 1]
 
 
-@njit
+@kernel
 def tg1_jacobian(b, x, y, x_idx, omega_cols, pm_y, prm, setp, limits, vals):
     """``vals`` entry-major (``e n + k``) at GovernorTG1Model.jacobian_positions."""
     n = pm_y.shape[0]

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from simcore.dae import Block, EvalContext, Layout
-from simcore.jit import njit
+from simcore.jit import kernel, njit
 
 STATES = ("l", "delta", "rho", "omega")
 
@@ -283,7 +283,7 @@ class GSCModel:
 # q_o; ``coef (B, n, 10)`` D11 D12 D21 D22 K11 K12 K21 K22 dual dual_sign; ``status (B, n)``.
 
 
-@njit
+@kernel
 def gsc_residual(b, x, y, nb, x_idx, dev, coef, status, omega_b, f, g):
     """Writes the converters' ``f`` rows and adds their injections to the bus balances."""
     for k in range(dev.shape[0]):
@@ -326,7 +326,7 @@ def gsc_residual(b, x, y, nb, x_idx, dev, coef, status, omega_b, f, g):
         g[nb + bus] += q_bus * ws
 
 
-@njit
+@kernel
 def gsc_jacobian(b, x, y, nb, x_idx, dev, coef, status, omega_b, vals):
     """The Jacobian entries ``vals (22 n,)`` at GSCModel.jacobian_positions."""
     n = dev.shape[0]

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from simcore.dae import Block, EvalContext, Layout
-from simcore.jit import njit
+from simcore.jit import kernel, njit
 from simcore.models.gsc import ModelError, _groups_with_unique_buses, _sel
 
 LOAD_MODELS = {"p": (0.0, 0.0, 1.0), "i": (0.0, 1.0, 0.0), "z": (1.0, 0.0, 0.0)}
@@ -145,7 +145,7 @@ class ZIPLoadModel:
 # ...]``, ``g (ny,)``; ``shares (6,)`` a_z, a_i, a_p of P, then of Q; ``const (B, 2 n_bus)``.
 
 
-@njit
+@kernel
 def zip_residual(b, y, nb, bus, p0, q0, v0, shares, const, g):
     """Subtracts the voltage-dependent demand, then the constant demand, from the balances."""
     az_p, ai_p, ap_p, az_q, ai_q, ap_q = (shares[0], shares[1], shares[2], shares[3],
@@ -159,7 +159,7 @@ def zip_residual(b, y, nb, bus, p0, q0, v0, shares, const, g):
         g[i] -= const[b, i]
 
 
-@njit
+@kernel
 def zip_jacobian(b, y, nb, bus, p0, q0, v0, shares, const, vals):
     """``vals (2 n_load,)``: d(-P)/dv of every load, then d(-Q)/dv."""
     n = bus.shape[0]

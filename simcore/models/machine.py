@@ -30,7 +30,7 @@ from typing import ClassVar
 import numpy as np
 
 from simcore.dae import Block, EvalContext, Layout
-from simcore.jit import njit
+from simcore.jit import kernel
 from simcore.machines_data import MachineData
 from simcore.models.blocks import BlockBuilder
 from simcore.models.gsc import _sel
@@ -235,7 +235,7 @@ def saturation(p: dict, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # emf, ``scale (n,)``, ``status (B, n)``, ``setp (n, 2)`` pm_0, vf_0.
 
 
-@njit
+@kernel
 def machine_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
                      setp, omega_b, f, g):
     """Swing and stator rows, pm/vf rows and injections of every machine; a tripped machine
@@ -270,7 +270,7 @@ def machine_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, sca
         g[nb + i] += (vq * id_ - vd * iq) * w
 
 
-@njit
+@kernel
 def machine_jacobian(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
                      setp, omega_b, vals):
     """The :data:`CORE_ENTRIES` of every machine into ``vals`` (entry-major: ``e n + k``)."""

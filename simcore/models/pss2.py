@@ -18,7 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from simcore.dae import EvalContext
-from simcore.jit import njit
+from simcore.jit import kernel, njit
 from simcore.models.control import ControlModel
 
 
@@ -76,7 +76,7 @@ class PSS2Model(ControlModel):
 KW, T1, T2, T3, T4, VS_MIN, VS_MAX = range(7)
 
 
-@njit
+@kernel
 def pss2_residual(b, x, y, x_idx, omega_cols, vref_y, prm, limits, f, g):
     for k in range(vref_y.shape[0]):
         p = prm[b, k]
@@ -94,7 +94,7 @@ def pss2_residual(b, x, y, x_idx, omega_cols, vref_y, prm, limits, f, g):
         g[vref_y[k]] += vs
 
 
-@njit
+@kernel
 def pss2_jacobian(b, x, y, x_idx, omega_cols, vref_y, prm, limits, vals):
     """``vals`` entry-major (``e n + k``) at PSS2Model.jacobian_positions."""
     n = vref_y.shape[0]

@@ -16,7 +16,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from simcore.jit import drop_stale_cache, njit
+from simcore.jit import drop_stale_cache, kernel, njit
 from simcore.models import machine as _machine
 from simcore.models.machine import (
     GD,
@@ -71,7 +71,7 @@ class SixthOrderMachine(SynchronousMachine):
 
 # ---------------------------------------------------------------------------- kernels
 # One realisation (see simcore.models.machine): the shared rows, then the rotor's.
-@njit
+@kernel
 def sixth_order_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale,
                          status, setp, omega_b, f, g):
     machine_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
@@ -88,7 +88,7 @@ def sixth_order_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c,
         f[x_idx[k, 5]] = -e2d + e1d + (p[X1Q] - p[X2Q] + p[GQ]) * iq
 
 
-@njit
+@kernel
 def sixth_order_jacobian(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale,
                          status, setp, omega_b, vals):
     machine_jacobian(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,

@@ -16,7 +16,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from simcore.jit import drop_stale_cache, njit
+from simcore.jit import drop_stale_cache, kernel, njit
 from simcore.models import machine as _machine
 from simcore.models.machine import (
     N_CORE,
@@ -57,7 +57,7 @@ class TwoAxisMachine(SynchronousMachine):
 
 # ---------------------------------------------------------------------------- kernels
 # One realisation (see simcore.models.machine): the shared rows, then the rotor's.
-@njit
+@kernel
 def two_axis_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
                       setp, omega_b, f, g):
     machine_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
@@ -71,7 +71,7 @@ def two_axis_residual(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, sc
         f[x_idx[k, 3]] = -e1d + (p[XQ] - p[X1Q]) * iq
 
 
-@njit
+@kernel
 def two_axis_jacobian(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
                       setp, omega_b, vals):
     machine_jacobian(b, x, y, nb, x_idx, y_idx, bus, prm, emf, xcols, e1q_c, scale, status,
