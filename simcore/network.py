@@ -12,6 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from simcore.case import Case
+from simcore.jit import kernel, njit
 
 
 @dataclass(frozen=True)
@@ -114,3 +115,85 @@ def injection_jacobian(
     d_theta[..., diag] += 1j * S
     d_v[..., diag] += S / v
     return d_theta, d_v, S
+
+
+# ---------------------------------------------------------------------------- kernels
+# The dynamic simulation's network equations, once, for one realisation (the DAE's
+# simcore.dae.NetworkModel over a batch, and the compiled Newton kernel simcore.compiled):
+# ``y = [theta, v, ...]``, ``g (ny,)`` its residual; the admittance in CSR form over the fixed
+# pattern of :class:`Network` (``indptr (n_bus + 1,)``, ``cols, gy, by (nnz,)``: column, real
+# and imaginary part of each stored entry, row by row; ``diag (n_bus,)``: the position of each
+# diagonal entry, -1 where none); ``work (4, n_bus)`` is scratch.
+
+
+@kernel
+def _voltages(y, nb, vr, vi):
+    for i in range(nb):
+        v = y[nb + i]
+        th = y[i]
+        vr[i] = v * np.cos(th)
+        vi[i] = v * np.sin(th)
+
+
+@kernel
+def network_residual(y, nb, indptr, cols, gy, by, diag, work, g):
+    """``g_P -= Re S``, ``g_Q -= Im S`` with ``S = V conj(Y V)``, ``V = v exp(j theta)``."""
+    vr, vi = work[0], work[1]
+    _voltages(y, nb, vr, vi)
+    for i in range(nb):
+        ir = 0.0
+        ii = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            j = cols[k]
+            ir += gy[k] * vr[j] - by[k] * vi[j]
+            ii += by[k] * vr[j] + gy[k] * vi[j]
+        g[i] -= vr[i] * ir + vi[i] * ii
+        g[nb + i] -= vi[i] * ir - vr[i] * ii
+
+
+@kernel
+def network_jacobian(y, nb, indptr, cols, gy, by, diag, work, vals):
+    """``vals (4 nnz,)``: ``-dP/dtheta, -dQ/dtheta, -dP/dv, -dQ/dv`` over the pattern
+    (:meth:`simcore.dae.NetworkModel.jacobian_positions`): ``dS_i/dtheta_j = j S_i delta_ij -
+    j V_i conj(Y_ij V_j)``, ``dS_i/dv_j = V_i conj(Y_ij V_j) / v_j + delta_ij S_i / v_i``."""
+    vr, vi, inv = work[0], work[1], work[2]
+    _voltages(y, nb, vr, vi)
+    for i in range(nb):
+        inv[i] = 1.0 / y[nb + i]
+    K = cols.shape[0]
+    for i in range(nb):
+        ir = 0.0
+        ii = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            j = cols[k]
+            # term = V_i conj(Y_ij V_j) = (vr_i + j vi_i)(cr - j ci), Y_ij V_j = cr + j ci
+            cr = gy[k] * vr[j] - by[k] * vi[j]
+            ci = by[k] * vr[j] + gy[k] * vi[j]
+            ir += cr
+            ii += ci
+            t_re = vr[i] * cr + vi[i] * ci
+            t_im = vi[i] * cr - vr[i] * ci
+            vals[k] = -t_im  # -Re(-j term)
+            vals[K + k] = t_re  # -Im(-j term)
+            vals[2 * K + k] = -t_re * inv[j]
+            vals[3 * K + k] = -t_im * inv[j]
+        k = diag[i]
+        if k >= 0:
+            s_re = vr[i] * ir + vi[i] * ii  # S_i = V_i conj(I_i)
+            s_im = vi[i] * ir - vr[i] * ii
+            vals[k] += s_im  # -Re(j S)
+            vals[K + k] -= s_re  # -Im(j S)
+            vals[2 * K + k] -= s_re * inv[i]
+            vals[3 * K + k] -= s_im * inv[i]
+
+
+@njit
+def _residual_batch(Y, nb, indptr, cols, gy, by, diag, work, G):
+    for i in range(Y.shape[0]):
+        network_residual(Y[i], nb, indptr, cols, gy, by, diag, work, G[i])
+
+
+@njit
+def _jacobian_batch(Y, nb, indptr, cols, gy, by, diag, work, vals):
+    for i in range(Y.shape[0]):
+        network_jacobian(Y[i], nb, indptr, cols, gy, by, diag, work, vals[i])
