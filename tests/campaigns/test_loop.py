@@ -300,9 +300,13 @@ def test_scratch_folder_is_off_the_workers_path(client, tmp_path):
 
 # ---------------------------------------------------------------- end to end
 def test_one_chunk_campaign_progress_moves_before_it_ends(client, store):
-    n = 48
+    n = 384
+    # no eigen screening: every realisation integrates (screened ones count whole at once), and
+    # a chunk long enough (384 x 20 s, about 2 s on an idle core, more under load) that several
+    # throttled progress events (one per 0.25 s, reports one per 0.5 s) land while it runs
     spec = spec_from_preset("vsm", n_realisations=n, chunk_size=n, seed=2,
-                            simulation={"t_end": 6.0}, criteria={"window_s": 0.5})
+                            simulation={"t_end": 20.0, "screen_eigen": False},
+                            criteria={"window_s": 0.5})
     rec = submit_campaign(store, spec, code_version="test")
     seen = []
     end = run_campaign(store, rec.id, client, progress=seen.append)
