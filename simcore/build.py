@@ -24,6 +24,7 @@ from simcore.fleet import (
     FleetSpec,
     assign_units,
 )
+from simcore.models.gfl_params import FLEET_PARAMS
 from simcore.models.gsc import GSCFilter, GSCModel, GSCParams
 from simcore.models.infinite_bus import InfiniteBusModel
 from simcore.models.loads import ZIPCoefficients, ZIPLoadModel
@@ -208,8 +209,8 @@ def _gsc_model(layout: Layout, case: Case, conv: list, gsc: GSCSpec, B: int,
 def _gfl_parts(layout: Layout, case: Case, units: list, s_gen: np.ndarray,
                pf: PowerFlowResult, B: int):
     """Grid-following converters (``renewables = "gfl"``, simcore.build_gfl) with the
-    default :class:`~simcore.models.gfl_params.GFLParams`."""
-    models, x = add_gfl_converters(layout, case, units, s_gen, pf, B, None,
+    fleet's :data:`~simcore.models.gfl_params.FLEET_PARAMS` (voltage control)."""
+    models, x = add_gfl_converters(layout, case, units, s_gen, pf, B, FLEET_PARAMS,
                                    _labels("gfl", [g.bus for _, g in units]))
     return MachineParts(models, x, [])
 

@@ -152,6 +152,11 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
         model.gen_positions = np.array([r[0] for r in group], dtype=int)  # in case.generators
         machines.append((model, group))
         models.append(model)
+    # machines first (their vf_0 sizes the paper's exciter ceiling); s_gen by case position
+    for model, group in machines:
+        xs, ys = model.init(pf.v, pf.theta, s_gen[[r[0] for r in group]])
+        x_parts.append(xs.reshape(-1))
+        y_parts.append(ys.reshape(-1))
     # controls: one device per machine that has one, in machine order
     exc, gov, pss = [], [], []
     for model, group in machines:
@@ -159,7 +164,8 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
             ref = (model, j, g, idx, lab)
             if spec.controls is not None:
                 output = float(s_gen[r_k].real) * case.base_mva
-                e, t, s = _control_set(data, spec.controls, rec, g.mbase, output)
+                e, t, s = _control_set(data, spec.controls, rec, g.mbase, output,
+                                       float(model.setpoints["vf_0"][j]))
                 if kind != "classical":  # a classical machine has no field: governor only
                     exc.append((ref, e))
                     pss.append((ref, s))
@@ -202,11 +208,7 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
             [r[0].col("omega")[r[1]] for r, _ in pss],
             [vref[exc_labels.index(r[4])] for r, _ in pss])
         models.append(pss_model)
-    # initialisation, in the order the variables were laid out
-    for model, group in machines:  # s_gen is indexed by case position (r[0])
-        xs, ys = model.init(pf.v, pf.theta, s_gen[[r[0] for r in group]])
-        x_parts.append(xs.reshape(-1))
-        y_parts.append(ys.reshape(-1))
+    # initialisation, in the order the variables were laid out (machines: above)
     if exc_model is not None:
         vf0 = np.array([r[0].setpoints["vf_0"][r[1]] for r, _ in exc])
         xs, ys = exc_model.init(pf.v, vf0)
@@ -221,10 +223,11 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
 
 
 def _control_set(data: DynamicData, controls: str, machine: MachineData, rating: float,
-                 output_mw: float):
+                 output_mw: float, vf_0: float | None = None):
     """Exciter, governor and PSS records of ``machine`` (rated ``rating`` MVA, producing
-    ``output_mw`` at the operating point) under ``MachineSpec.controls``."""
-    paper = (paper_exciter(machine), paper_governor(machine, rating, output_mw),
+    ``output_mw`` with field voltage ``vf_0`` pu at the operating point) under
+    ``MachineSpec.controls``."""
+    paper = (paper_exciter(machine, vf_0), paper_governor(machine, rating, output_mw),
              paper_pss(machine))
     if controls == "paper":
         return paper

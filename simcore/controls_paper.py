@@ -14,6 +14,13 @@ control set"):
   ``T4 = 12 s``, ``T5 = 50 s``), mechanical power within ``[0, 1.1]`` pu of the unit's rating
   (of its power-flow output where that is larger: ACTIVSg2000 has 16 units above 1.1 MBASE).
 
+The same rule for the exciter ceiling: a unit whose field voltage at the operating point needs
+an amplifier output ``vr_0 = (Ke + Ae exp(Be vf_0)) vf_0`` above ``vr_max / 1.1`` gets
+``vr_max = 1.1 vr_0`` (and ``vr_min = -vr_max``), so that the operating point is an
+equilibrium with the same 10 % headroom as the governor: on ACTIVSg2000 the four GENSAL hydro
+units producing 2.5 times their MBASE (buses 3105, 6083, 6266, 6268) need ``vf_0`` of 3.2 to
+3.8 pu, i.e. ``vr_0`` of 5.5 to 9.3 pu (docs/models.md, "The paper's control set").
+
 Scaled by rating: every value is per unit on the unit's own rating ``S_r`` (the generator's
 ``MBASE``, MVA); a machine record on another base ``S_n`` (the built-in WSCC data are on
 100 MVA) gets ``R S_n / S_r`` and the power limits times ``S_r / S_n``, so a unit's governor
@@ -24,6 +31,7 @@ values do not depend on the rating.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 from simcore.machines_data import ExciterDC1Data, GovernorTG1Data, MachineData, PSS2Data
@@ -36,9 +44,23 @@ PAPER_GOVERNOR = GovernorTG1Data(bus=0, R=0.05, Ts=0.1, Tc=0.45, T3=0.0, T4=12.0
                                  t_min=0.0, t_max=1.1)  # R, limits pu on the unit's rating
 
 
-def paper_exciter(machine: MachineData) -> ExciterDC1Data:
-    """The paper's DC1 for ``machine`` (same bus and ``gen_index``)."""
-    return replace(PAPER_EXCITER, bus=machine.bus, gen_index=machine.gen_index)
+EXCITER_HEADROOM = 1.1  # vr_max / vr_0 at least (the governor's 1.1 of the output)
+
+
+def paper_exciter(machine: MachineData, vf_0: float | None = None) -> ExciterDC1Data:
+    """The paper's DC1 for ``machine`` (same bus and ``gen_index``). With the machine's field
+    voltage ``vf_0`` (pu) at the operating point, the ceiling is raised to ``1.1 vr_0`` where
+    the paper's ``vr_max`` leaves less than that headroom (``vr_min = -vr_max`` then)."""
+    e = replace(PAPER_EXCITER, bus=machine.bus, gen_index=machine.gen_index)
+    if vf_0 is None:
+        return e
+    if not math.isfinite(vf_0):
+        raise ValueError(f"vf_0: must be finite, got {vf_0}")
+    vr_0 = (e.Ke + e.Ae * math.exp(e.Be * vf_0)) * vf_0
+    ceiling = EXCITER_HEADROOM * abs(vr_0)
+    if ceiling <= e.vr_max:
+        return e
+    return replace(e, vr_max=ceiling, vr_min=-ceiling)
 
 
 def paper_pss(machine: MachineData) -> PSS2Data:
@@ -61,5 +83,5 @@ def paper_governor(machine: MachineData, rating_mva: float,
                    t_min=g.t_min * ratio, t_max=t_max)
 
 
-__all__ = ["PAPER_EXCITER", "PAPER_GOVERNOR", "PAPER_PSS", "paper_exciter", "paper_governor",
-           "paper_pss"]
+__all__ = ["EXCITER_HEADROOM", "PAPER_EXCITER", "PAPER_GOVERNOR", "PAPER_PSS", "paper_exciter",
+           "paper_governor", "paper_pss"]

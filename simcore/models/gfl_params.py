@@ -122,3 +122,18 @@ class GFLParams:
                 raise ValueError(f"{key}: not a GFL parameter (known: {sorted(known)})")
         data = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
         return cls(**data)
+
+
+FLEET_PARAMS = GFLParams(q_control="v", kvi=5.0, kc=0.02)
+"""The renewables of a mixed fleet (``--renewables gfl``): each plant holds its bus at its
+power-flow voltage, as the power flow has it (a PV unit within its Q limits), with a
+plant-level integral gain ``kvi = 5`` pu current per pu voltage per s and a reactive droop
+``kc = 0.02`` pu voltage per pu Q (REPC_A's ``Kc``), the other values the defaults.
+
+Why (docs/models.md, "Renewables of a mixed fleet"): with constant ``Q`` the areas where
+renewables produce most of the power lose their voltage control (ACTIVSg2000: 56 % of area
+1's generation, 98 % of area 3's), and the synchronous base has an aperiodic angle mode of
+the area-1 machines at +10.1 1/s (+7.4 1/s with constant-Q converters). With the default
+``kvi = 40`` the voltage loops of many plants in a weak area oscillate (ACTIVSg2000: 7.6 Hz,
++11.8 1/s; +2.3 1/s with ``kvi = 10``); ``kc > 0`` removes the structural zero mode of two
+integral controllers holding one bus (ACTIVSg2000: the two units at bus 1090)."""
