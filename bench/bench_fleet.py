@@ -1,14 +1,16 @@
 """Benchmark: the study's fleets on ACTIVSg2000 after the loss of the largest infeed (issue 12).
 
-Runs ``gsc simulate --case activsg2000 --renewables constant-power --trip-largest --json``
-with ``--replace synchronous`` (334 GSC converters, 98 static renewables) and, unless
-``--skip-sm``, ``--replace none`` (334 sixth-order machines with the paper's DC1 + PSS2 + TG1,
-98 static renewables), each in a fresh process, and prints per run: the process's wall and CPU
+Runs ``gsc simulate --case activsg2000 --renewables R --trip-largest --json`` (``R`` =
+``--renewables``: ``gfl``, the 98 renewables as grid-following converters in voltage control,
+by default; ``constant-power``: static injections, with which the synchronous base is
+unstable, docs/models.md) with ``--replace synchronous`` (334 GSC converters) and, unless
+``--skip-sm``, ``--replace none`` (334 sixth-order machines with the paper's DC1 + PSS2 +
+TG1), each in a fresh process, and prints per run: the process's wall and CPU
 time and peak RSS, the summary's ``wall_s`` (setup, eigen, simulation), the integration
 counts, the event (MW lost, share of load) and the verdict. On a shared machine the wall time
 also counts the time other processes held the cores; the CPU time is the comparable figure.
 
-    python bench/bench_fleet.py [--t-end 20] [--skip-sm]
+    python bench/bench_fleet.py [--t-end 20] [--skip-sm] [--renewables gfl|constant-power]
 """
 
 from __future__ import annotations
@@ -25,9 +27,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(replace: str, t_end: float) -> dict:
+def run(replace: str, t_end: float, renewables: str = "gfl") -> dict:
     cmd = [sys.executable, "-m", "service.cli", "simulate", "--case", "activsg2000",
-           "--replace", replace, "--renewables", "constant-power", "--trip-largest",
+           "--replace", replace, "--renewables", renewables, "--trip-largest",
            "--t-end", str(t_end), "--json"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -48,6 +50,8 @@ def run(replace: str, t_end: float) -> dict:
         "event": s["event"],
         "fleet": s["settings"]["fleet"],
         "stable": s["stable"],
+        "max_real_eig": s["max_real_eig"],
+        "active_limits": s["active_limits"],
         "failure_reason": s["failure_reason"],
         "criteria": s["criteria"],
         "metrics": s["metrics"],
@@ -58,9 +62,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--t-end", type=float, default=20.0)
     ap.add_argument("--skip-sm", action="store_true")
+    ap.add_argument("--renewables", choices=("gfl", "constant-power"), default="gfl")
     args = ap.parse_args()
     for replace in ("synchronous",) + (() if args.skip_sm else ("none",)):
-        print(json.dumps(run(replace, args.t_end), indent=1))
+        print(json.dumps(run(replace, args.t_end, args.renewables), indent=1))
 
 
 if __name__ == "__main__":

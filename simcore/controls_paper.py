@@ -6,8 +6,11 @@ of simcore's WSCC 9-bus data, which docs/models.md tabulates with their sources 
 control set"):
 
 - DC1: Sauer-Pai, *Power System Dynamics and Stability*, Example 7.1 (the WSCC 9-bus
-  exciters; ``Ka = 20, Ta = 0.2 s, Kf = 0.063, Tf = 0.35 s, Ke = 1, Te = 0.314 s``,
-  ``Efd`` saturation ``0.0039 exp(1.555 Efd)``, ``vr`` in ``[-5, 5]`` pu);
+  exciters; ``Ka = 20, Ta = 0.2 s, Kf = 0.063, Ke = 1, Te = 0.314 s``, ``Efd`` saturation
+  ``0.0039 exp(1.555 Efd)``, ``vr`` in ``[-5, 5]`` pu), except the rate-feedback time
+  constant ``Tf = 1 s`` (the example's 0.35 s leaves the exciter-field mode of large
+  machines with ``xd`` near 2 pu unstable: ACTIVSg2000, 0.32 Hz, +0.08 1/s, -0.18 1/s
+  with 1 s; 1 s is the ``TF1`` of all twelve ESDC1A records of ACTIVSg2000);
 - PSS2: ``Kw = 5, Tw = 10 s`` (typical), lead-lags ``0.5 / 0.02 s`` twice (a coarse search
   for the best minimum damping of the WSCC 9 two-axis + DC1 case), output within ``+-0.1``;
 - TG1: typical values (droop ``R = 0.05``, ``Ts = 0.1 s``, ``Tc = 0.45 s``, ``T3 = 0``,
@@ -36,7 +39,7 @@ from dataclasses import replace
 
 from simcore.machines_data import ExciterDC1Data, GovernorTG1Data, MachineData, PSS2Data
 
-PAPER_EXCITER = ExciterDC1Data(bus=0, Ka=20.0, Ta=0.2, Kf=0.063, Tf=0.35, Ke=1.0, Te=0.314,
+PAPER_EXCITER = ExciterDC1Data(bus=0, Ka=20.0, Ta=0.2, Kf=0.063, Tf=1.0, Ke=1.0, Te=0.314,
                                Tr=0.0, vr_min=-5.0, vr_max=5.0, Ae=0.0039, Be=1.555)
 PAPER_PSS = PSS2Data(bus=0, Kw=5.0, Tw=10.0, T1=0.5, T2=0.02, T3=0.5, T4=0.02, vs_min=-0.1,
                      vs_max=0.1)
