@@ -50,6 +50,9 @@ def test_paper_exciter_ceiling_keeps_headroom_over_the_operating_point():
     assert high.vr_min == -high.vr_max and high.Ka == PAPER_EXCITER.Ka
     with pytest.raises(ValueError, match="vf_0: must be finite"):
         paper_exciter(rec, float("nan"))
+    # the rate feedback of ACTIVSg2000's own ESDC1A records, not the WSCC 9 exciters' 0.35 s
+    # (with 0.35 s its synchronous base has a 0.32 Hz exciter-field mode at +0.08 1/s)
+    assert PAPER_EXCITER.Tf == 1.0 and PAPER_EXCITER.Kf == 0.063
 
 
 def test_overloaded_unit_starts_at_equilibrium_with_its_exciter_off_the_ceiling(wscc9, gsc):
