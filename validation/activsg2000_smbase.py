@@ -10,7 +10,7 @@ dominant states, and with ``--trip-largest`` the verdict of a ``--t-end`` run af
 at 1 s. See docs/models.md, "The synchronous base of ACTIVSg2000".
 
     python validation/activsg2000_smbase.py [--renewables gfl|constant-power]
-        [--trip-largest] [--t-end 20]
+        [--trip-largest] [--t-end 20] [--load-model p|i|z]
 """
 
 from __future__ import annotations
@@ -38,9 +38,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--renewables", choices=("gfl", "constant-power"), default="gfl")
     ap.add_argument("--trip-largest", action="store_true")
     ap.add_argument("--t-end", type=float, default=20.0)
+    ap.add_argument("--load-model", choices=("p", "i", "z"), default="p")
     args = ap.parse_args(argv)
     cli = ["simulate", "--case", "activsg2000", "--replace", "none", "--renewables",
-           args.renewables, "--t-end", str(args.t_end if args.trip_largest else 0.01)]
+           args.renewables, "--t-end", str(args.t_end if args.trip_largest else 0.01),
+           "--load-model", args.load_model]
     cli += ["--trip-largest"] if args.trip_largest else ["--no-event"]
     request = build_request(build_parser().parse_args(cli))
     t0 = time.perf_counter()
