@@ -189,6 +189,12 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
         model.gen_positions = np.array([u.k for u in group], dtype=int)  # in case.generators
         machines.append((model, group))
         models.append(model)
+    # machines first (their vf_0 sizes the paper's exciter ceiling); s_gen by case position
+    # (unit.k)
+    for model, group in machines:
+        xs, ys = model.init(pf.v, pf.theta, s_gen[[u.k for u in group]])
+        x_parts.append(xs.reshape(-1))
+        y_parts.append(ys.reshape(-1))
     # controls: one device per machine that has one, in machine order
     exc: list[tuple[_Slot, Any]] = []
     gov: list[tuple[_Slot, Any]] = []
@@ -199,7 +205,8 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
             g = u.gen
             if spec.controls is not None:
                 output = float(s_gen[u.k].real) * case.base_mva
-                e, t, s = _control_set(data, spec.controls, u.data, g.mbase, output)
+                e, t, s = _control_set(data, spec.controls, u.data, g.mbase, output,
+                                       slot.setpoint("vf_0"))
                 if u.kind != "classical":  # a classical machine has no field: governor only
                     exc.append((slot, e))
                     pss.append((slot, s))
@@ -242,11 +249,7 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
             [sl.state_col("omega") for sl, _ in pss],
             [vref[exc_labels.index(sl.unit.label)] for sl, _ in pss])
         models.append(pss_model)
-    # initialisation, in the order the variables were laid out
-    for model, group in machines:  # s_gen is indexed by case position (unit.k)
-        xs, ys = model.init(pf.v, pf.theta, s_gen[[u.k for u in group]])
-        x_parts.append(xs.reshape(-1))
-        y_parts.append(ys.reshape(-1))
+    # initialisation, in the order the variables were laid out (machines: above)
     if exc_model is not None:
         vf0 = np.array([sl.setpoint("vf_0") for sl, _ in exc])
         xs, ys = exc_model.init(pf.v, vf0)
@@ -261,10 +264,11 @@ def add_machines(layout: Layout, case: Case, gens: list, s_gen: np.ndarray,
 
 
 def _control_set(data: DynamicData, controls: str, machine: MachineData, rating: float,
-                 output_mw: float):
+                 output_mw: float, vf_0: float | None = None):
     """Exciter, governor and PSS records of ``machine`` (rated ``rating`` MVA, producing
-    ``output_mw`` at the operating point) under ``MachineSpec.controls``."""
-    paper = (paper_exciter(machine), paper_governor(machine, rating, output_mw),
+    ``output_mw`` with field voltage ``vf_0`` pu at the operating point) under
+    ``MachineSpec.controls``."""
+    paper = (paper_exciter(machine, vf_0), paper_governor(machine, rating, output_mw),
              paper_pss(machine))
     if controls == "paper":
         return paper
