@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 from simcore.case import Case, CaseError
 from simcore.cases import BUILTIN_FILES, builtin_cases, load_case, loader_suffixes
-from simcore.powerflow import solve_power_flow
 from storage import Store
 from storage.casefiles import content_id, id_of_case_file
 from storage.repository import CaseRecord, NotFound
@@ -161,6 +160,10 @@ def upload_case(store: Store, filename: str, content: bytes,
                                   f"{str(exc)[:200]})") from None
         if not case.generators:
             raise CaseUploadError(f"{filename}: the case has no generator to replace by a GSC")
+        # imported here: the power flow's network kernels load numba, which a REST process
+        # that only reads campaigns never needs (tests/service/test_api_layering.py)
+        from simcore.powerflow import solve_power_flow
+
         try:
             solve_power_flow(case)
         except Exception as exc:  # the power flow's own errors (singular, no convergence)

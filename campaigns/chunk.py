@@ -49,8 +49,8 @@ from simcore.events import (
 from simcore.fleet import GSC, FleetSpec
 from simcore.integrate import IntegratorOptions
 from simcore.metrics import MetricWeights
-from simcore.models.gsc import m_is_psd
 from simcore.powerflow import PowerFlowResult, solve_power_flow
+from simcore.psd import m_is_psd
 from simcore.run import Scenario, simulate
 
 __all__ = [

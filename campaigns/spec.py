@@ -67,7 +67,7 @@ from campaigns.presets import PARAMETER_NAMES, PresetError, get_preset
 from simcore.case import Case, CaseError
 from simcore.cases import builtin_cases, load_case
 from simcore.fleet import FleetError, FleetSpec, parse_replace
-from simcore.models.gsc import m_is_psd
+from simcore.psd import m_is_psd
 
 __all__ = [
     "BaseFrom",

@@ -257,10 +257,13 @@ def test_events_stream_progress_and_resume_with_last_event_id(client):
 
 
 def test_one_chunk_campaign_moves_in_the_campaign_object_and_the_events(client):
-    """Progress per realisation: a single chunk of 96 shows more than two values of
-    counts.simulated (and of progress) before it ends, in the SSE state events."""
-    n = 96
-    body = preset_body(n, n, seed=11, name="one-chunk", simulation={"t_end": 6.0})
+    """Progress per realisation: a single chunk of 128 shows more than two values of
+    counts.simulated (and of progress) before it ends, in the SSE state events. No eigen
+    screening (screened realisations count whole at once) and 20 s each: the chunk takes a few
+    seconds even on an idle core, several of the events' 0.5 s polls."""
+    n = 128
+    body = preset_body(n, n, seed=11, name="one-chunk",
+                       simulation={"t_end": 20.0, "screen_eigen": False})
     cid = client.post(f"{API}/campaigns", json=body, headers=WRITE).json()["id"]
     with client.stream("GET", f"{API}/campaigns/{cid}/events", headers=READ) as stream:
         events = parse_sse("".join(stream.iter_text()))

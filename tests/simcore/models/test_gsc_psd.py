@@ -1,4 +1,4 @@
-"""simcore.models.gsc.m_is_psd: the one positive-semidefinite test of M (model, spec, chunk
+"""simcore.psd.m_is_psd: the one positive-semidefinite test of M (model, spec, chunk
 runner), its per-matrix tolerance, and the verdicts of the three tests it replaced."""
 
 from __future__ import annotations
@@ -9,7 +9,8 @@ import pytest
 from campaigns.sampling import draw, parameter_arrays
 from campaigns.spec import CampaignSpec, spec_from_preset
 from simcore.gsc_presets import GSC_PRESETS
-from simcore.models.gsc import M_PSD_RTOL, GSCParams, ModelError, m_is_psd
+from simcore.models.gsc import GSCParams, ModelError
+from simcore.psd import M_PSD_RTOL, m_is_psd
 
 
 def _with_min_eig(lam: float, scale: float = 1.0) -> np.ndarray:
