@@ -11,7 +11,9 @@ Figures (matplotlib, Agg canvas, no pyplot state):
   configurations highlighted and numbered by rank;
 - with ``resimulation``, the best configuration's frequency and voltage trajectories.
 
-Every piece of user text (spec, provenance, parameter names) is escaped with ``html.escape``.
+The page is Jinja2 templates (``campaigns/templates/page.html.j2`` including one template per
+section), rendered from :func:`campaigns.analysis.summarise`'s summary, autoescaped: every piece
+of user text (spec, provenance, parameter names) is escaped as ``html.escape`` does.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from markupsafe import Markup
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -115,29 +118,6 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def _table(
-    rows: Sequence[Sequence[Any]], header: Sequence[str] | None = None, key_column: bool = True
-) -> str:
-    out = ["<table>"]
-    if header:
-        out.append(
-            "<tr>"
-            + "".join(
-                f'<th class="k">{_esc(h)}</th>' if i == 0 and key_column else f"<th>{_esc(h)}</th>"
-                for i, h in enumerate(header)
-            )
-            + "</tr>"
-        )
-    for row in rows:
-        cells = []
-        for i, v in enumerate(row):
-            cls = ' class="k"' if i == 0 and key_column else ""
-            cells.append(f"<td{cls}>{_esc(_fmt(v))}</td>")
-        out.append("<tr>" + "".join(cells) + "</tr>")
-    out.append("</table>")
-    return "\n".join(out)
-
-
 def _png(fig: Figure) -> str:
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
@@ -150,6 +130,17 @@ def _img(fig: Figure, alt: str, caption: str) -> str:
         f'<figure><img alt="{_esc(alt)}" src="data:image/png;base64,{_png(fig)}">'
         f"<figcaption>{_esc(caption)}</figcaption></figure>"
     )
+
+
+def _escaped(value: Any) -> Markup:
+    """Jinja2 ``finalize``: every printed value escaped as :func:`html.escape` does (markup
+    made by the templates themselves passes as it is)."""
+    return value if isinstance(value, Markup) else Markup(_esc(value))
+
+
+#: The page's templates: autoescaped; ``cell`` formats a table cell, ``with_unit`` a column head.
+_PAGE = sections.environment(finalize=_escaped)
+_PAGE.globals.update(cell=_fmt, with_unit=lambda column: _with_unit(column))
 
 
 # ----------------------------------------------------------------------------- figures
@@ -355,179 +346,112 @@ def _provenance_rows(df: pd.DataFrame, provenance: Mapping[str, Any]) -> list[tu
     return rows
 
 
+def _settled(summary: Mapping[str, Any], **given: Any) -> dict[str, Any]:
+    """The summary's settings, checked against the keyword arguments given with it."""
+    if summary.get("schema") != 1:
+        raise ValueError(f"summary: expected schema 1 (campaigns.analysis.summarise), got "
+                         f"{summary.get('schema')!r}")
+    settings = dict(summary["settings"])
+    for key, value in given.items():
+        if value is not None and value != settings.get(key):
+            raise ValueError(f"{key}: {value!r} differs from the summary's {key} "
+                             f"{settings.get(key)!r}; leave it out or summarise again")
+    return settings
+
+
+def _number(value: Any) -> float:
+    """A summary bound (``None`` for a non-finite one) as a float."""
+    return math.nan if value is None else float(value)
+
+
 def render_report(
     df: pd.DataFrame,
     spec_json: str,
     provenance: Mapping[str, Any],
     *,
+    summary: Mapping[str, Any] | None = None,
     ranges: Mapping[str, Sequence] | None = None,
     resimulation: Mapping[str, Any] | None = None,
-    bins: int = 20,
-    top_n: int = 5,
-    threshold: float = 0.05,
-    confidence: float = 0.95,
+    bins: int | None = None,
+    top_n: int | None = None,
+    threshold: float | None = None,
+    confidence: float | None = None,
     title: str | None = None,
     campaign_spec: CampaignSpec | None = None,
     insight: Mapping[str, Any] | None = None,
 ) -> str:
-    """The report as one HTML string. ``ranges``: ``{param: (low, high[, scale])}`` (default:
-    the data's min/max, log when every value is > 0); ``resimulation``: ``{"t": [...],
-    "omega": {bus: [...]}, "v": {bus: [...]}}`` (optional ``"configuration"``: a dict shown as
-    a table). Figures: two per parameter, plus one with ``resimulation``.
+    """The report as one HTML string, rendered from ``summary`` (templates
+    ``campaigns/templates/page.html.j2`` and one per section; the figures are drawn from ``df``).
+
+    ``summary``: :func:`campaigns.analysis.summarise` of ``df`` (its bins, counts, recommended
+    ranges and top configurations are shown as they are); without it, the summary is computed
+    here from ``ranges`` (``{param: (low, high[, scale])}``, default: the data's min/max, log when
+    every value is > 0), ``bins`` (20), ``top_n`` (5), ``threshold`` (0.05) and ``confidence``
+    (0.95); with it, those settings come from the summary and a different one given here is an
+    error. ``resimulation``: ``{"t": [...], "omega": {bus: [...]}, "v": {bus: [...]}}``
+    (optional ``"configuration"``: a dict shown as a table). Figures: two per parameter, plus
+    one with ``resimulation``.
 
     ``campaign_spec``: the spec as an object, for the scenario in words at the top (and the
     event times and nominal frequency of the trajectory figure); ``insight``: the ``maps``,
     ``recommended_region`` and ``sensitivity`` blocks of the summary
     (:func:`campaigns.products.insight`), each adding its section (and a figure for the maps
     and the indices)."""
-    resolved = analysis.resolve_ranges(df, ranges)
-    summary = analysis.summarise(
-        df,
-        ranges={p: r for p, r in resolved.items() if np.isfinite(r[0]) and np.isfinite(r[1])},
-        bins=bins,
-        top_n=top_n,
-        threshold=threshold,
-        confidence=confidence,
-    )
-    top = analysis.top_configurations(df, top_n) if "mu_ts" in df else df.iloc[:0]
+    if summary is None:
+        resolved = analysis.resolve_ranges(df, ranges)
+        summary = analysis.summarise(
+            df,
+            ranges={p: r for p, r in resolved.items() if np.isfinite(r[0]) and np.isfinite(r[1])},
+            bins=20 if bins is None else bins,
+            top_n=5 if top_n is None else top_n,
+            threshold=0.05 if threshold is None else threshold,
+            confidence=0.95 if confidence is None else confidence,
+        )
+    settings = _settled(summary, bins=bins, top_n=top_n, threshold=threshold,
+                        confidence=confidence)
+    missing = [p for p in summary["parameters"] if p not in df]
+    if missing:
+        raise ValueError(f"summary: parameters {missing} are not columns of the results table")
+    top = pd.DataFrame.from_records(summary["top"])
+    rate_figures, top_figures = {}, {}
+    for p, pr in summary["parameters"].items():
+        low, high = _number(pr["low"]), _number(pr["high"])
+        rate_figures[p] = _png(unstable_rate_figure(df, p, low, high, pr["scale"],
+                                                    settings["bins"], settings["confidence"]))
+        top_figures[p] = _png(mu_ts_figure(df, p, top, pr["scale"], by=settings["by"]))
     name = (
         provenance.get("campaign_name")
         or provenance.get("name")
         or provenance.get("campaign_id")
         or provenance.get("campaign")
     )
-    title = title or ("Campaign report" + (f": {name}" if name else ""))
-    params = list(resolved)
-    parts = [
-        "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        '<meta name="viewport" content="width=device-width, initial-scale=1">',
-        f"<title>{_esc(title)}</title><style>{CSS}</style></head><body>",
-        f"<h1>{_esc(title)}</h1>",
-    ]
-    if campaign_spec is not None:
-        parts.append(sections.render("scenario", s=sections.scenario_words(campaign_spec),
-                                     glossary=sections.GLOSSARY))
-    parts += [
-        "<h2>Provenance</h2>",
-        _table(_provenance_rows(df, provenance), ["key", "value"]),
-    ]
-
-    c = summary["counts"]
-    parts += [
-        "<h2>Counts</h2>",
-        _table(
-            [
-                ("total", c["total"]),
-                ("stable", c["stable"]),
-                ("unstable (numerical failures included)", c["unstable"]),
-                ("unstable rate", c["unstable_rate"]),
-                ("numeric failures (sim_ok False)", c["failed_numeric"]),
-                ("not simulated (eigen screening)", c["not_simulated"]),
-            ],
-            ["", "realisations"],
-        ),
-        "<h3>Unstable realisations by failed criterion</h3>",
-        '<p class="note">A realisation fails one or more criteria, so it may count in several '
-        "rows.</p>",
-        _table([(k, v) for k, v in summary["by_criterion"].items()], ["criterion", "count"]),
-    ]
-
-    if insight:
-        parts += _insight_sections(insight, confidence)
-
-    parts.append("<h2>Unstable simulation rate per parameter</h2>")
-    parts.append(
-        f'<p class="note">{bins} bins per parameter (log-spaced for log-scale '
-        "parameters). Bars: share of the bin's realisations that are unstable, split by "
-        "primary failure reason (the simulator's failure_reason: numeric failure "
-        "first, then eig_unstable, cf_not_settled, eig_fast, limits; invalid parameters "
-        "apart); markers: the "
-        f"unstable rate with its {confidence:.0%} Wilson score interval.</p>"
-    )
-    for p in params:
-        low, high, scale = resolved[p]
-        fig = unstable_rate_figure(df, p, low, high, scale, bins, confidence)
-        parts.append(f"<h3>{_esc(p)}</h3>")
-        parts.append(
-            _img(
-                fig,
-                f"unstable rate vs {p}",
-                f"Unstable simulation rate vs {p} ({scale} scale, range "
-                f"[{_fmt(low)}, {_fmt(high)}]).",
-            )
-        )
-        rows = [
-            (
-                f"[{_fmt(b['low'])}, {_fmt(b['high'])}]",
-                b["n"],
-                b["unstable"],
-                b["rate"],
-                b["ci_low"],
-                b["ci_high"],
-                *b["by_criterion"].values(),
-            )
-            for b in summary["parameters"][p]["bins"]
-        ]
-        parts.append(
-            "<details><summary>bins</summary>"
-            + _table(
-                rows,
-                ["bin", "n", "unstable", "rate", "ci_low", "ci_high", *analysis.FAILURE_NAMES],
-            )
-            + "</details>"
-        )
-
-    parts.append(f"<h2>mu_ts of the stable realisations, top {top_n} highlighted</h2>")
-    for p in params:
-        fig = mu_ts_figure(df, p, top, resolved[p][2])
-        parts.append(
-            _img(
-                fig,
-                f"mu_ts vs {p}",
-                f"mu_ts vs {p}: stable realisations (blue), the top {len(top)} "
-                "configurations (red stars, numbered by rank).",
-            )
-        )
-
-    parts.append(f"<h2>Top {top_n} configurations (lowest mu_ts)</h2>")
-    if len(top):
-        cols = [col for col in TOP_COLUMNS[:2] if col in top]
-        cols += params + [col for col in TOP_COLUMNS[2:] if col in top]
-        parts.append(_table(top[cols].itertuples(index=False, name=None),
-                            [_with_unit(col) for col in cols]))
-    else:
-        parts.append("<p>No stable realisation.</p>")
-
-    parts.append("<h2>Recommended ranges</h2>")
-    parts.append(
-        f'<p class="note">Runs of adjacent bins whose upper {confidence:.0%} '
-        f"confidence bound on the unstable rate is at most {threshold:g}.</p>"
-    )
-    rec_rows = []
-    for p in params:
-        rec = summary["parameters"][p]["recommended"]
-        text = ", ".join(f"[{_fmt(lo)}, {_fmt(hi)}]" for lo, hi in rec) if rec else "none"
-        rec_rows.append((p, text))
-    parts.append(_table(rec_rows, ["parameter", "recommended ranges"]))
-
+    first = summary["top"][0] if summary["top"] else {}
+    trajectories = None
     if resimulation is not None:
-        parts.append("<h2>Best configuration: trajectories</h2>")
         conf = resimulation.get("configuration")
-        if isinstance(conf, Mapping):
-            parts.append(_table(list(conf.items()), ["parameter", "value"]))
         f_hz, events = _trajectory_context(campaign_spec)
-        parts.append(
-            _img(
-                trajectory_figure(resimulation, f_hz=f_hz, events=events),
-                "trajectories of the best configuration",
-                "Frequency (top, pu and Hz) and voltage magnitude (bottom, pu) "
-                "of the re-simulated best configuration; dashed red lines: the events.",
-            )
-        )
-
-    parts += ["<h2>Campaign spec</h2>", f"<pre>{_esc(spec_json)}</pre>", "</body></html>"]
-    return "\n".join(parts) + "\n"
+        trajectories = {
+            "configuration": list(conf.items()) if isinstance(conf, Mapping) else None,
+            "figure": _png(trajectory_figure(resimulation, f_hz=f_hz, events=events)),
+        }
+    scenario = (sections.render("scenario", s=sections.scenario_words(campaign_spec),
+                                glossary=sections.GLOSSARY)
+                if campaign_spec is not None else "")
+    return _PAGE.get_template("page.html.j2").render(
+        title=title or ("Campaign report" + (f": {name}" if name else "")),
+        css=CSS,
+        scenario=scenario,
+        provenance=_provenance_rows(df, provenance),
+        summary=summary,
+        insight=_insight_sections(insight, settings["confidence"]) if insight else [],
+        rate_figures=rate_figures,
+        top_figures=top_figures,
+        failure_names=analysis.FAILURE_NAMES,
+        top_columns=[c for c in TOP_COLUMNS[:2] if c in first] + list(summary["parameters"])
+        + [c for c in TOP_COLUMNS[2:] if c in first],
+        trajectories=trajectories,
+        spec_json=spec_json,
+    )
 
 
 #: Units of the result columns shown in tables (pu of the device base for the parameters).

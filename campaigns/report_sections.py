@@ -23,6 +23,7 @@ from simcore.gsc_presets import get_gsc_preset
 
 __all__ = [
     "GLOSSARY",
+    "environment",
     "maps_figure",
     "render",
     "scenario_words",
@@ -61,9 +62,15 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-_ENV = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=select_autoescape(
-    enabled_extensions=("j2", "html")), undefined=StrictUndefined, trim_blocks=True,
-    lstrip_blocks=True)
+def environment(**options: Any) -> Environment:
+    """A Jinja2 environment on ``campaigns/templates``, autoescaped (``*.j2``, ``*.html``), strict
+    about undefined names; ``options`` passed on (e.g. ``finalize``)."""
+    return Environment(loader=FileSystemLoader(TEMPLATES), autoescape=select_autoescape(
+        enabled_extensions=("j2", "html")), undefined=StrictUndefined, trim_blocks=True,
+        lstrip_blocks=True, **options)
+
+
+_ENV = environment()
 _ENV.globals.update(pct=_pct, fmt=_fmt)
 
 
