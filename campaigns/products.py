@@ -60,6 +60,11 @@ def campaign_summary(store: Store, rec: CampaignRecord, **options: Any) -> dict[
     on: ``bins``, ``top_n``, ``threshold``...) plus a ``campaign`` block (id, name, state, seed,
     code version)."""
     spec, df = analysis_table(store, rec)
+    return _campaign_summary(store, rec, spec, df, **options)
+
+
+def _campaign_summary(store: Store, rec: CampaignRecord, spec: CampaignSpec, df: pd.DataFrame,
+                      **options: Any) -> dict[str, Any]:
     summary = summarise(df, ranges=spec_ranges(spec), **options)
     summary.update(insight(store, rec, spec, df, confidence=options.get("confidence", 0.95)))
     summary["campaign"] = {"id": rec.id, "name": rec.name, "state": rec.state,
@@ -168,10 +173,22 @@ def insight(store: Store, rec: CampaignRecord, spec: CampaignSpec, df: pd.DataFr
     return jsonable(out)
 
 
-def campaign_report(store: Store, rec: CampaignRecord, wall: float | None = None) -> str:
+#: The summary's blocks that add sections to the report (:func:`insight`).
+INSIGHT_KEYS = ("maps", "recommended_region", "sensitivity", "weighted")
+
+
+def campaign_report(store: Store, rec: CampaignRecord, wall: float | None = None,
+                    summary: dict[str, Any] | None = None) -> str:
     """The self-contained HTML report of the campaign's done chunks (with the re-simulation of
-    its best configuration); ``wall``: this run's wall time in s, shown when given."""
+    its best configuration); ``wall``: this run's wall time in s, shown when given;
+    ``summary``: :func:`campaign_summary` of this campaign when the caller has it (the report
+    then shows it as it is), else computed here."""
     spec, df = analysis_table(store, rec)
+    if summary is None:
+        summary = _campaign_summary(store, rec, spec, df)
+    elif (summary.get("campaign") or {}).get("id") != rec.id:
+        raise ValueError(f"summary: not the summary of campaign {rec.id} (its campaign.id is "
+                         f"{(summary.get('campaign') or {}).get('id')!r})")
     provenance = {
         "campaign id": rec.id, "name": rec.name, "state": rec.state,
         "code version": rec.code_version, "seed": spec.seed,
@@ -183,7 +200,7 @@ def campaign_report(store: Store, rec: CampaignRecord, wall: float | None = None
     if rec.wall_s:
         provenance["realisations/s"] = f"{rec.done / rec.wall_s:.1f}"
     best = resimulate_best(spec, df, store_resolver(store))
-    extra = insight(store, rec, spec, df)
+    extra = {key: summary[key] for key in INSIGHT_KEYS if key in summary}
     extra["dual_sign"] = dual_sign_rows(store, rec, spec)
-    return render_report(df, rec.spec_json, provenance, ranges=spec_ranges(spec),
-                         resimulation=best, campaign_spec=spec, insight=extra)
+    return render_report(df, rec.spec_json, provenance, summary=summary, resimulation=best,
+                         campaign_spec=spec, insight=extra)

@@ -269,7 +269,7 @@ def cmd_verify(args) -> int:
 def _write_outputs(store: Store, rec: CampaignRecord, folder: Path, wall: float | None) -> None:
     summary = campaign_summary(store, rec)
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
-    write_report(folder / "report.html", campaign_report(store, rec, wall))
+    write_report(folder / "report.html", campaign_report(store, rec, wall, summary=summary))
     print(f"wrote {folder / 'report.html'} and {folder / 'summary.json'}")
 
 
