@@ -155,6 +155,29 @@ def test_report_rewrites_the_outputs(finished):
     assert strict_json((out / "summary.json").read_text()) == before
 
 
+def test_report_html_shows_the_written_summary(finished):
+    """report.html is rendered from summary.json's summary: its counts, recommended ranges and
+    top configurations; a summary of another campaign is refused."""
+    from campaigns.products import campaign_report, campaign_summary
+    from tests.campaigns.test_report_golden import normalise
+
+    out, _, rec = finished
+    summary = strict_json((out / "summary.json").read_text())
+    html = (out / "report.html").read_text()
+    c = summary["counts"]
+    assert f'<td class="k">stable</td><td>{c["stable"]}</td>' in html
+    for row in summary["top"]:
+        assert f'<td class="k">{row["rank"]}</td><td>{row["index"]}</td>' in html
+    with Store.open(out) as store:
+        stored = store.get_campaign(rec.id)
+        again = campaign_summary(store, stored)
+        computed = campaign_report(store, stored)
+        assert normalise(campaign_report(store, stored, summary=again)) == normalise(computed)
+        other = {**again, "campaign": {**again["campaign"], "id": "another"}}
+        with pytest.raises(ValueError, match="summary: not the summary of campaign"):
+            campaign_report(store, stored, summary=other)
+
+
 def test_spec_and_preset_together_is_a_usage_error(tmp_path, capsys):
     spec = write_spec(tmp_path / "spec.yaml", n_realisations=8)
     assert main(["campaign", "run", str(spec), "--preset", "vsm", "--out", str(tmp_path)]) == 2
