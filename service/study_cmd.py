@@ -53,9 +53,11 @@ def add_study_parser(sub) -> None:
                    f"{DEFAULT_CASE})")
     g.add_argument("--dyr", default=None, metavar="PATH",
                    help="PSS/E DYR file with the machine records of --case PATH.raw")
-    g.add_argument("--renewables", choices=RENEWABLES, default="constant-power",
-                   help="units without a machine record: constant-power (default) or gfl "
-                   "(grid-following converters)")
+    g.add_argument("--renewables", choices=RENEWABLES, default="gfl",
+                   help="units without a machine record: gfl (default; grid-following "
+                   "converters in voltage control) or constant-power (a static P + jQ; "
+                   "ACTIVSg2000's synchronous base is then unstable, +10.08 1/s: the "
+                   "renewables hold their voltage in the power flow but not in the dynamics)")
     e = run.add_argument_group("event (default: the loss of the largest infeed)")
     e.add_argument("--trip-largest", nargs="?", const=1, default=None, type=positive_count,
                    metavar="N", help="trip the N largest infeeds (default 1 unless "

@@ -54,7 +54,7 @@ class StudyOptions:
     match_t_end: float | None = None  # horizon of the steady-state probes; None: t_end
     dvsm_from: str | None = None  # campaign id in data_dir
     data_dir: Path | None = None  # the campaign store of --dvsm-from
-    renewables: str = "constant-power"
+    renewables: str = "gfl"  # constant-power leaves ACTIVSg2000's synchronous base unstable
     monitor_buses: tuple[int, ...] | None = None  # None: one per area
     named_units: tuple[int, ...] | None = None  # generator buses; None: the two largest
     grid_code: GridCode = field(default_factory=GridCode)

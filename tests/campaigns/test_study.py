@@ -141,3 +141,8 @@ def test_dvsm_base_from_a_stored_campaign(tmp_path):
     assert df2["stable"].any()
     with pytest.raises(StudyError, match=r"^--dvsm-from: campaign .* is not a dual VSM"):
         campaign_base(rec2.id, tmp_path)
+
+
+def test_study_options_default_to_grid_following_renewables():
+    assert StudyOptions().renewables == "gfl"
+    assert StudyOptions(renewables="constant-power").renewables == "constant-power"

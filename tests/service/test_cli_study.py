@@ -41,3 +41,15 @@ def test_study_run_writes_the_files(tmp_path, capsys):
     assert s["settings"]["match"] == [] and s["event"]["mw_lost"] == pytest.approx(20.0)
     assert s["scenarios"]["vsm"]["parameters"]["matching"]["enabled"] is False
     assert (out / "report.html").stat().st_size > 10_000
+
+
+def test_renewables_default_to_grid_following():
+    """``--renewables`` defaults to ``gfl``: constant-power renewables leave ACTIVSg2000's
+    synchronous base unstable (docs/models.md); ``constant-power`` is still accepted."""
+    from service.cli import build_parser
+    from service.study_cmd import options
+
+    parse = build_parser().parse_args
+    assert options(parse(["study", "run", "--out", "x"])).renewables == "gfl"
+    chosen = parse(["study", "run", "--out", "x", "--renewables", "constant-power"])
+    assert options(chosen).renewables == "constant-power"
