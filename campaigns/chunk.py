@@ -51,13 +51,14 @@ from simcore.integrate import IntegratorOptions
 from simcore.metrics import MetricWeights
 from simcore.models.gsc import m_is_psd
 from simcore.powerflow import PowerFlowResult, solve_power_flow
-from simcore.run import Scenario, simulate
+from simcore.run import RunResult, Scenario, simulate
 
 __all__ = [
     "INVALID_PARAMETERS",
     "RESULT_COLUMNS",
     "GridContext",
     "build_events",
+    "check_columns",
     "prepare",
     "run_chunk",
     "scenario_options",
@@ -190,7 +191,38 @@ def scenario_options(spec: CampaignSpec) -> dict:
         ),
         "weights": MetricWeights(t_omega=w.t_omega, t_rho=w.t_rho, s_omega=w.s_omega, s_v=w.s_v),
         "screen_eigen": s.screen_eigen,
+        "grid_code": spec.grid_code.code(),
     }
+
+
+def check_columns(result: RunResult) -> dict[str, pd.api.extensions.ExtensionArray | np.ndarray]:
+    """The grid-code and power-balance columns of ``result`` (campaigns.columns
+    ``GRID_CODE_COLUMNS``, ``POWER_BALANCE_COLUMNS``): per check the worst value (Hz, pu and
+    kV of the worst bus's nominal, Hz/s) and a nullable boolean ``*_ok``, NA where the check
+    has no value (not simulated, or the time domain failed); ``grid_code_ok``: all three;
+    the power-balance residual in % of the larger side of the balance."""
+    gc, pb = result.grid_code, result.power_balance
+
+    def passed(ok: np.ndarray, value: np.ndarray) -> pd.api.extensions.ExtensionArray:
+        out = pd.array(np.asarray(ok, dtype=bool), dtype="boolean")
+        out[np.isnan(value)] = pd.NA
+        return out
+
+    f, v, r = gc["frequency"], gc["voltage"], gc["rocof"]
+    cols = {
+        "grid_code_frequency_ok": passed(f["ok"], f["worst_hz"]),
+        "grid_code_frequency_worst_hz": f["worst_hz"],
+        "grid_code_voltage_ok": passed(v["ok"], v["worst_pu"]),
+        "grid_code_voltage_worst_pu": v["worst_pu"],
+        "grid_code_voltage_worst_kv": v["worst_kv"],
+        "grid_code_rocof_ok": passed(r["ok"], r["worst_hz_s"]),
+        "grid_code_rocof_worst_hz_s": r["worst_hz_s"],
+    }
+    cols["grid_code_ok"] = (cols["grid_code_frequency_ok"] & cols["grid_code_voltage_ok"]
+                            & cols["grid_code_rocof_ok"])
+    cols["power_balance_residual_pct"] = pb["residual_pct"]
+    cols["power_balance_ok"] = passed(pb["ok"], pb["residual_pct"])
+    return cols
 
 
 def run_chunk(spec: CampaignSpec, context: GridContext, indices, *,
@@ -228,7 +260,8 @@ def run_chunk(spec: CampaignSpec, context: GridContext, indices, *,
         fleet=context.fleet,
         **scenario_options(spec),
     )
-    table = simulate(scenario, record=False, pf=context.pf, on_progress=on_progress).table()
+    result = simulate(scenario, record=False, pf=context.pf, on_progress=on_progress)
+    table = result.table().assign(**check_columns(result))
     extra = [c for c in table.columns if c not in RESULT_COLUMNS]
     table = table[[c for c in RESULT_COLUMNS if c in table.columns] + extra]
     if not valid.all():

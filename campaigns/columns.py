@@ -7,13 +7,20 @@ A results table (one Parquet row per realisation) holds, in this order: ``index`
 columns (sampled parameters, ``sign``, ...; see ``campaigns.sampling.draw``), the
 :data:`SIMULATED_COLUMNS` (``simcore.run.RunResult.table`` per realisation, plus any further
 per-bus columns it adds), then ``wall_time_s``.
+
+The grid-code columns (:data:`GRID_CODE_COLUMNS`, the bands of the spec's ``grid_code``
+section) give per check the worst value and a nullable boolean ``*_ok``; the power-balance
+columns (:data:`POWER_BALANCE_COLUMNS`) the residual of the balance in % and whether it is
+within 1 %. Both are reported, never part of the verdict; NaN / NA where not simulated.
 """
 
 from __future__ import annotations
 
 __all__ = [
+    "GRID_CODE_COLUMNS",
     "INDEX_COLUMN",
     "INVALID_PARAMETERS",
+    "POWER_BALANCE_COLUMNS",
     "RESULT_COLUMNS",
     "SIGN_COLUMN",
     "SIMULATED_COLUMNS",
@@ -27,7 +34,22 @@ SIGN_COLUMN = "sign"
 #: The chunk's wall time over its size, s per realisation.
 WALL_TIME_COLUMN = "wall_time_s"
 
-#: ``RunResult.table()`` columns, in the order ``campaigns.chunk.run_chunk`` writes them.
+#: Grid-code checks (``campaigns.chunk.check_columns``): worst value and pass/fail per check.
+GRID_CODE_COLUMNS = (
+    "grid_code_frequency_ok",
+    "grid_code_frequency_worst_hz",
+    "grid_code_voltage_ok",
+    "grid_code_voltage_worst_pu",
+    "grid_code_voltage_worst_kv",
+    "grid_code_rocof_ok",
+    "grid_code_rocof_worst_hz_s",
+    "grid_code_ok",
+)
+#: Power balance (``simcore.powerbalance``): residual in % and whether it is within 1 %.
+POWER_BALANCE_COLUMNS = ("power_balance_residual_pct", "power_balance_ok")
+
+#: ``RunResult.table()`` columns and the check columns (``campaigns.chunk.check_columns``),
+#: in the order ``campaigns.chunk.run_chunk`` writes them.
 SIMULATED_COLUMNS = (
     "cf_settled",
     "eig_stable",
@@ -55,6 +77,8 @@ SIMULATED_COLUMNS = (
     "coi_nadir_hz",
     "coi_final_hz",
     "coi_rocof_hz_s",
+    *GRID_CODE_COLUMNS,
+    *POWER_BALANCE_COLUMNS,
 )
 
 #: The fixed (non-parameter) columns of a results table.

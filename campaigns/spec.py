@@ -67,6 +67,7 @@ from campaigns.presets import PARAMETER_NAMES, PresetError, get_preset
 from simcore.case import Case, CaseError
 from simcore.cases import builtin_cases, load_case
 from simcore.fleet import FleetError, FleetSpec, parse_replace
+from simcore.gridcode import PAPER_NOMINAL_KV, PAPER_V_KV, GridCode
 from simcore.models.gsc import m_is_psd
 
 __all__ = [
@@ -79,6 +80,7 @@ __all__ = [
     "FocusSpec",
     "GSCConfig",
     "GeneratorTripSpec",
+    "GridCodeSpec",
     "GridSpec",
     "ImportTripSpec",
     "LargestInfeedTripSpec",
@@ -479,6 +481,37 @@ class WeightsSpec(_Model):
     s_v: Float = Field(1.0, ge=0)
 
 
+PositiveFloat = Annotated[float, BeforeValidator(_not_bool), Field(gt=0)]
+
+
+class GridCodeSpec(_Model):
+    """The bands of the grid-code checks (those of ``gsc simulate --gc-*``, same defaults;
+    :class:`simcore.gridcode.GridCode`): reported in the result rows, never in the verdict.
+
+    ``frequency_hz`` ``[lo, hi]`` Hz of the CoI frequency (``None``: ``[48, 52]`` on 50 Hz
+    scaled to the case's ``f_hz``); ``voltage_kv`` ``[lo, hi]`` kV on ``voltage_nominal_kv``
+    (applied to each bus in pu of its own nominal); ``rocof_hz_s`` over ``rocof_window_s``."""
+
+    frequency_hz: tuple[PositiveFloat, PositiveFloat] | None = None
+    voltage_kv: tuple[PositiveFloat, PositiveFloat] = PAPER_V_KV
+    voltage_nominal_kv: PositiveFloat = PAPER_NOMINAL_KV
+    rocof_hz_s: PositiveFloat = 1.0
+    rocof_window_s: PositiveFloat = 0.5
+
+    @field_validator("frequency_hz", "voltage_kv")
+    @classmethod
+    def _ordered(cls, v):
+        if v is not None and not v[0] < v[1]:
+            raise ValueError(f"lower bound {v[0]} must be below the upper bound {v[1]}")
+        return v
+
+    def code(self) -> GridCode:
+        """The simcore bands."""
+        return GridCode(frequency_hz=self.frequency_hz, voltage_kv=self.voltage_kv,
+                        voltage_nominal_kv=self.voltage_nominal_kv,
+                        rocof_hz_s=self.rocof_hz_s, rocof_window_s=self.rocof_window_s)
+
+
 # ----------------------------------------------------------------------------- the campaign
 class CampaignSpec(_Model):
     name: str = Field(min_length=1, max_length=MAX_NAME_LENGTH)
@@ -491,6 +524,7 @@ class CampaignSpec(_Model):
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
     criteria: CriteriaSpec = Field(default_factory=CriteriaSpec)
     weights: WeightsSpec = Field(default_factory=WeightsSpec)
+    grid_code: GridCodeSpec = Field(default_factory=GridCodeSpec)
     n_realisations: Int = Field(ge=1)
     seed: Int = Field(ge=0)
     chunk_size: Int = Field(256, ge=1)
@@ -535,6 +569,9 @@ class CampaignSpec(_Model):
                 raise ValueError(
                     f"contingency[{i}].time: {ev.time} s must lie in (0, t_end={t_end})"
                 )
+        if self.grid_code.rocof_window_s >= t_end:
+            raise ValueError(f"grid_code.rocof_window_s: {self.grid_code.rocof_window_s} s "
+                             f"must be shorter than simulation.t_end={t_end}")
         if self.criteria.window_s > t_end:
             raise ValueError(
                 f"criteria.window_s: {self.criteria.window_s} s must be <= simulation.t_end={t_end}"
@@ -652,6 +689,8 @@ class CampaignSpec(_Model):
                 del data["sampling"][key]
         if data["gsc"]["dual_sign"] is None:
             del data["gsc"]["dual_sign"]
+        if data["grid_code"] == GridCodeSpec().model_dump(mode="json"):
+            del data["grid_code"]  # absent or the defaults: the hash of specs before it
         for key, default in GRID_DEFAULTS_UNHASHED.items():  # specs from before these fields
             if data["grid"].get(key) == default:  # keep their hashes
                 data["grid"].pop(key)

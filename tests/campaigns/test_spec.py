@@ -327,3 +327,34 @@ def test_spec_from_preset_overrides():
         spec_from_preset("vsm", n_realisations=0)
     with pytest.raises(SpecError, match="preset"):
         spec_from_preset("vsn")
+
+
+@pytest.mark.parametrize(("grid_code", "needle"), [
+    ({"frequency_hz": [52.0, 48.0]}, "grid_code.frequency_hz: lower bound 52.0 must be below"),
+    ({"voltage_kv": [200.0, -245.0]}, "grid_code.voltage_kv.1: Input should be greater than 0"),
+    ({"voltage_kv": [200.0, 245.0, 250.0]}, "grid_code.voltage_kv"),
+    ({"voltage_nominal_kv": 0}, "grid_code.voltage_nominal_kv: Input should be greater than 0"),
+    ({"rocof_hz_s": True}, "grid_code.rocof_hz_s: expected a number, not a boolean"),
+    ({"rocof_window_s": 25.0}, "grid_code.rocof_window_s: 25.0 s must be shorter than"),
+    ({"rocof_limit": 1.0}, "grid_code.rocof_limit"),
+])
+def test_rejects_bad_grid_code_bands(grid_code, needle):
+    rejects(base(grid_code=grid_code), needle)
+
+
+def test_grid_code_section_defaults_to_simulates_and_keeps_old_hashes():
+    """Absent (or the defaults): the bands of ``gsc simulate``'s ``--gc-*`` defaults and the
+    hash the spec had before the section existed (pinned: computed before it was added)."""
+    from simcore.gridcode import GridCode
+
+    spec = load_spec(base())
+    assert spec.grid_code.code() == GridCode()
+    assert "grid_code" not in json.loads(spec.to_json())
+    old = "995c93c67e766ee8fa70df97cbeca0dbbba79b8fd9bf161d51c9bb75ecc640d1"
+    assert spec_hash(spec) == old
+    assert spec_hash(load_spec(base(grid_code={"rocof_window_s": 0.5}))) == old
+    banded = load_spec(base(grid_code={"frequency_hz": [59.0, 61.0], "rocof_hz_s": 0.5}))
+    assert spec_hash(banded) != old
+    assert json.loads(banded.to_json())["grid_code"]["frequency_hz"] == [59.0, 61.0]
+    assert banded.grid_code.code() == GridCode(frequency_hz=(59.0, 61.0), rocof_hz_s=0.5)
+    assert load_spec(json.loads(banded.to_json())) == banded  # round trip
