@@ -90,7 +90,13 @@ def _same(a: pd.DataFrame, b: pd.DataFrame) -> None:
         assert a[col].equals(b[col]), col
         assert _bytes(a[col]) == _bytes(b[col]), col
     for col in RESULT_COLUMNS:
-        if col not in VERDICT:  # Newton to 1e-12: the last bits depend on the batch
+        if col in VERDICT:
+            continue
+        if isinstance(a[col].dtype, pd.BooleanDtype):  # the grid-code / power-balance checks
+            assert a[col].equals(b[col]), col
+        elif col == "power_balance_residual_pct":  # a residual of Newton's noise (~1e-11 %)
+            np.testing.assert_allclose(a[col], b[col], rtol=0, atol=1e-6, err_msg=col)
+        else:  # Newton to 1e-12: the last bits depend on the batch
             np.testing.assert_allclose(a[col], b[col], rtol=1e-9, atol=1e-14, err_msg=col)
 
 

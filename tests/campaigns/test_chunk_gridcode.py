@@ -104,3 +104,14 @@ def test_no_value_is_na_not_false(campaign):
     result.power_balance["residual_pct"] = np.full(1, np.nan)
     cols = check_columns(result)
     assert all(pd.isna(cols[c][0]) for c in (*GRID_CODE_COLUMNS, *POWER_BALANCE_COLUMNS))
+
+
+def test_columns_survive_parquet(campaign, tmp_path):
+    from storage import parquet
+
+    _, _, table = campaign
+    names = [*GRID_CODE_COLUMNS, *POWER_BALANCE_COLUMNS]
+    parquet.write_chunk(tmp_path, "c1", 0, table)
+    back = parquet.read_results(tmp_path, "c1", columns=names)
+    pd.testing.assert_frame_equal(back.reset_index(drop=True),
+                                  table[names].reset_index(drop=True))
