@@ -1,4 +1,5 @@
-"""Jacobian blocks from per-device entries, for the machine and control models.
+"""Jacobian blocks from per-device entries, for the machine and control models, and the shared
+evaluation of models whose equations are compiled kernels (:class:`KernelEvaluation`).
 
 A model lists its entries as ``(rows (n,), cols (n,), values (b, n) or scalar)``, one position
 per device each, in a fixed order. :class:`BlockBuilder` concatenates them and, once, splits the
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from simcore.dae import Block
+from simcore.dae import Block, EvalContext
 
 Entry = tuple[np.ndarray, np.ndarray, "np.ndarray | float"]
 
@@ -65,3 +66,35 @@ def _split(rows: np.ndarray, cols: np.ndarray, n_all: int):
             groups.append([k])
             seen.append({pos})
     return [(np.array(g), rows[g], cols[g], flat[g]) for g in groups]
+
+
+def kernel_rows(sel: np.ndarray) -> np.ndarray:
+    """The batch rows ``sel`` as the compiled kernels take them (int64)."""
+    return sel if sel.dtype == np.int64 else sel.astype(np.int64)
+
+
+class KernelEvaluation:
+    """``residual`` and ``jacobian`` of a model whose equations are compiled kernels.
+
+    The model sets ``KERNELS = (residual, jacobian, residual_batch, jacobian_batch)`` (one
+    realisation, then the loop over the batch rows), ``kernel_params()`` (the arguments after
+    ``x, y``), ``jacobian_positions()`` (the rows and columns the Jacobian kernel writes) and
+    ``_builder`` (a :class:`BlockBuilder`)."""
+
+    KERNELS: tuple
+    _builder: BlockBuilder
+
+    def kernel_params(self) -> tuple:
+        raise NotImplementedError
+
+    def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def residual(self, ctx: EvalContext) -> None:
+        self.KERNELS[2](kernel_rows(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), ctx.f, ctx.g)
+
+    def jacobian(self, ctx: EvalContext) -> list[Block]:
+        rows, cols = self.jacobian_positions()
+        vals = np.empty((ctx.x.shape[0], rows.size))
+        self.KERNELS[3](kernel_rows(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), vals)
+        return self._builder.positioned(rows, cols, vals)

@@ -15,11 +15,10 @@ from typing import ClassVar
 import numpy as np
 
 from simcore.dae import Block, EvalContext, Layout
-from simcore.models.blocks import BlockBuilder
-from simcore.models.gsc import _sel
+from simcore.models.blocks import BlockBuilder, KernelEvaluation
 
 
-class ControlModel:
+class ControlModel(KernelEvaluation):
     name = "control"
     STATES: tuple[str, ...] = ()
     ALGEBS: tuple[str, ...] = ()
@@ -68,15 +67,6 @@ class ControlModel:
     def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
         """Rows and columns of the values the Jacobian kernel writes (subclasses)."""
         raise NotImplementedError
-
-    def residual(self, ctx: EvalContext) -> None:
-        self.KERNELS[2](_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), ctx.f, ctx.g)
-
-    def jacobian(self, ctx: EvalContext) -> list[Block]:
-        rows, cols = self.jacobian_positions()
-        vals = np.empty((ctx.x.shape[0], rows.size))
-        self.KERNELS[3](_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), vals)
-        return self._builder.positioned(rows, cols, vals)
 
     def _positions(self, entries) -> tuple[np.ndarray, np.ndarray]:
         """Entry-major ``(rows, cols)`` of ``[(rows (n,), cols (n,)), ...]`` (built once)."""

@@ -22,6 +22,7 @@ import numpy as np
 
 from simcore.dae import Block, EvalContext, Layout
 from simcore.jit import kernel, njit
+from simcore.models.blocks import kernel_rows
 from simcore.psd import M_PSD_RTOL, m_is_psd  # noqa: F401 (the model's test, re-exported)
 
 STATES = ("l", "delta", "rho", "omega")
@@ -192,12 +193,12 @@ class GSCModel:
         return pat["rows"], pat["cols"]
 
     def residual(self, ctx: EvalContext) -> None:
-        _residual_batch(_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), ctx.f, ctx.g)
+        _residual_batch(kernel_rows(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), ctx.f, ctx.g)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         b, n = ctx.x.shape[0], self.n
         vals = np.empty((b, 22 * n))
-        _jacobian_batch(_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), vals)
+        _jacobian_batch(kernel_rows(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), vals)
         pattern = self._jacobian_pattern()
         main = 18 * n
         out = [Block(pattern["rows"][:main], pattern["cols"][:main], vals[:, :main],
@@ -386,11 +387,6 @@ def _residual_batch(sel, X, Y, nb, x_idx, dev, coef, status, omega_b, F, G):
 def _jacobian_batch(sel, X, Y, nb, x_idx, dev, coef, status, omega_b, vals):
     for i in range(sel.shape[0]):
         gsc_jacobian(sel[i], X[i], Y[i], nb, x_idx, dev, coef, status, omega_b, vals[i])
-
-
-def _sel(sel: np.ndarray) -> np.ndarray:
-    """``sel`` as the kernels take it (int64)."""
-    return sel if sel.dtype == np.int64 else sel.astype(np.int64)
 
 
 def _groups_with_unique_buses(bus_pos: np.ndarray) -> list[np.ndarray]:

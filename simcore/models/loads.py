@@ -14,7 +14,8 @@ import numpy as np
 
 from simcore.dae import Block, EvalContext, Layout
 from simcore.jit import kernel, njit
-from simcore.models.gsc import ModelError, _groups_with_unique_buses, _sel
+from simcore.models.blocks import kernel_rows
+from simcore.models.gsc import ModelError, _groups_with_unique_buses
 
 LOAD_MODELS = {"p": (0.0, 0.0, 1.0), "i": (0.0, 1.0, 0.0), "z": (1.0, 0.0, 0.0)}
 
@@ -118,14 +119,14 @@ class ZIPLoadModel:
         return rows, np.concatenate([lay.v_col(pos)] * 2).astype(np.int64)
 
     def residual(self, ctx: EvalContext) -> None:
-        _residual_batch(_sel(ctx.sel), ctx.y, *self.kernel_params(), ctx.g)
+        _residual_batch(kernel_rows(ctx.sel), ctx.y, *self.kernel_params(), ctx.g)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         if self.constant_power:
             return []
         b, n = ctx.y.shape[0], self.bus_pos.size
         vals = np.empty((b, 2 * n))
-        _jacobian_batch(_sel(ctx.sel), ctx.y, *self.kernel_params(), vals)
+        _jacobian_batch(kernel_rows(ctx.sel), ctx.y, *self.kernel_params(), vals)
         rows, cols = self.jacobian_positions()
         blocks: list[Block] = []
         for group in _groups_with_unique_buses(self.bus_pos):

@@ -29,11 +29,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from simcore.dae import Block, EvalContext, Layout
+from simcore.dae import Block, Layout
 from simcore.jit import kernel
 from simcore.machines_data import MachineData
-from simcore.models.blocks import BlockBuilder
-from simcore.models.gsc import _sel
+from simcore.models.blocks import BlockBuilder, KernelEvaluation
 
 ALGEBS = ("id", "iq", "pm", "vf")
 PARAMS = ("H", "D", "ra", "xd", "xq", "x1d", "x1q", "x2d", "x2q", "t1d0", "t1q0", "t2d0",
@@ -53,7 +52,7 @@ CORE_ENTRIES = (
 (``P, Q``: the bus balances; ``theta, v``: the bus variables)."""
 
 
-class SynchronousMachine:
+class SynchronousMachine(KernelEvaluation):
     """Base class: a subclass sets ``name``, ``STATES``, ``FIELDS`` and the rotor hooks."""
 
     name = "machine"
@@ -187,15 +186,6 @@ class SynchronousMachine:
         pairs = CORE_ENTRIES + self.EXTRA
         rows = np.concatenate([cols[r] for r, _ in pairs]).astype(np.int64)
         return rows, np.concatenate([cols[c] for _, c in pairs]).astype(np.int64)
-
-    def residual(self, ctx: EvalContext) -> None:
-        self.KERNELS[2](_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), ctx.f, ctx.g)
-
-    def jacobian(self, ctx: EvalContext) -> list[Block]:
-        rows, cols = self.jacobian_positions()
-        vals = np.empty((ctx.x.shape[0], rows.size))
-        self.KERNELS[3](_sel(ctx.sel), ctx.x, ctx.y, *self.kernel_params(), vals)
-        return self._builder.positioned(rows, cols, vals)
 
     def kinematic_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``delta' = Omega_b omega + const``: (rows, drivers, coefficients)."""
