@@ -258,6 +258,7 @@ def run_chunk(spec: CampaignSpec, context: GridContext, indices, *,
         events=build_events(spec, context, draws),
         static_generators=context.imports,
         fleet=context.fleet,
+        participation=False,  # result rows hold no participation factors
         **scenario_options(spec),
     )
     result = simulate(scenario, record=False, pf=context.pf, on_progress=on_progress)

@@ -49,6 +49,7 @@ class Scenario:
     screen_eigen: bool = False  # skip the time domain where criterion 2 or 3 already fails
     machines: MachineSpec | None = None
     modes: str = "criteria"  # "criteria": smallsignal method "auto"; "all": "dense"
+    participation: bool = True  # sparse method: participation factors of the rightmost modes
     static_generators: tuple[int, ...] = ()  # positions in case.generators: constant P + jQ
     fleet: FleetSpec | None = None  # which units become GSC converters (mixed fleets)
     grid_code: GridCode = field(default_factory=GridCode)  # bands of the grid-code checks
@@ -158,7 +159,8 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
                           fleet=scenario.fleet)
     walls["setup"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ss = analyse(system, method="dense" if scenario.modes == "all" else "auto")
+    ss = analyse(system, method="dense" if scenario.modes == "all" else "auto",
+                 vectors=scenario.participation)
     walls["eigen"] = time.perf_counter() - t0
     lay = system.layout
     gen = Generators.of(system)

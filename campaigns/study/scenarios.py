@@ -72,7 +72,7 @@ def build_scenario(sc: StudyCase, opt: StudyOptions, name: str,
         integrator=IntegratorOptions(t_end=opt.t_end if t_end is None else t_end, dt=opt.dt),
         machines=PAPER_FLEET_MACHINES, static_generators=sc.imports, fleet=fleet,
         grid_code=opt.grid_code, monitor_buses=sc.monitor_buses,
-        monitor_units=sc.named_units)
+        monitor_units=sc.named_units, participation=False)
 
 
 def _matrices(p: ConverterParams) -> dict:

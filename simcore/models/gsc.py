@@ -390,16 +390,17 @@ def _jacobian_batch(sel, X, Y, nb, x_idx, dev, coef, status, omega_b, vals):
 
 
 def _groups_with_unique_buses(bus_pos: np.ndarray) -> list[np.ndarray]:
-    """Split device positions into groups in which no bus repeats."""
+    """Split device positions into groups in which no bus repeats: the k-th device at a bus
+    goes to group k (what first-fit gives), in O(n)."""
+    seen: dict[int, int] = {}
     groups: list[list[int]] = []
-    for k, bus in enumerate(bus_pos):
-        for group in groups:
-            if all(bus_pos[j] != bus for j in group):
-                group.append(k)
-                break
-        else:
-            groups.append([k])
-    return [np.array(g) for g in groups]
+    for k, bus in enumerate(bus_pos.tolist()):
+        g = seen.get(bus, 0)
+        seen[bus] = g + 1
+        if g == len(groups):
+            groups.append([])
+        groups[g].append(k)
+    return [np.array(g, dtype=np.int64) for g in groups]
 
 
 def _as_slice(pos: np.ndarray) -> slice | None:

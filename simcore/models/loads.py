@@ -48,6 +48,7 @@ class ZIPLoadModel:
     def __init__(self, layout: Layout, bus_pos, p0, q0, coeffs: ZIPCoefficients, B: int):
         self.layout = layout
         self.bus_pos = np.asarray(bus_pos, dtype=int)
+        self._unique_bus_groups = _groups_with_unique_buses(self.bus_pos)
         self.p0 = np.asarray(p0, dtype=float)
         self.q0 = np.asarray(q0, dtype=float)
         self.coeffs = coeffs
@@ -129,7 +130,7 @@ class ZIPLoadModel:
         _jacobian_batch(kernel_rows(ctx.sel), ctx.y, *self.kernel_params(), vals)
         rows, cols = self.jacobian_positions()
         blocks: list[Block] = []
-        for group in _groups_with_unique_buses(self.bus_pos):
+        for group in self._unique_bus_groups:
             for part in (group, n + group):  # P rows, then Q rows
                 blocks.append(Block(rows[part], cols[part], vals[:, part]))
         return blocks

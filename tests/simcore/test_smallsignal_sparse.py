@@ -302,3 +302,22 @@ def test_reduced_systems_below_the_crossover_take_the_dense_eig_of_a(ieee39):
     assert not np.any(sparse.fallback) and sparse.search == [None, None]
     np.testing.assert_array_equal(sparse.n_modes, dense.n_modes)
     assert_same_criteria(dense, sparse)
+
+
+def test_scenario_without_participation_keeps_the_modes(ieee39, monkeypatch):
+    """``Scenario(participation=False)`` (campaign chunks, the study) skips the sparse method's
+    vectors: same modes and criteria, participation NaN; the default computes them."""
+    import simcore.smallsignal as ss_mod
+    from simcore.integrate import IntegratorOptions
+    from simcore.run import Scenario, simulate
+
+    case, pf = ieee39
+    common = dict(case=case, gsc=vsm_draws(case, 2, seed=5), B=2, screen_eigen=True,
+                  integrator=IntegratorOptions(t_end=0.1, dt=0.02))
+    monkeypatch.setattr(ss_mod, "SPARSE_CROSSOVER", 0)
+    with_p = simulate(Scenario(**common), record=False, pf=pf)
+    without = simulate(Scenario(**common, participation=False), record=False, pf=pf)
+    np.testing.assert_array_equal(with_p.small_signal.eigenvalues,
+                                  without.small_signal.eigenvalues)
+    assert np.isfinite(with_p.small_signal.participation[:, :, 0]).all()
+    assert np.isnan(without.small_signal.participation).all()

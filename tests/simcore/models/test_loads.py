@@ -90,3 +90,30 @@ def test_shares_must_sum_to_one():
         ZIPCoefficients(p=(0.0, 0.0, 1.0), q=(0.5, 0.0, 0.0))
     with pytest.raises(ModelError, match=r"zip\.p"):
         ZIPCoefficients(p=(0.5, 0.5))
+
+
+def _first_fit_groups(bus_pos):
+    """The reference: each device in the first group that does not hold its bus yet."""
+    groups: list[list[int]] = []
+    for k, bus in enumerate(bus_pos):
+        for group in groups:
+            if all(bus_pos[j] != bus for j in group):
+                group.append(k)
+                break
+        else:
+            groups.append([k])
+    return groups
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_bus_groups_equal_first_fit(seed):
+    """The linear-time grouping of devices by bus (one Jacobian block per group, no bus twice
+    in a block) gives the first-fit groups, in order."""
+    from simcore.models.gsc import _groups_with_unique_buses
+
+    rng = np.random.default_rng(seed)
+    bus_pos = rng.integers(0, 30, size=200)
+    got = [g.tolist() for g in _groups_with_unique_buses(bus_pos)]
+    assert got == _first_fit_groups(bus_pos.tolist())
+    for g in got:
+        assert len(set(bus_pos[g].tolist())) == len(g)
