@@ -95,7 +95,7 @@ ARPACK_TOL = 1e-12  # relative residual of the Ritz values
 SEED = 20261217
 VECTOR_MODES = 12  # sparse: participation of this many rightmost modes (one LU each)
 DENSE_VECTORS = 400  # dense eig with all vectors up to this size of A
-DENSE_BELOW = 3000  # reduced size up to which the dense eig of A is used (measured, docs/model.md)
+DENSE_BELOW = 10000  # reduced size up to which the dense eig of A is used (measured, docs/model.md)
 
 
 def to_csc(blocks: list[Block], b: int, n: int) -> sp.csc_matrix:
