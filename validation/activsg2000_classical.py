@@ -59,8 +59,13 @@ def machine_constants(dyr: Path) -> dict[tuple[int, str], tuple[float, float, fl
 
 
 def write_classical_case(raw: Path, dyr: Path, out: Path,
-                         voltages: dict[int, float] | None = None) -> tuple[Path, Path]:
+                         voltages: dict[int, float] | None = None,
+                         damping: float | None = None) -> tuple[Path, Path]:
     """Write ``<stem>_gencls.raw`` and ``<stem>_gencls.dyr`` into ``out``; returns both paths.
+
+    ``damping`` (pu on MBASE), when given, is every unit's GENCLS ``D`` instead of its
+    record's (ACTIVSg2000's records have ``D = 0``: every mode undamped, so no "rightmost"
+    modes to compare; see ``validation/activsg2000_eig.py``).
 
     ``voltages`` (bus -> pu), when given, become the generators' set-points ``VS``, each at
     its own bus (``IREG = 0``): with the voltages of a power flow with reactive limits and
@@ -76,6 +81,7 @@ def write_classical_case(raw: Path, dyr: Path, out: Path,
         fields = split_record(lines[k])
         bus, mid = int(fields[0]), (fields[1] or "1").strip()
         h, d, xd = constants.get((bus, mid), (RENEWABLE_H, 0.0, RENEWABLE_XD))
+        d = d if damping is None else damping
         raw_fields = lines[k].split(",")  # no field of a generator record holds a comma
         raw_fields[ZR] = f"{0.0:10.5f}"
         raw_fields[ZX] = f"{xd:10.5f}"
