@@ -16,8 +16,8 @@
    ``validation/activsg2000_classical.py``), trip of the largest generator at 1 s,
    constant-impedance loads, h = 1/30 s, 10 s: the largest bus-voltage deviation from ANDES
    2.0 over the run (pu, at ANDES's output times) and the time ratios of the power flow, the
-   criteria eigenvalues (ANDES: ``EIG.run``, every mode) and the time-domain run, measured in
-   the same run.
+   criteria eigenvalues (ours: every mode, no participation factors, as campaign chunks run
+   them; ANDES: ``EIG.run``, every mode) and the time-domain run, measured in the same run.
 
     python bench/bench_scale.py [--cases wscc9,ieee39,...] [--kinds gsc,classical]
                                 [--t-end 20] [--andes]
@@ -175,7 +175,8 @@ def side_by_side() -> int:
     names = [f"v_{b}" for b in case.bus_numbers]
     res = simulate(Scenario(case=case, gsc=None, machines=MachineSpec("classical"),
                             load_model="z", events=(GeneratorTrip(1.0, bus, mid),),
-                            integrator=IntegratorOptions(t_end=t_end, dt=dt)),
+                            integrator=IntegratorOptions(t_end=t_end, dt=dt),
+                            participation=False),  # the criteria's modes, as campaigns
                    record=names, pf=pf)
     if res.integration.failed[0]:
         print(f"simcore run failed: {res.integration.reason[0]} at "

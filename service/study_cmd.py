@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from campaigns.study import StudyError, StudyOptions, run_study, write_study
-from campaigns.study.setup import MATCH_CHOICES, RENEWABLES
+from campaigns.study.setup import LOAD_MODELS, MATCH_CHOICES, RENEWABLES
 from service.campaign_cmd import DEFAULT_DIR
 from service.errors import CLIError
 from service.simulate_cmd import (
@@ -58,6 +58,11 @@ def add_study_parser(sub) -> None:
                    "converters in voltage control) or constant-power (a static P + jQ; "
                    "ACTIVSg2000's synchronous base is then unstable, +10.08 1/s: the "
                    "renewables hold their voltage in the power flow but not in the dynamics)")
+    g.add_argument("--load-model", choices=sorted(LOAD_MODELS), default="z",
+                   help="loads in the dynamics: z (default; constant impedance, the usual "
+                   "conversion for transient studies, ANDES's too), i (constant current) or p "
+                   "(constant power, the paper's: ACTIVSg2000's sm base then loses voltage "
+                   "stability after the largest unit trips, docs/study.md)")
     e = run.add_argument_group("event (default: the loss of the largest infeed)")
     e.add_argument("--trip-largest", nargs="?", const=1, default=None, type=positive_count,
                    metavar="N", help="trip the N largest infeeds (default 1 unless "
@@ -111,6 +116,7 @@ def options(args: argparse.Namespace) -> StudyOptions:
             trip_imports=tuple(args.trip_import or ()), match=tuple(args.match),
             match_t_end=args.match_t_end, dvsm_from=args.dvsm_from,
             data_dir=Path(args.data_dir), renewables=args.renewables,
+            load_model=args.load_model,
             monitor_buses=args.monitor_buses, named_units=args.units,
             grid_code=GridCode(rocof_window_s=args.gc_rocof_window_s))
     except StudyError as exc:

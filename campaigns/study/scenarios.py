@@ -68,7 +68,7 @@ def build_scenario(sc: StudyCase, opt: StudyOptions, name: str,
             raise ValueError(f"scenario {name}: converter parameters missing")
         fleet, gsc = FleetSpec("synchronous", opt.renewables), GSCSpec(**_matrices(params))
     return Scenario(
-        case=sc.case, gsc=gsc, events=sc.trips,
+        case=sc.case, gsc=gsc, events=sc.trips, load_model=opt.load_model,
         integrator=IntegratorOptions(t_end=opt.t_end if t_end is None else t_end, dt=opt.dt),
         machines=PAPER_FLEET_MACHINES, static_generators=sc.imports, fleet=fleet,
         grid_code=opt.grid_code, monitor_buses=sc.monitor_buses,

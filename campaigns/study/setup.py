@@ -26,6 +26,7 @@ from simcore.events import (
     trip_of,
 )
 from simcore.gridcode import GridCode
+from simcore.models.loads import LOAD_MODELS
 from simcore.monitor import representative_buses
 from simcore.powerflow import PowerFlowError, PowerFlowOptions, PowerFlowResult, solve_power_flow
 
@@ -55,6 +56,7 @@ class StudyOptions:
     dvsm_from: str | None = None  # campaign id in data_dir
     data_dir: Path | None = None  # the campaign store of --dvsm-from
     renewables: str = "gfl"  # constant-power leaves ACTIVSg2000's synchronous base unstable
+    load_model: str = "z"  # "p" makes ACTIVSg2000's sm base collapse after the largest trip
     monitor_buses: tuple[int, ...] | None = None  # None: one per area
     named_units: tuple[int, ...] | None = None  # generator buses; None: the two largest
     grid_code: GridCode = field(default_factory=GridCode)
@@ -84,6 +86,9 @@ class StudyOptions:
         if self.match_t_end is not None and not self.trip_time < self.match_t_end <= self.t_end:
             raise StudyError(f"--match-t-end: {self.match_t_end} s must lie in (trip time "
                              f"{self.trip_time} s, t_end {self.t_end} s]")
+        if self.load_model not in LOAD_MODELS:
+            raise StudyError(f"--load-model: {self.load_model!r} is not one of "
+                             f"{', '.join(sorted(LOAD_MODELS))}")
         if self.renewables not in RENEWABLES:
             raise StudyError(f"--renewables: {self.renewables!r} is not one of "
                              f"{', '.join(RENEWABLES)}")

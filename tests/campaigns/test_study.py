@@ -146,3 +146,27 @@ def test_dvsm_base_from_a_stored_campaign(tmp_path):
 def test_study_options_default_to_grid_following_renewables():
     assert StudyOptions().renewables == "gfl"
     assert StudyOptions(renewables="constant-power").renewables == "constant-power"
+
+
+def test_study_load_model_reaches_every_scenario_and_the_json(study):
+    """``load_model`` defaults to constant impedance, is recorded in ``settings`` and is the
+    load model of every scenario's run; a bad one is an error naming the option."""
+    from campaigns.study.scenarios import build_scenario, preset_params
+    from campaigns.study.setup import prepare_case
+
+    assert StudyOptions().load_model == "z"
+    assert study.summary["settings"]["load_model"] == "z"
+    opt = options(load_model="i")
+    sc = prepare_case(opt)
+    assert build_scenario(sc, opt, "sm", None).load_model == "i"
+    assert build_scenario(sc, opt, "vsm", preset_params("vsm")).load_model == "i"
+    with pytest.raises(StudyError, match=r"^--load-model: 'zip' is not one of i, p, z"):
+        options(load_model="zip")
+
+
+def test_study_runs_differ_with_the_load_model():
+    """The load model acts: the same event with constant-power loads gives another sm run."""
+    z = run_study(options(scenarios=("sm",)))
+    p = run_study(options(scenarios=("sm",), load_model="p"))
+    cz, cp = z.summary["scenarios"]["sm"]["coi"], p.summary["scenarios"]["sm"]["coi"]
+    assert cz["nadir_hz"] != pytest.approx(cp["nadir_hz"], abs=1e-6)

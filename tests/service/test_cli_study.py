@@ -53,3 +53,16 @@ def test_renewables_default_to_grid_following():
     assert options(parse(["study", "run", "--out", "x"])).renewables == "gfl"
     chosen = parse(["study", "run", "--out", "x", "--renewables", "constant-power"])
     assert options(chosen).renewables == "constant-power"
+
+
+def test_load_model_option(capsys):
+    """``--load-model`` defaults to ``z``; ``p`` and ``i`` are accepted, others refused."""
+    from service.cli import build_parser
+    from service.study_cmd import options
+
+    parse = build_parser().parse_args
+    assert options(parse(["study", "run", "--out", "x"])).load_model == "z"
+    assert options(parse(["study", "run", "--out", "x", "--load-model", "p"])).load_model == "p"
+    with pytest.raises(SystemExit):
+        parse(["study", "run", "--out", "x", "--load-model", "zip"])
+    assert "--load-model" in capsys.readouterr().err
