@@ -52,6 +52,7 @@ import numpy as np
 from simcore import compiled
 from simcore.events import Event, validate_events
 from simcore.linsolve import DenseBatchedSolver, LinearSolver, SparseLUSolver
+from simcore.newton_rules import newton_rules
 from simcore.reduction import KinematicReduction
 from simcore.rowwise import row_all, row_max, row_min
 from simcore.sparse import IterationPattern
@@ -520,6 +521,7 @@ class TrapezoidIntegrator:
         prev = np.full(b, np.inf)
         iters = np.zeros(b, dtype=int)
         refreshes = np.zeros(b, dtype=int)  # fresh matrices in this step (stale ones excluded)
+        refresh = np.zeros(b, dtype=bool)  # set by newton_rules: a fresh matrix is due
         whole = b == self.members.size  # sel is the working set (alive positions are sorted)
         n_act = int(np.count_nonzero(act))
         while n_act:
@@ -549,33 +551,17 @@ class TrapezoidIntegrator:
                 bad = ~(norm <= DIVERGED)
                 z[idx] += np.where(bad[idx, None], 0.0, dz)
                 fr_out[idx] = fr
-            iters += act
-            age += act
             self.stats.newton_iterations += n_act
             # converged when the error left after this update, estimated from the contraction
-            # rate on the same matrix (theta / (1 - theta) |dz|), is below the tolerance
-            # (_newton runs this under np.errstate(all="ignore"))
-            theta = np.where(age >= 2, norm / prev, np.inf)
-            left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
-            conv = act & ~bad & ((norm <= opt.newton_tol) | (left <= opt.newton_tol))
-            if self.N > SPARSE_ABOVE:  # large grids: round-off keeps |dz| above 1e-12
-                conv |= act & ~bad & (age >= 2) & (theta >= STALL_RATIO) & (norm <= STALL_TOL)
-            ok |= conv
-            give_up = act & ~conv & ((bad & exact) | (iters >= opt.max_newton)
-                                     | (refreshes >= opt.max_refresh))
-            exact &= ~act | bad  # a rejected update leaves the iterate where it was
-            refresh = act & ~conv & ~give_up & (
-                bad | (norm > opt.refresh_ratio * prev) | (age >= REFRESH_EVERY)
-            )
-            if refresh.any():
+            # rate on the same matrix (theta / (1 - theta) |dz|), is below the tolerance; large
+            # grids: round-off keeps |dz| above 1e-12 (the stall rule). The rules, compiled:
+            # simcore.newton_rules (this runs under np.errstate(all="ignore"), see _newton)
+            n_act, n_refresh = newton_rules(
+                norm, bad, act, age, iters, refreshes, exact, prev, ok, refresh,
+                opt.newton_tol, opt.max_newton, opt.max_refresh, opt.refresh_ratio,
+                REFRESH_EVERY, self.N > SPARSE_ABOVE, STALL_RATIO, STALL_TOL)
+            if n_refresh:
                 self._refresh(z[refresh], h, sel[refresh])
-                refreshes += refresh
-                age[refresh] = 0
-                exact[refresh] = True
-                norm[refresh] = np.inf
-            prev = np.where(act, norm, prev)
-            act &= ~(conv | give_up)
-            n_act = int(np.count_nonzero(act))
         return z, fr_out, ok
 
     # ------------------------------------------------------------- driver

@@ -1,0 +1,77 @@
+"""The bookkeeping of one Newton iteration of the numpy integrator path, compiled.
+
+After each update the integrator (simcore.integrate, ``_newton_impl``) decides, per
+realisation, whether it converged, gives up, or gets a fresh iteration matrix (the rules in
+simcore.integrate's module docstring). Written with numpy over the batch these decisions take
+some fifty array operations per iteration, which dominate on the sparse path, where a batch
+is a single realisation of a large grid; :func:`newton_rules` takes the same decisions in one
+compiled pass.
+
+Compiled without fast-math flags: every comparison and quotient is the IEEE operation numpy
+performs (``theta = |dz| / |dz_prev|``, ``theta / (1 - theta) |dz|``), so the decisions are
+those of the array expressions they replace, bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a dependency; plain Python still works
+    numba = None
+
+
+def _strict(fn):
+    """``numba.njit`` without fast-math (exact IEEE semantics), cached; ``fn`` without numba."""
+    return numba.njit(cache=True, nogil=True)(fn) if numba is not None else fn
+
+
+@_strict
+def newton_rules(norm, bad, act, age, iters, refreshes, exact, prev, ok, refresh,
+                 tol, max_newton, max_refresh, refresh_ratio, refresh_every,
+                 stall, stall_ratio, stall_tol):
+    """Decide, after an update of size ``norm (b,)`` (inf-norm; ``bad``: rejected, diverged or
+    NaN), for each realisation still iterating (``act``): converged (``ok`` set, ``act``
+    cleared), gives up (``act`` cleared, ``ok`` left False), or goes on, with a fresh matrix
+    where ``refresh`` is set. Updates in place ``iters``, ``age`` (iterations on the current
+    matrix), ``refreshes`` (fresh matrices in this step), ``exact`` (matrix built at the
+    current iterate) and ``prev`` (the last update on the current matrix, inf after a
+    refresh). ``stall``: also accept an update that stopped contracting (``theta >=
+    stall_ratio``) below ``stall_tol`` (large grids, see simcore.integrate).
+
+    Returns ``(n_act, n_refresh)``: realisations still iterating, and those to refresh."""
+    n_act = 0
+    n_refresh = 0
+    for i in range(norm.shape[0]):
+        refresh[i] = False
+        if not act[i]:
+            continue
+        iters[i] += 1
+        age[i] += 1
+        nm = norm[i]
+        bd = bad[i]
+        theta = nm / prev[i] if age[i] >= 2 else np.inf
+        left = theta / (1.0 - theta) * nm if theta < 1.0 else np.inf
+        conv = not bd and (nm <= tol or left <= tol)
+        if stall and not conv:
+            conv = not bd and age[i] >= 2 and theta >= stall_ratio and nm <= stall_tol
+        give_up = not conv and ((bd and exact[i]) or iters[i] >= max_newton
+                                or refreshes[i] >= max_refresh)
+        exact[i] = exact[i] and bd  # a rejected update leaves the iterate where it was
+        if not conv and not give_up and (bd or nm > refresh_ratio * prev[i]
+                                         or age[i] >= refresh_every):
+            refresh[i] = True
+            n_refresh += 1
+            refreshes[i] += 1
+            age[i] = 0
+            exact[i] = True
+            nm = np.inf
+        prev[i] = nm
+        if conv:
+            ok[i] = True
+        if conv or give_up:
+            act[i] = False
+        else:
+            n_act += 1
+    return n_act, n_refresh
