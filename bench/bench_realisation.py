@@ -119,7 +119,11 @@ def _compare(a: str, b: str) -> list[str]:
     for key in ("mu", "metrics"):
         rel = np.max(np.abs(x[key] - y[key]) / np.maximum(np.abs(y[key]), 1e-300))
         notes.append(f"max relative difference of {key}: {rel:.3g}")
-    deig = float(np.max(np.abs(x["eig"] - y["eig"]) / np.maximum(np.abs(y["eig"]), 1.0)))
+    from scipy.optimize import linear_sum_assignment
+
+    cost = np.abs(x["eig"][:, None] - y["eig"][None, :])  # pair each mode with its nearest
+    i, j = linear_sum_assignment(cost)
+    deig = float(np.max(cost[i, j] / np.maximum(np.abs(y["eig"][j]), 1.0)))
     notes.append(f"max |lambda - lambda_base| / max(1, |lambda|) = {deig:.3g}")
     notes.append(f"verdicts equal: {bool(np.array_equal(x['verdict'], y['verdict']))}; "
                  f"counts (steps, Newton, refreshes, residuals) {x['counts'].tolist()} vs "

@@ -3,8 +3,9 @@
 One :class:`KLUPattern` per compressed-sparse-column (CSC) pattern holds the symbolic analysis
 (BTF + AMD ordering), done once; :meth:`KLUPattern.factor` makes a numeric factorisation for
 each matrix of that pattern and :meth:`KLUPattern.solve` solves with it. Used by the sparse
-integrator path (simcore.linsolve) and the power flow (simcore.powerflow.jacobian); both fall
-back to SuperLU (scipy) where kvxopt does not import (:func:`available`).
+integrator path (simcore.linsolve), the power flow (simcore.powerflow.jacobian) and the dense
+state matrix of the small-signal analysis (simcore.eigs_sparse, :func:`solve_columns`); all
+fall back to SuperLU (scipy) where kvxopt does not import (:func:`available`).
 """
 
 from __future__ import annotations
@@ -48,6 +49,13 @@ class KLUPattern:
         except ArithmeticError:  # singular
             return None
 
+    def solve_many(self, numeric: object, rhs: np.ndarray) -> np.ndarray:
+        """``A^-1 rhs`` for ``rhs (n, m)``: every column in one call (KLU solves them four at
+        a time)."""
+        B = _matrix(np.asfortranarray(rhs, dtype=float))
+        _klu.solve(self._K, self._symbolic, numeric, B)
+        return np.asarray(B)
+
     def solve(self, numeric: object, rhs: np.ndarray, out: np.ndarray | None = None
               ) -> np.ndarray:
         """``A^-1 rhs`` with the factors ``numeric`` of ``A``, into ``out`` (a new array when
@@ -58,3 +66,14 @@ class KLUPattern:
             return self._rhs_view.copy()
         out[...] = self._rhs_view
         return out
+
+
+def solve_columns(A, rhs: np.ndarray) -> np.ndarray | None:
+    """``A^-1 rhs`` for a square scipy sparse ``A`` and a dense ``rhs (n, m)`` (one KLU
+    factorisation, every column in one call); None where ``A`` is singular."""
+    A = A.tocsc(copy=True)
+    A.sum_duplicates()
+    A.sort_indices()
+    pattern = KLUPattern(A.indices, A.indptr, A.shape[0])
+    numeric = pattern.factor(A.data)
+    return None if numeric is None else pattern.solve_many(numeric, rhs)
