@@ -4,12 +4,14 @@ The ``vsm`` preset's ``M, D, K`` on every generator bus, a load step of 1 % of t
 at the bus of the largest load at t = 1 s, a 20 s run at h = 0.01 s (sparse linear solver,
 chosen by size), the eigen check without participation factors: the work of one campaign
 realisation. Prints the wall and CPU seconds of the eigen check and of the time domain (the
-best of ``--repeat`` runs, after a warm-up run), Newton iterations and Jacobian refreshes.
+least of ``--repeat`` runs, each in its own process after a warm-up run), Newton iterations
+and Jacobian refreshes.
 Target (issue 11): eigen + time domain at most 3 s on one core.
 
-``--baseline PATH`` runs the same in a subprocess with ``PYTHONPATH=PATH`` (another worktree,
-e.g. the previous main) in the same run and prints the ratios, and checks that both trees give
-the same results: final variables to 1e-12, ``mu``, the verdict and the Newton counts.
+``--baseline PATH`` runs the same with ``PYTHONPATH=PATH`` (another worktree, e.g. the
+previous main) in the same run, alternating with this tree, prints the ratios and checks
+that both trees give the same results: final variables, ``mu``, metrics, eigenvalues (paired
+by assignment), the verdict and the Newton counts.
 
     python bench/bench_realisation.py [--t-end 20] [--repeat 3] [--baseline /work/main]
 """
@@ -103,12 +105,19 @@ def measure(t_end: float, repeat: int, out: str | None) -> dict:
     return best
 
 
-def _baseline(path: str, args, out: str) -> dict:
+def _run_tree(path: str, args, out: str) -> dict:
+    """One measurement (a warm-up run, then one timed run) in a subprocess with the tree
+    ``path`` on PYTHONPATH."""
     env = dict(os.environ, PYTHONPATH=path)
-    cmd = [sys.executable, __file__, "--one", "--t-end", str(args.t_end), "--repeat",
-           str(args.repeat), "--save", out]
+    cmd = [sys.executable, __file__, "--one", "--t-end", str(args.t_end), "--repeat", "1",
+           "--save", out]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _best(rows: list[dict]) -> dict:
+    return {k: (min(r[k] for r in rows) if isinstance(v, float) else v)
+            for k, v in rows[0].items()}
 
 
 def _compare(a: str, b: str) -> list[str]:
@@ -145,11 +154,18 @@ def main() -> None:
     sys.path.insert(0, str(ROOT))
     with tempfile.TemporaryDirectory() as tmp:
         mine_npz, base_npz = str(Path(tmp, "mine.npz")), str(Path(tmp, "base.npz"))
-        base = _baseline(args.baseline, args, base_npz) if args.baseline else None
-        mine = _baseline(str(ROOT), args, mine_npz)
+        # the trees alternate, one process per measurement: a shared machine's load shifts
+        # both alike
+        mine_rows, base_rows = [], []
+        for _ in range(args.repeat):
+            if args.baseline:
+                base_rows.append(_run_tree(args.baseline, args, base_npz))
+            mine_rows.append(_run_tree(str(ROOT), args, mine_npz))
+        mine = _best(mine_rows)
+        base = _best(base_rows) if base_rows else None
         rows = [("this tree", mine)] + ([("baseline", base)] if base else [])
         print(f"ACTIVSg2000, every generator a GSC VSM, N = {mine['n']} variables, "
-              f"{args.t_end:g} s at h = 0.01 s, best of {args.repeat} (one core)")
+              f"{args.t_end:g} s at h = 0.01 s, {args.repeat} runs each (one core)")
         print("wall s (CPU s), each the least over the repeats")
         print(f"{'tree':<10} {'eigen':>14} {'time domain':>14} {'total':>14} "
               f"{'ms/step':>8} {'Newton':>7} {'refresh':>8} stable")

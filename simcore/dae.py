@@ -171,6 +171,7 @@ class NetworkModel:
         self._params = (n, indptr, self._cols.astype(np.int64), np.ascontiguousarray(vals.real),
                         np.ascontiguousarray(vals.imag), diag)
         self._pattern: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._work = np.empty((4, n))  # the kernels' scratch (simcore.network)
 
     @property
     def Y(self) -> np.ndarray:
@@ -196,8 +197,7 @@ class NetworkModel:
         return self._pattern[:2]
 
     def residual(self, ctx: EvalContext) -> None:
-        work = np.empty((4, self.network.n_bus))
-        network_residual_batch(ctx.y, *self._params, work, ctx.g)
+        network_residual_batch(ctx.y, *self._params, self._work, ctx.g)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         rows, cols = self.jacobian_positions()

@@ -52,7 +52,7 @@ import numpy as np
 from simcore import compiled
 from simcore.events import Event, validate_events
 from simcore.linsolve import DenseBatchedSolver, LinearSolver, SparseLUSolver
-from simcore.newton_rules import newton_rules
+from simcore.newton_rules import newton_rules, trapezoid_residual
 from simcore.reduction import KinematicReduction
 from simcore.rowwise import row_all, row_max, row_min
 from simcore.sparse import IterationPattern
@@ -143,6 +143,18 @@ class IntegrationResult:
     reason: np.ndarray  # (B,) str, "" when it did not fail
     fail_time: np.ndarray  # (B,) s, NaN when it did not fail
     stats: IntegrationStats = field(default_factory=IntegrationStats)
+
+
+def as_slice(cols: np.ndarray) -> np.ndarray | slice:
+    """``cols`` as a slice where they are an increasing arithmetic progression (a view
+    instead of a gather: the same values), else as they are."""
+    cols = np.asarray(cols)
+    if cols.size < 2:
+        return cols
+    step = int(cols[1] - cols[0])
+    if step <= 0 or not np.all(np.diff(cols) == step):
+        return cols
+    return slice(int(cols[0]), int(cols[-1]) + 1, step)
 
 
 class MassRows:
@@ -344,10 +356,10 @@ class TrapezoidIntegrator:
         self.wrap = ~system.angle_stiff()
         self.angle_vec = system.angle_vector()
         self.angle_cols = np.nonzero(self.angle_vec)[0]
-        self.v_cols = lay.v_col(np.arange(lay.n_bus))
+        self.v_cols = as_slice(lay.v_col(np.arange(lay.n_bus)))
         self.l_cols = np.array([], dtype=int)
         if system.has_model("gsc"):
-            self.l_cols = system.model("gsc").x_idx[:, 0]
+            self.l_cols = as_slice(system.model("gsc").x_idx[:, 0])
         ref = [c for c in self.angle_cols if c < self.nx]
         self.ref_col = ref[0] if ref else (self.angle_cols[0] if self.angle_cols.size else None)
 
@@ -424,6 +436,12 @@ class TrapezoidIntegrator:
         x, y = self._split(z)
         f, g = self.sys.residual(x, y, sel)
         self.stats.residual_calls += 1
+        mass = self.mass
+        if mass.Ut is None:  # diagonal T: the same arithmetic in one compiled pass
+            r = np.empty((x.shape[0], self.N))
+            trapezoid_residual(x, x0, mass.t_diagonal(sel), mass.row_factor(h, sel), f, fterm,
+                               g, r)
+            return r, f
         fr = self.mass.rotate(f, sel)
         rx = x - x0
         self.mass.t_times(rx, sel, out=rx)
@@ -660,7 +678,10 @@ class TrapezoidIntegrator:
         ok = ok & ~failed[alive]
         good = alive[ok]
         bad = alive[~ok]
-        if alive.size == z.shape[0]:  # every row, in order: a masked copy, no gather
+        if alive.size == z.shape[0] and good.size == alive.size:  # every row, in order
+            np.copyto(z, z_new)
+            np.copyto(fr_n, fr_new)
+        elif alive.size == z.shape[0]:  # a masked copy, no gather
             np.copyto(z, z_new, where=ok[:, None])
             np.copyto(fr_n, fr_new, where=ok[:, None])
         else:
@@ -675,12 +696,14 @@ class TrapezoidIntegrator:
         self._mark(idx[nan], FAIL_NAN, failed, reason, fail_time, t)
         low = ~nan & (row_min(zz[:, self.v_cols]) < self.opt.v_floor)
         self._mark(idx[low], FAIL_VFLOOR, failed, reason, fail_time, t)
-        if self.l_cols.size:
+        if not isinstance(self.l_cols, np.ndarray) or self.l_cols.size:
             high = ~nan & ~low & (row_max(zz[:, self.l_cols]) > np.log(self.opt.e_ceiling))
             self._mark(idx[high], FAIL_ECEIL, failed, reason, fail_time, t)
 
     @staticmethod
     def _mark(idx, why, failed, reason, fail_time, t):
+        if idx.size == 0:
+            return
         idx = idx[~failed[idx]]
         failed[idx] = True
         reason[idx] = why

@@ -75,3 +75,17 @@ def newton_rules(norm, bad, act, age, iters, refreshes, exact, prev, ok, refresh
         else:
             n_act += 1
     return n_act, n_refresh
+
+
+@_strict
+def trapezoid_residual(x, x0, T, cf, f, fterm, g, out):
+    """The step residual of a diagonal ``T`` (simcore.integrate ``_residual``), in one pass:
+    ``out[:, :nx] = T (x - x0) - c f - fterm`` (the same operations, in the same order, as the
+    array expression) and ``out[:, nx:] = g``. All ``(b, nx)`` but ``g (b, ny)``."""
+    b, nx = x.shape
+    ny = g.shape[1]
+    for i in range(b):
+        for j in range(nx):
+            out[i, j] = (T[i, j] * (x[i, j] - x0[i, j]) - cf[i, j] * f[i, j]) - fterm[i, j]
+        for j in range(ny):
+            out[i, nx + j] = g[i, j]

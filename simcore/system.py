@@ -46,8 +46,8 @@ class DynamicSystem:
     def residual(self, x: np.ndarray, y: np.ndarray, sel: np.ndarray):
         """``f (b, nx)`` and ``g (b, ny)`` at ``(x, y)`` for realisations ``sel``."""
         ctx = self.context(x, y, sel)
-        ctx.f = np.zeros_like(x)
-        ctx.g = np.zeros_like(y)
+        ctx.f = np.zeros(x.shape)
+        ctx.g = np.zeros(y.shape)
         self.network.residual(ctx)
         for m in self.models:
             m.residual(ctx)

@@ -56,6 +56,7 @@ class ZIPLoadModel:
         self._extra = np.zeros((B, layout.n_bus), dtype=complex)  # constant-power steps, pu sys
         self.constant_power = coeffs == ZIPCoefficients()
         self._g_const: np.ndarray | None = None  # (B, 2 n_bus) constant demand, see residual
+        self._kernel_params: tuple | None = None  # (inputs, arguments), see kernel_params
 
     @property
     def extra(self) -> np.ndarray:
@@ -102,13 +103,20 @@ class ZIPLoadModel:
     def kernel_params(self) -> tuple:
         """The arguments :func:`zip_residual` and :func:`zip_jacobian` take after ``b, y``:
         ``(n_bus, bus, p0, q0, v0, shares, const)``; no voltage-dependent loads (``bus``
-        empty) when every load is constant power (its demand is in ``const``)."""
-        if self.constant_power:
-            bus, p0, q0, v0 = (np.zeros(0, dtype=np.int64), *np.zeros((3, 0)))
-        else:
-            bus, p0, q0, v0 = self.bus_pos.astype(np.int64), self.p0, self.q0, self.v0
-        shares = np.array([*self.coeffs.p, *self.coeffs.q], dtype=float)
-        return (self.layout.n_bus, bus, p0, q0, v0, shares, self.constant_demand())
+        empty) when every load is constant power (its demand is in ``const``). Built once and
+        again when one of the arrays it holds is replaced (``init``, a new constant demand)."""
+        const = self.constant_demand()
+        key = (self.p0, self.q0, self.v0, self.coeffs, const)
+        cached = self._kernel_params
+        if cached is None or any(a is not b for a, b in zip(cached[0], key, strict=True)):
+            if self.constant_power:
+                bus, p0, q0, v0 = (np.zeros(0, dtype=np.int64), *np.zeros((3, 0)))
+            else:
+                bus, p0, q0, v0 = self.bus_pos.astype(np.int64), self.p0, self.q0, self.v0
+            shares = np.array([*self.coeffs.p, *self.coeffs.q], dtype=float)
+            self._kernel_params = cached = (key, (self.layout.n_bus, bus, p0, q0, v0, shares,
+                                                  const))
+        return cached[1]
 
     def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
         """Rows and columns ``(2 n_load,)`` of the values :func:`zip_jacobian` writes (none
