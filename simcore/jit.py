@@ -30,6 +30,13 @@ def njit(fn):
     return numba.njit(cache=True, nogil=True, fastmath=FASTMATH)(fn) if numba is not None else fn
 
 
+def njit_exact(fn):
+    """``numba.njit`` without fast-math (cached, no GIL): every operation is the IEEE one numpy
+    performs, for kernels that must give numpy's results bit for bit (decisions, sums in a
+    fixed order); ``fn`` as is without numba."""
+    return numba.njit(cache=True, nogil=True)(fn) if numba is not None else fn
+
+
 def kernel(fn):
     """:func:`njit` for a model's per-realisation kernel: also inlined into its callers (numba
     IR), so the compiled Newton loop pays no call or reference-count overhead per model.

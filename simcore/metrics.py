@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from simcore.cfreq import interval_complex_frequency
+from simcore.jit import njit_exact
 
 MU_KEYS = ("t_rho", "t_omega", "s_omega", "s_v", "ts")
 
@@ -118,7 +119,8 @@ class MetricsAccumulator:
     def __init__(self, layout, gen_bus_pos: np.ndarray, omega_b: float, f_n: float, t_d: float):
         self.th_cols = layout.theta_col(gen_bus_pos)
         self.v_cols = layout.v_col(gen_bus_pos)
-        self.all_v_cols = layout.v_col(np.arange(layout.n_bus))
+        self.all_v_cols = np.ascontiguousarray(layout.v_col(np.arange(layout.n_bus)),
+                                               dtype=np.int64)
         self.omega_b, self.f_n, self.t_d = omega_b, f_n, t_d
         self._cols = np.concatenate([self.v_cols, self.th_cols])  # gathered per step
         self._k = self.v_cols.size
@@ -151,8 +153,8 @@ class MetricsAccumulator:
         started = self.t_d <= t
         self.v_min_t = np.full(B, t if started else np.nan)
         self.v_max_t = self.v_min_t.copy()
-        self.v_min_bus = vall.argmin(axis=1) if started else np.zeros(B, dtype=int)
-        self.v_max_bus = vall.argmax(axis=1) if started else np.zeros(B, dtype=int)
+        self.v_min_bus = vall.argmin(axis=1) if started else np.zeros(B, dtype=np.int64)
+        self.v_max_bus = vall.argmax(axis=1) if started else np.zeros(B, dtype=np.int64)
 
     def step(self, t0, t1, z0, z1, offset, alive) -> None:
         h = t1 - t0
@@ -171,50 +173,24 @@ class MetricsAccumulator:
             return
         k = self._k
         u0, u1 = z0.T[self._cols], z1.T[self._cols]  # (2k, B): v, then theta
-        v0, v1 = u0[:k], u1[:k]
-        rho = (np.log(v1) - np.log(v0)) / h
-        omega = 1.0 + (u1[k:] - u0[k:]) / (self.omega_b * h)
+        rho = (np.log(u1[:k]) - np.log(u0[:k])) / h  # numpy's log (the kernel's differs)
         post = t0 >= self.t_d - 1e-12 * max(1.0, self.t_d)
+        mask = np.broadcast_to(m, (u0.shape[1],)).astype(bool)
         s = self.s
-        if post:
-            dw = omega - 1.0
-            for name, inc in (("h", h), ("w1", h * dw), ("w2", h * dw * dw), ("r1", h * rho),
-                              ("r2", h * rho * rho)):
-                np.add(s[name], inc, out=s[name], where=m)
-            if np.any(np.isfinite(self.prev_omega)):  # else every slope is 0: no change
-                slope = np.abs(omega - self.prev_omega) / (0.5 * (h + self.prev_h)) * self.f_n
-                slope = np.where(np.isfinite(slope), slope, 0.0)
-                np.maximum(self.rocof, slope.max(axis=0), out=self.rocof, where=m)
-            np.minimum(self.nadir, omega.min(axis=0), out=self.nadir, where=m)
-            np.maximum(self.zenith, omega.max(axis=0), out=self.zenith, where=m)
-        else:
-            np.copyto(self.omega_o, omega, where=m)
-        np.copyto(self.before_omega, self.prev_omega, where=m)
-        np.copyto(self.before_rho, self.prev_rho, where=m)
+        _accumulate(h, self.prev_h, bool(post), self.omega_b,
+                    self.f_n, u0, u1, rho, mask, s["h"], s["w1"], s["w2"], s["r1"], s["r2"],
+                    self.rocof, self.nadir, self.zenith, self.omega_o, self.prev_omega,
+                    self.prev_rho, self.before_omega, self.before_rho, self.omega_f,
+                    self.rho_f, self.v_f)
         self.before_h = self.prev_h
-        np.copyto(self.prev_omega, omega, where=m)
-        np.copyto(self.prev_rho, rho, where=m)
         self.prev_h = h
-        np.copyto(self.omega_f, extrapolate_to_end(omega, self.before_omega, h, self.before_h),
-                  where=m)
-        np.copyto(self.rho_f, extrapolate_to_end(rho, self.before_rho, h, self.before_h),
-                  where=m)
-        np.copyto(self.v_f, v1, where=m)
         self._extremes(t1, z1, m)
 
     def _extremes(self, t1, z1, m) -> None:
         if t1 >= self.t_d - 1e-12 * max(1.0, self.t_d):
-            vall = z1.T[self.all_v_cols]
-            lo, hi = vall.min(axis=0), vall.max(axis=0)
-            lower, higher = (lo < self.v_min) & m, (hi > self.v_max) & m
-            np.minimum(self.v_min, lo, out=self.v_min, where=m)
-            np.maximum(self.v_max, hi, out=self.v_max, where=m)
-            if lower.any():
-                self.v_min_t[lower] = t1
-                self.v_min_bus[lower] = vall[:, lower].argmin(axis=0)
-            if higher.any():
-                self.v_max_t[higher] = t1
-                self.v_max_bus[higher] = vall[:, higher].argmax(axis=0)
+            mask = np.broadcast_to(m, (z1.shape[0],)).astype(bool)
+            _voltage_extremes(t1, z1, self.all_v_cols, mask, self.v_min, self.v_max,
+                              self.v_min_t, self.v_max_t, self.v_min_bus, self.v_max_bus)
 
     def mu(self, include: np.ndarray, weights: MetricWeights | None = None) -> dict:
         """``mu`` per bus and summed; ``include (B, k)`` drops buses (tripped converters)."""
@@ -230,3 +206,118 @@ class MetricsAccumulator:
         }
         parts = {name: np.ascontiguousarray(val) for name, val in parts.items()}
         return combine_mu(parts, include, weights or MetricWeights())
+
+
+# ------------------------------------------------------------------ per-step kernels
+# The accumulator's update of one interval, compiled without fast-math: the operations (and
+# their order) of the array expressions they replace, so the sums are numpy's bit for bit.
+# Per-bus arrays are (k, B); ``mask (B,)``: the realisations whose values are stored.
+
+
+@njit_exact
+def _nan_min(a, b):
+    """``np.minimum``: NaN if either is."""
+    if a != a or b != b:
+        return np.nan
+    return a if a <= b else b
+
+
+@njit_exact
+def _nan_max(a, b):
+    """``np.maximum``: NaN if either is."""
+    if a != a or b != b:
+        return np.nan
+    return a if a >= b else b
+
+
+@njit_exact
+def _extrapolated(last, before, h_last, h_before):
+    """:func:`extrapolate_to_end` of one value."""
+    if not np.isfinite(before):
+        return last
+    slope = (last - before) / (0.5 * (h_last + h_before))
+    return last + 0.5 * h_last * slope
+
+
+@njit_exact
+def _accumulate(h, h_prev, post, omega_b, f_n, u0, u1, rho, mask,
+                s_h, s_w1, s_w2, s_r1, s_r2, rocof, nadir, zenith, omega_o, prev_omega,
+                prev_rho, before_omega, before_rho, omega_f, rho_f, v_f):
+    """One interval of width ``h``: ``u0, u1 (2k, B)`` the generator-bus ``v`` then ``theta``
+    at its ends, ``rho (k, B)`` its complex-frequency real part; ``h_prev`` the previous
+    interval (the RoCoF's and the extrapolation's second one)."""
+    k, B = rho.shape
+    d = omega_b * h
+    w_rocof = 0.5 * (h + h_prev)
+    for j in range(B):
+        if not mask[j]:
+            continue
+        col_min = np.inf
+        col_max = -np.inf
+        col_slope = -np.inf
+        first = True
+        for i in range(k):
+            omega = 1.0 + (u1[k + i, j] - u0[k + i, j]) / d
+            r = rho[i, j]
+            if post:
+                dw = omega - 1.0
+                s_h[i, j] += h
+                s_w1[i, j] += h * dw
+                s_w2[i, j] += h * dw * dw
+                s_r1[i, j] += h * r
+                s_r2[i, j] += h * r * r
+                slope = abs(omega - prev_omega[i, j]) / w_rocof * f_n
+                if not np.isfinite(slope):
+                    slope = 0.0
+                if first:
+                    col_min, col_max, col_slope = omega, omega, slope
+                    first = False
+                else:  # np.min / np.max along the buses (NaN propagates)
+                    col_min = _nan_min(col_min, omega)
+                    col_max = _nan_max(col_max, omega)
+                    col_slope = max(col_slope, slope)
+            else:
+                omega_o[i, j] = omega
+            before_omega[i, j] = prev_omega[i, j]
+            before_rho[i, j] = prev_rho[i, j]
+            prev_omega[i, j] = omega
+            prev_rho[i, j] = r
+            omega_f[i, j] = _extrapolated(omega, before_omega[i, j], h, h_prev)
+            rho_f[i, j] = _extrapolated(r, before_rho[i, j], h, h_prev)
+            v_f[i, j] = u1[i, j]
+        if post and k:
+            rocof[j] = _nan_max(rocof[j], col_slope)
+            nadir[j] = _nan_min(nadir[j], col_min)
+            zenith[j] = _nan_max(zenith[j], col_max)
+
+
+@njit_exact
+def _voltage_extremes(t1, z1, cols, mask, v_min, v_max, v_min_t, v_max_t, v_min_bus,
+                      v_max_bus):
+    """Lowest and highest bus voltage of ``z1 (B, N)`` (columns ``cols``) against the ones so
+    far, with the time and the (first) bus position of a new extreme."""
+    for j in range(z1.shape[0]):
+        if not mask[j]:
+            continue
+        lo = hi = z1[j, cols[0]]
+        i_lo = i_hi = 0
+        for i in range(1, cols.shape[0]):
+            v = z1[j, cols[i]]
+            if v != v:  # NaN: the extremes are NaN (np.min / np.max)
+                if lo == lo:
+                    lo, i_lo = v, i
+                if hi == hi:
+                    hi, i_hi = v, i
+            else:
+                if lo == lo and v < lo:
+                    lo, i_lo = v, i
+                if hi == hi and v > hi:
+                    hi, i_hi = v, i
+        if lo < v_min[j]:
+            v_min_t[j] = t1
+            v_min_bus[j] = i_lo
+        if hi > v_max[j]:
+            v_max_t[j] = t1
+            v_max_bus[j] = i_hi
+        v_min[j] = _nan_min(v_min[j], lo)
+        v_max[j] = _nan_max(v_max[j], hi)

@@ -16,15 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a dependency; plain Python still works
-    numba = None
-
-
-def _strict(fn):
-    """``numba.njit`` without fast-math (exact IEEE semantics), cached; ``fn`` without numba."""
-    return numba.njit(cache=True, nogil=True)(fn) if numba is not None else fn
+from simcore.jit import njit_exact as _strict
 
 
 @_strict
