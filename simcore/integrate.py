@@ -52,7 +52,7 @@ import numpy as np
 from simcore import compiled
 from simcore.events import Event, validate_events
 from simcore.linsolve import DenseBatchedSolver, LinearSolver, SparseLUSolver
-from simcore.newton_rules import newton_rules, trapezoid_residual
+from simcore.newton_rules import apply_update, newton_rules, trapezoid_residual
 from simcore.reduction import KinematicReduction
 from simcore.rowwise import row_all, row_max, row_min
 from simcore.sparse import IterationPattern
@@ -528,18 +528,18 @@ class TrapezoidIntegrator:
         b = sel.size
         z = z_guess.copy()
         fr_out = np.zeros((b, self.nx))
-        ok = np.zeros(b, dtype=bool)
+        # ok; matrix built at the current iterate; a fresh matrix is due (set by newton_rules)
+        ok, exact, refresh = np.zeros((3, b), dtype=bool)
         act = np.ones(b, dtype=bool) if skip is None else ~skip  # still iterating
-        age = np.zeros(b, dtype=int)  # iterations done on the current matrix
-        exact = np.zeros(b, dtype=bool)  # matrix built at the current iterate
+        # iterations done on the current matrix and in all; fresh matrices in this step
+        # (stale ones excluded)
+        age, iters, refreshes = np.zeros((3, b), dtype=np.int64)
         stale = ~(np.abs(self.factor_h[sel] - h) <= 1e-9 * max(h, 1e-300)) & act
         if np.any(stale):
             self._refresh(z[stale], h, sel[stale])
             exact[stale] = True
-        prev = np.full(b, np.inf)
-        iters = np.zeros(b, dtype=int)
-        refreshes = np.zeros(b, dtype=int)  # fresh matrices in this step (stale ones excluded)
-        refresh = np.zeros(b, dtype=bool)  # set by newton_rules: a fresh matrix is due
+        prev, norm_buf = np.full((2, b), np.inf)
+        bad_buf = np.empty(b, dtype=bool)
         whole = b == self.members.size  # sel is the working set (alive positions are sorted)
         n_act = int(np.count_nonzero(act))
         while n_act:
@@ -548,13 +548,8 @@ class TrapezoidIntegrator:
                 r, fr = self._residual(z, x0, fterm, h, sel)
                 # the update is dz = -step: z - step is z + dz exactly, without the negation
                 step = self._solve(self.factor if whole else self.factor[self.slot[sel]], r, h)
-                norm = row_max(np.abs(step))
-                bad = ~(norm <= DIVERGED)  # also NaN
-                upd = act & ~bad
-                if upd.all():  # masked ufuncs cost several plain passes
-                    z -= step
-                else:
-                    np.subtract(z, step, out=z, where=upd[:, None])
+                norm, bad = norm_buf, bad_buf
+                apply_update(z, step, act, DIVERGED, norm, bad)  # bad: diverged or NaN
                 if act.all():
                     fr_out = fr  # a fresh array of this call
                 else:

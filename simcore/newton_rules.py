@@ -81,3 +81,27 @@ def trapezoid_residual(x, x0, T, cf, f, fterm, g, out):
             out[i, j] = (T[i, j] * (x[i, j] - x0[i, j]) - cf[i, j] * f[i, j]) - fterm[i, j]
         for j in range(ny):
             out[i, nx + j] = g[i, j]
+
+
+@_strict
+def apply_update(z, step, act, diverged, norm, bad):
+    """``z -= step`` on the rows ``act`` whose update is accepted, with ``norm (b,)`` the
+    inf-norm of each row of ``step`` (NaN where it holds one, as numpy's row maximum) and
+    ``bad = not (norm <= diverged)`` (diverged or NaN). ``z, step (b, n)``."""
+    b, n = step.shape
+    for i in range(b):
+        nm = 0.0 if n == 0 else abs(step[i, 0])
+        nan = nm != nm
+        for j in range(1, n):
+            a = abs(step[i, j])
+            if a > nm:
+                nm = a
+            elif a != a:
+                nan = True
+        if nan:
+            nm = np.nan
+        norm[i] = nm
+        bad[i] = not nm <= diverged
+        if act[i] and not bad[i]:
+            for j in range(n):
+                z[i, j] = z[i, j] - step[i, j]
