@@ -52,9 +52,9 @@ import numpy as np
 from simcore import compiled
 from simcore.events import Event, validate_events
 from simcore.linsolve import DenseBatchedSolver, LinearSolver, SparseLUSolver
-from simcore.newton_rules import apply_update, newton_rules, trapezoid_residual
+from simcore.newton_rules import apply_update, bound_flags, newton_rules, trapezoid_residual
 from simcore.reduction import KinematicReduction
-from simcore.rowwise import row_all, row_max, row_min
+from simcore.rowwise import row_max
 from simcore.sparse import IterationPattern
 from simcore.system import DynamicSystem
 
@@ -145,18 +145,6 @@ class IntegrationResult:
     stats: IntegrationStats = field(default_factory=IntegrationStats)
 
 
-def as_slice(cols: np.ndarray) -> np.ndarray | slice:
-    """``cols`` as a slice where they are an increasing arithmetic progression (a view
-    instead of a gather: the same values), else as they are."""
-    cols = np.asarray(cols)
-    if cols.size < 2:
-        return cols
-    step = int(cols[1] - cols[0])
-    if step <= 0 or not np.all(np.diff(cols) == step):
-        return cols
-    return slice(int(cols[0]), int(cols[-1]) + 1, step)
-
-
 class MassRows:
     """Row rotation that separates the differential and algebraic rows of ``f`` (see module)."""
 
@@ -211,6 +199,14 @@ class MassRows:
             self._cf = np.where(self.alg, 1.0, 0.5 * h)
             self._cf_h = h
         return self._cf if sel.size == self._cf.shape[0] else self._cf[sel]
+
+    def f_weight(self, h: float, sel: np.ndarray) -> np.ndarray:
+        """``(b, nx)``: the weight of the step's known ``f(z0)`` per row, ``h/2``
+        (differential) or 0 (algebraic)."""
+        if getattr(self, "_fw_h", None) != h:
+            self._fw = np.where(self.alg, 0.0, 0.5 * h)
+            self._fw_h = h
+        return self._fw if sel.size == self._fw.shape[0] else self._fw[sel]
 
     def rotate(self, v: np.ndarray, sel: np.ndarray) -> np.ndarray:
         """``U^T v`` for ``v`` of shape (b, nx) or (b, nx, m)."""
@@ -325,12 +321,14 @@ class History:
         """Polynomial extrapolation to ``t_new`` through the stored points (Lagrange form,
         any spacing), at ``rows``."""
         ts = self.times
-        w = np.ones(len(ts))
+        w = []
         for i, ti in enumerate(ts):
+            wi = 1.0  # Python floats: the same IEEE products as numpy's, faster one by one
             for j, tj in enumerate(ts):
                 if j != i:
-                    w[i] *= (t_new - tj) / (ti - tj)
-        return compiled.extrapolate(self.buf, np.array(self.slots), w, rows)
+                    wi *= (t_new - tj) / (ti - tj)
+            w.append(wi)
+        return compiled.extrapolate(self.buf, np.array(self.slots), np.array(w), rows)
 
 
 class TrapezoidIntegrator:
@@ -356,10 +354,12 @@ class TrapezoidIntegrator:
         self.wrap = ~system.angle_stiff()
         self.angle_vec = system.angle_vector()
         self.angle_cols = np.nonzero(self.angle_vec)[0]
-        self.v_cols = as_slice(lay.v_col(np.arange(lay.n_bus)))
-        self.l_cols = np.array([], dtype=int)
+        # the bounds (_check_bounds): bus voltages, GSC log internal voltages
+        self.v_cols = np.ascontiguousarray(lay.v_col(np.arange(lay.n_bus)), dtype=np.int64)
+        self.l_cols = np.zeros(0, dtype=np.int64)
         if system.has_model("gsc"):
-            self.l_cols = as_slice(system.model("gsc").x_idx[:, 0])
+            self.l_cols = np.ascontiguousarray(system.model("gsc").x_idx[:, 0], dtype=np.int64)
+        self.l_ceiling = float(np.log(self.opt.e_ceiling))
         ref = [c for c in self.angle_cols if c < self.nx]
         self.ref_col = ref[0] if ref else (self.angle_cols[0] if self.angle_cols.size else None)
 
@@ -493,7 +493,7 @@ class TrapezoidIntegrator:
         return self.reduction.expand_step(self.solver.solve(G, r), r, h)
 
     def _fterm(self, fr_n: np.ndarray, h: float, sel: np.ndarray) -> np.ndarray:
-        return np.where(self.mass.alg[sel], 0.0, 0.5 * h) * fr_n
+        return self.mass.f_weight(h, sel) * fr_n
 
     # ------------------------------------------------------------- one step
     def _newton(self, z_guess, x0, fterm, h, sel, skip=None):
@@ -687,12 +687,10 @@ class TrapezoidIntegrator:
 
     def _check_bounds(self, z, idx, failed, reason, fail_time, t):
         zz = z if idx.size == z.shape[0] else z[idx]  # idx is sorted: all rows, in order
-        nan = ~row_all(np.isfinite(zz))
-        self._mark(idx[nan], FAIL_NAN, failed, reason, fail_time, t)
-        low = ~nan & (row_min(zz[:, self.v_cols]) < self.opt.v_floor)
-        self._mark(idx[low], FAIL_VFLOOR, failed, reason, fail_time, t)
-        if not isinstance(self.l_cols, np.ndarray) or self.l_cols.size:
-            high = ~nan & ~low & (row_max(zz[:, self.l_cols]) > np.log(self.opt.e_ceiling))
+        nan, low, high = flags = np.empty((3, idx.size), dtype=bool)
+        if bound_flags(zz, self.v_cols, self.l_cols, self.opt.v_floor, self.l_ceiling, *flags):
+            self._mark(idx[nan], FAIL_NAN, failed, reason, fail_time, t)
+            self._mark(idx[low], FAIL_VFLOOR, failed, reason, fail_time, t)
             self._mark(idx[high], FAIL_ECEIL, failed, reason, fail_time, t)
 
     @staticmethod

@@ -127,6 +127,7 @@ class MetricsAccumulator:
 
     def start(self, t: float, z: np.ndarray, offset: np.ndarray) -> None:
         B, k = z.shape[0], self.v_cols.size
+        self._every = np.ones(B, dtype=bool)  # the kernels' mask when every one is alive
         zeros = np.zeros((k, B))
         self.s = {name: zeros.copy() for name in ("h", "w1", "w2", "r1", "r2")}  # (k, B)
         self.v_o = z.T[self.v_cols]  # (k, B), like every per-bus array below
@@ -175,7 +176,7 @@ class MetricsAccumulator:
         u0, u1 = z0.T[self._cols], z1.T[self._cols]  # (2k, B): v, then theta
         rho = (np.log(u1[:k]) - np.log(u0[:k])) / h  # numpy's log (the kernel's differs)
         post = t0 >= self.t_d - 1e-12 * max(1.0, self.t_d)
-        mask = np.broadcast_to(m, (u0.shape[1],)).astype(bool)
+        mask = self._every if m is True else m
         s = self.s
         _accumulate(h, self.prev_h, bool(post), self.omega_b,
                     self.f_n, u0, u1, rho, mask, s["h"], s["w1"], s["w2"], s["r1"], s["r2"],
@@ -188,7 +189,7 @@ class MetricsAccumulator:
 
     def _extremes(self, t1, z1, m) -> None:
         if t1 >= self.t_d - 1e-12 * max(1.0, self.t_d):
-            mask = np.broadcast_to(m, (z1.shape[0],)).astype(bool)
+            mask = self._every if m is True else m
             _voltage_extremes(t1, z1, self.all_v_cols, mask, self.v_min, self.v_max,
                               self.v_min_t, self.v_max_t, self.v_min_bus, self.v_max_bus)
 

@@ -105,3 +105,35 @@ def apply_update(z, step, act, diverged, norm, bad):
         if act[i] and not bad[i]:
             for j in range(n):
                 z[i, j] = z[i, j] - step[i, j]
+
+
+@_strict
+def bound_flags(z, v_cols, l_cols, v_floor, l_ceiling, nan, low, high):
+    """Per row of ``z (b, N)``: ``nan`` (a value is not finite), else ``low`` (a bus voltage,
+    columns ``v_cols``, below ``v_floor``), else ``high`` (a GSC log internal voltage,
+    columns ``l_cols``, above ``l_ceiling``). Returns whether any flag is set."""
+    b, n = z.shape
+    found = False
+    for i in range(b):
+        bad = False
+        for j in range(n):
+            if not np.isfinite(z[i, j]):
+                bad = True
+                break
+        nan[i] = bad
+        lo = False
+        if not bad:
+            for c in v_cols:
+                if z[i, c] < v_floor:
+                    lo = True
+                    break
+        low[i] = lo
+        hi = False
+        if not bad and not lo:
+            for c in l_cols:
+                if z[i, c] > l_ceiling:
+                    hi = True
+                    break
+        high[i] = hi
+        found = found or bad or lo or hi
+    return found
