@@ -52,10 +52,16 @@ import numpy as np
 from simcore import compiled
 from simcore.events import Event, validate_events
 from simcore.linsolve import DenseBatchedSolver, LinearSolver, SparseLUSolver
-from simcore.newton_rules import apply_update, bound_flags, newton_rules, trapezoid_residual
 from simcore.reduction import KinematicReduction
 from simcore.rowwise import row_max
 from simcore.sparse import IterationPattern
+from simcore.step_kernels import (
+    angle_turns,
+    apply_update,
+    bound_flags,
+    newton_rules,
+    trapezoid_residual,
+)
 from simcore.system import DynamicSystem
 
 FAIL_NONE = ""
@@ -568,7 +574,7 @@ class TrapezoidIntegrator:
             # converged when the error left after this update, estimated from the contraction
             # rate on the same matrix (theta / (1 - theta) |dz|), is below the tolerance; large
             # grids: round-off keeps |dz| above 1e-12 (the stall rule). The rules, compiled:
-            # simcore.newton_rules (this runs under np.errstate(all="ignore"), see _newton)
+            # simcore.step_kernels (this runs under np.errstate(all="ignore"), see _newton)
             n_act, n_refresh = newton_rules(
                 norm, bad, act, age, iters, refreshes, exact, prev, ok, refresh,
                 opt.newton_tol, opt.max_newton, opt.max_refresh, opt.refresh_ratio,
@@ -705,10 +711,10 @@ class TrapezoidIntegrator:
     def _wrap_angles(self, z, offset, history):
         if self.ref_col is None:
             return
-        turns = np.where(self.wrap, np.round(z[:, self.ref_col] / (2 * np.pi)), 0.0)
-        rows = np.nonzero(np.isfinite(turns) & (turns != 0))[0]
-        if rows.size == 0:
+        turns = np.empty(z.shape[0])
+        if not angle_turns(z, self.ref_col, self.wrap, turns):
             return
+        rows = np.nonzero(np.isfinite(turns) & (turns != 0))[0]
         shift = 2 * np.pi * turns[rows]
         z[np.ix_(rows, self.angle_cols)] -= shift[:, None]
         offset[rows] += shift

@@ -11,8 +11,14 @@ import scipy.sparse as sp
 from simcore import klu
 from simcore.integrate import DIVERGED, STALL_RATIO, STALL_TOL
 from simcore.metrics import MetricsAccumulator, extrapolate_to_end
-from simcore.newton_rules import apply_update, bound_flags, newton_rules, trapezoid_residual
 from simcore.rowwise import row_all, row_max, row_min
+from simcore.step_kernels import (
+    angle_turns,
+    apply_update,
+    bound_flags,
+    newton_rules,
+    trapezoid_residual,
+)
 
 TOL, MAX_NEWTON, MAX_REFRESH, RATIO, EVERY = 1e-12, 25, 4, 0.25, 4
 
@@ -135,6 +141,19 @@ def test_bound_flags_equal_the_row_reductions():
     flags = np.empty((3, b), dtype=bool)
     assert not bound_flags(z[5:6] * 0 + 1.0, v_cols, np.zeros(0, dtype=np.int64), v_floor,
                            ceiling, *flags[:, :1])
+
+
+def test_angle_turns_equal_numpy_round():
+    z = np.zeros((8, 3))
+    z[:, 1] = [0.1, 3.2, -3.2, 2 * np.pi * 2.5, 2 * np.pi * 3.5, 2 * np.pi * -1.5, np.nan,
+               np.inf]
+    wrap = np.array([True] * 7 + [False])
+    ref = np.where(wrap, np.round(z[:, 1] / (2 * np.pi)), 0.0)
+    turns = np.empty(8)
+    n = angle_turns(z, 1, wrap, turns)
+    np.testing.assert_array_equal(turns, ref)
+    assert n == int(np.count_nonzero(np.isfinite(ref) & (ref != 0))) == 5
+    assert list(ref[3:6]) == [2.0, 4.0, -2.0]  # half to even
 
 
 class _ArrayAccumulator(MetricsAccumulator):

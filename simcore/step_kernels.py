@@ -1,15 +1,16 @@
-"""The bookkeeping of one Newton iteration of the numpy integrator path, compiled.
+"""The per-step bookkeeping of the numpy integrator path (simcore.integrate), compiled.
 
-After each update the integrator (simcore.integrate, ``_newton_impl``) decides, per
-realisation, whether it converged, gives up, or gets a fresh iteration matrix (the rules in
-simcore.integrate's module docstring). Written with numpy over the batch these decisions take
-some fifty array operations per iteration, which dominate on the sparse path, where a batch
-is a single realisation of a large grid; :func:`newton_rules` takes the same decisions in one
-compiled pass.
+On the sparse path a batch is a single realisation of a large grid, and each Newton iteration
+and each step did some fifty small array operations around the real work (the residual and
+the sparse solve): the convergence, give-up and refresh decisions (:func:`newton_rules`), the
+update with its inf-norm (:func:`apply_update`), the step residual of a diagonal ``T``
+(:func:`trapezoid_residual`), the bound checks (:func:`bound_flags`) and the angle turns
+(:func:`angle_turns`). Each is one compiled pass here.
 
-Compiled without fast-math flags: every comparison and quotient is the IEEE operation numpy
-performs (``theta = |dz| / |dz_prev|``, ``theta / (1 - theta) |dz|``), so the decisions are
-those of the array expressions they replace, bit for bit.
+Compiled without fast-math flags (:func:`simcore.jit.njit_exact`): every comparison, product
+and quotient is the IEEE operation numpy performs, in the same order, so the results are those
+of the array expressions they replace, bit for bit (tests/simcore/test_step_kernels.py keeps
+those expressions as references).
 """
 
 from __future__ import annotations
@@ -137,3 +138,16 @@ def bound_flags(z, v_cols, l_cols, v_floor, l_ceiling, nan, low, high):
         high[i] = hi
         found = found or bad or lo or hi
     return found
+
+
+@_strict
+def angle_turns(z, ref_col, wrap, turns):
+    """``turns (b,)``: the whole turns ``rint(z[:, ref_col] / 2 pi)`` (numpy's ``round``) of
+    the reference angle where ``wrap``, else 0. Returns how many are finite and non-zero."""
+    n = 0
+    for i in range(z.shape[0]):
+        t = np.rint(z[i, ref_col] / (2 * np.pi)) if wrap[i] else 0.0
+        turns[i] = t
+        if np.isfinite(t) and t != 0:
+            n += 1
+    return n
