@@ -111,7 +111,9 @@ def _run_tree(path: str, args, out: str) -> dict:
     env = dict(os.environ, PYTHONPATH=path)
     cmd = [sys.executable, __file__, "--one", "--t-end", str(args.t_end), "--repeat", "1",
            "--save", out]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if proc.returncode:
+        raise SystemExit(f"{path}: the measurement failed:\n{proc.stderr}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
@@ -166,14 +168,16 @@ def main() -> None:
         rows = [("this tree", mine)] + ([("baseline", base)] if base else [])
         print(f"ACTIVSg2000, every generator a GSC VSM, N = {mine['n']} variables, "
               f"{args.t_end:g} s at h = 0.01 s, {args.repeat} runs each (one core)")
-        print("wall s (CPU s), each the least over the repeats")
+        print("wall s (CPU s), each the least over the repeats; 'simulate': the whole call "
+              "(setup and results too)")
         print(f"{'tree':<10} {'eigen':>14} {'time domain':>14} {'total':>14} "
-              f"{'ms/step':>8} {'Newton':>7} {'refresh':>8} stable")
+              f"{'simulate':>14} {'ms/step':>8} {'Newton':>7} {'refresh':>8} stable")
         for name, r in rows:
             tot, tot_c = r["eigen"] + r["time_domain"], r["eigen_cpu"] + r["time_domain_cpu"]
             print(f"{name:<10} {r['eigen']:6.3f} ({r['eigen_cpu']:5.3f}) "
                   f"{r['time_domain']:6.3f} ({r['time_domain_cpu']:5.3f}) "
-                  f"{tot:6.3f} ({tot_c:5.3f}) {1e3 * r['time_domain'] / r['steps']:8.3f} "
+                  f"{tot:6.3f} ({tot_c:5.3f}) {r['wall']:6.3f} ({r['cpu']:5.3f}) "
+                  f"{1e3 * r['time_domain'] / r['steps']:8.3f} "
                   f"{r['newton']:7d} {r['refreshes']:8d} {r['stable']}")
         if base:
             for key in ("eigen", "time_domain"):
