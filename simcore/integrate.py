@@ -12,7 +12,10 @@ consistent re-initialisation after an event (``T x`` continuous, algebraic parts
 
 Back-ends. The Newton iteration of a step runs in the compiled kernel (simcore.compiled) for
 systems of GSC converters and ZIP loads with a diagonal ``T``, and over the whole batch in
-numpy for every system (``IntegratorOptions.backend``); both follow the rules below.
+numpy for every system (``IntegratorOptions.backend``); both follow the rules below. The
+numpy path's per-iteration and per-step bookkeeping (the decisions, the update and its norm,
+the diagonal-``T`` residual, the bound checks, the angle turns) runs in the exact compiled
+kernels of simcore.step_kernels.
 
 Newton. Each realisation keeps the inverse of its iteration matrix and refreshes it only when
 the contraction slows (ratio above ``refresh_ratio``), after ``REFRESH_EVERY`` iterations on
