@@ -12,7 +12,10 @@ consistent re-initialisation after an event (``T x`` continuous, algebraic parts
 
 Back-ends. The Newton iteration of a step runs in the compiled kernel (simcore.compiled) for
 systems of GSC converters and ZIP loads with a diagonal ``T``, and over the whole batch in
-numpy for every system (``IntegratorOptions.backend``); both follow the rules below.
+numpy for every system (``IntegratorOptions.backend``); both follow the rules below. The
+numpy path's per-iteration and per-step bookkeeping (the decisions, the update and its norm,
+the diagonal-``T`` residual, the bound checks, the angle turns) runs in the exact compiled
+kernels of simcore.step_kernels.
 
 Newton. Each realisation keeps the inverse of its iteration matrix and refreshes it only when
 the contraction slows (ratio above ``refresh_ratio``), after ``REFRESH_EVERY`` iterations on
@@ -53,8 +56,15 @@ from simcore import compiled
 from simcore.events import Event, validate_events
 from simcore.linsolve import DenseBatchedSolver, LinearSolver, SparseLUSolver
 from simcore.reduction import KinematicReduction
-from simcore.rowwise import row_all, row_max, row_min
+from simcore.rowwise import row_max
 from simcore.sparse import IterationPattern
+from simcore.step_kernels import (
+    angle_turns,
+    apply_update,
+    bound_flags,
+    newton_rules,
+    trapezoid_residual,
+)
 from simcore.system import DynamicSystem
 
 FAIL_NONE = ""
@@ -199,6 +209,14 @@ class MassRows:
             self._cf_h = h
         return self._cf if sel.size == self._cf.shape[0] else self._cf[sel]
 
+    def f_weight(self, h: float, sel: np.ndarray) -> np.ndarray:
+        """``(b, nx)``: the weight of the step's known ``f(z0)`` per row, ``h/2``
+        (differential) or 0 (algebraic)."""
+        if getattr(self, "_fw_h", None) != h:
+            self._fw = np.where(self.alg, 0.0, 0.5 * h)
+            self._fw_h = h
+        return self._fw if sel.size == self._fw.shape[0] else self._fw[sel]
+
     def rotate(self, v: np.ndarray, sel: np.ndarray) -> np.ndarray:
         """``U^T v`` for ``v`` of shape (b, nx) or (b, nx, m)."""
         if self.Ut is None:
@@ -312,12 +330,14 @@ class History:
         """Polynomial extrapolation to ``t_new`` through the stored points (Lagrange form,
         any spacing), at ``rows``."""
         ts = self.times
-        w = np.ones(len(ts))
+        w = []
         for i, ti in enumerate(ts):
+            wi = 1.0  # Python floats: the same IEEE products as numpy's, faster one by one
             for j, tj in enumerate(ts):
                 if j != i:
-                    w[i] *= (t_new - tj) / (ti - tj)
-        return compiled.extrapolate(self.buf, np.array(self.slots), w, rows)
+                    wi *= (t_new - tj) / (ti - tj)
+            w.append(wi)
+        return compiled.extrapolate(self.buf, np.array(self.slots), np.array(w), rows)
 
 
 class TrapezoidIntegrator:
@@ -343,10 +363,12 @@ class TrapezoidIntegrator:
         self.wrap = ~system.angle_stiff()
         self.angle_vec = system.angle_vector()
         self.angle_cols = np.nonzero(self.angle_vec)[0]
-        self.v_cols = lay.v_col(np.arange(lay.n_bus))
-        self.l_cols = np.array([], dtype=int)
+        # the bounds (_check_bounds): bus voltages, GSC log internal voltages
+        self.v_cols = np.ascontiguousarray(lay.v_col(np.arange(lay.n_bus)), dtype=np.int64)
+        self.l_cols = np.zeros(0, dtype=np.int64)
         if system.has_model("gsc"):
-            self.l_cols = system.model("gsc").x_idx[:, 0]
+            self.l_cols = np.ascontiguousarray(system.model("gsc").x_idx[:, 0], dtype=np.int64)
+        self.l_ceiling = float(np.log(self.opt.e_ceiling))
         ref = [c for c in self.angle_cols if c < self.nx]
         self.ref_col = ref[0] if ref else (self.angle_cols[0] if self.angle_cols.size else None)
 
@@ -423,6 +445,12 @@ class TrapezoidIntegrator:
         x, y = self._split(z)
         f, g = self.sys.residual(x, y, sel)
         self.stats.residual_calls += 1
+        mass = self.mass
+        if mass.Ut is None:  # diagonal T: the same arithmetic in one compiled pass
+            r = np.empty((x.shape[0], self.N))
+            trapezoid_residual(x, x0, mass.t_diagonal(sel), mass.row_factor(h, sel), f, fterm,
+                               g, r)
+            return r, f
         fr = self.mass.rotate(f, sel)
         rx = x - x0
         self.mass.t_times(rx, sel, out=rx)
@@ -474,7 +502,7 @@ class TrapezoidIntegrator:
         return self.reduction.expand_step(self.solver.solve(G, r), r, h)
 
     def _fterm(self, fr_n: np.ndarray, h: float, sel: np.ndarray) -> np.ndarray:
-        return np.where(self.mass.alg[sel], 0.0, 0.5 * h) * fr_n
+        return self.mass.f_weight(h, sel) * fr_n
 
     # ------------------------------------------------------------- one step
     def _newton(self, z_guess, x0, fterm, h, sel, skip=None):
@@ -509,17 +537,18 @@ class TrapezoidIntegrator:
         b = sel.size
         z = z_guess.copy()
         fr_out = np.zeros((b, self.nx))
-        ok = np.zeros(b, dtype=bool)
+        # ok; matrix built at the current iterate; a fresh matrix is due (set by newton_rules)
+        ok, exact, refresh = np.zeros((3, b), dtype=bool)
         act = np.ones(b, dtype=bool) if skip is None else ~skip  # still iterating
-        age = np.zeros(b, dtype=int)  # iterations done on the current matrix
-        exact = np.zeros(b, dtype=bool)  # matrix built at the current iterate
+        # iterations done on the current matrix and in all; fresh matrices in this step
+        # (stale ones excluded)
+        age, iters, refreshes = np.zeros((3, b), dtype=np.int64)
         stale = ~(np.abs(self.factor_h[sel] - h) <= 1e-9 * max(h, 1e-300)) & act
         if np.any(stale):
             self._refresh(z[stale], h, sel[stale])
             exact[stale] = True
-        prev = np.full(b, np.inf)
-        iters = np.zeros(b, dtype=int)
-        refreshes = np.zeros(b, dtype=int)  # fresh matrices in this step (stale ones excluded)
+        prev, norm_buf = np.full((2, b), np.inf)
+        bad_buf = np.empty(b, dtype=bool)
         whole = b == self.members.size  # sel is the working set (alive positions are sorted)
         n_act = int(np.count_nonzero(act))
         while n_act:
@@ -528,13 +557,8 @@ class TrapezoidIntegrator:
                 r, fr = self._residual(z, x0, fterm, h, sel)
                 # the update is dz = -step: z - step is z + dz exactly, without the negation
                 step = self._solve(self.factor if whole else self.factor[self.slot[sel]], r, h)
-                norm = row_max(np.abs(step))
-                bad = ~(norm <= DIVERGED)  # also NaN
-                upd = act & ~bad
-                if upd.all():  # masked ufuncs cost several plain passes
-                    z -= step
-                else:
-                    np.subtract(z, step, out=z, where=upd[:, None])
+                norm, bad = norm_buf, bad_buf
+                apply_update(z, step, act, DIVERGED, norm, bad)  # bad: diverged or NaN
                 if act.all():
                     fr_out = fr  # a fresh array of this call
                 else:
@@ -549,33 +573,17 @@ class TrapezoidIntegrator:
                 bad = ~(norm <= DIVERGED)
                 z[idx] += np.where(bad[idx, None], 0.0, dz)
                 fr_out[idx] = fr
-            iters += act
-            age += act
             self.stats.newton_iterations += n_act
             # converged when the error left after this update, estimated from the contraction
-            # rate on the same matrix (theta / (1 - theta) |dz|), is below the tolerance
-            # (_newton runs this under np.errstate(all="ignore"))
-            theta = np.where(age >= 2, norm / prev, np.inf)
-            left = np.where(theta < 1.0, theta / (1.0 - theta) * norm, np.inf)
-            conv = act & ~bad & ((norm <= opt.newton_tol) | (left <= opt.newton_tol))
-            if self.N > SPARSE_ABOVE:  # large grids: round-off keeps |dz| above 1e-12
-                conv |= act & ~bad & (age >= 2) & (theta >= STALL_RATIO) & (norm <= STALL_TOL)
-            ok |= conv
-            give_up = act & ~conv & ((bad & exact) | (iters >= opt.max_newton)
-                                     | (refreshes >= opt.max_refresh))
-            exact &= ~act | bad  # a rejected update leaves the iterate where it was
-            refresh = act & ~conv & ~give_up & (
-                bad | (norm > opt.refresh_ratio * prev) | (age >= REFRESH_EVERY)
-            )
-            if refresh.any():
+            # rate on the same matrix (theta / (1 - theta) |dz|), is below the tolerance; large
+            # grids: round-off keeps |dz| above 1e-12 (the stall rule). The rules, compiled:
+            # simcore.step_kernels (this runs under np.errstate(all="ignore"), see _newton)
+            n_act, n_refresh = newton_rules(
+                norm, bad, act, age, iters, refreshes, exact, prev, ok, refresh,
+                opt.newton_tol, opt.max_newton, opt.max_refresh, opt.refresh_ratio,
+                REFRESH_EVERY, self.N > SPARSE_ABOVE, STALL_RATIO, STALL_TOL)
+            if n_refresh:
                 self._refresh(z[refresh], h, sel[refresh])
-                refreshes += refresh
-                age[refresh] = 0
-                exact[refresh] = True
-                norm[refresh] = np.inf
-            prev = np.where(act, norm, prev)
-            act &= ~(conv | give_up)
-            n_act = int(np.count_nonzero(act))
         return z, fr_out, ok
 
     # ------------------------------------------------------------- driver
@@ -674,7 +682,10 @@ class TrapezoidIntegrator:
         ok = ok & ~failed[alive]
         good = alive[ok]
         bad = alive[~ok]
-        if alive.size == z.shape[0]:  # every row, in order: a masked copy, no gather
+        if alive.size == z.shape[0] and good.size == alive.size:  # every row, in order
+            np.copyto(z, z_new)
+            np.copyto(fr_n, fr_new)
+        elif alive.size == z.shape[0]:  # a masked copy, no gather
             np.copyto(z, z_new, where=ok[:, None])
             np.copyto(fr_n, fr_new, where=ok[:, None])
         else:
@@ -685,16 +696,16 @@ class TrapezoidIntegrator:
 
     def _check_bounds(self, z, idx, failed, reason, fail_time, t):
         zz = z if idx.size == z.shape[0] else z[idx]  # idx is sorted: all rows, in order
-        nan = ~row_all(np.isfinite(zz))
-        self._mark(idx[nan], FAIL_NAN, failed, reason, fail_time, t)
-        low = ~nan & (row_min(zz[:, self.v_cols]) < self.opt.v_floor)
-        self._mark(idx[low], FAIL_VFLOOR, failed, reason, fail_time, t)
-        if self.l_cols.size:
-            high = ~nan & ~low & (row_max(zz[:, self.l_cols]) > np.log(self.opt.e_ceiling))
+        nan, low, high = flags = np.empty((3, idx.size), dtype=bool)
+        if bound_flags(zz, self.v_cols, self.l_cols, self.opt.v_floor, self.l_ceiling, *flags):
+            self._mark(idx[nan], FAIL_NAN, failed, reason, fail_time, t)
+            self._mark(idx[low], FAIL_VFLOOR, failed, reason, fail_time, t)
             self._mark(idx[high], FAIL_ECEIL, failed, reason, fail_time, t)
 
     @staticmethod
     def _mark(idx, why, failed, reason, fail_time, t):
+        if idx.size == 0:
+            return
         idx = idx[~failed[idx]]
         failed[idx] = True
         reason[idx] = why
@@ -703,10 +714,10 @@ class TrapezoidIntegrator:
     def _wrap_angles(self, z, offset, history):
         if self.ref_col is None:
             return
-        turns = np.where(self.wrap, np.round(z[:, self.ref_col] / (2 * np.pi)), 0.0)
-        rows = np.nonzero(np.isfinite(turns) & (turns != 0))[0]
-        if rows.size == 0:
+        turns = np.empty(z.shape[0])
+        if not angle_turns(z, self.ref_col, self.wrap, turns):
             return
+        rows = np.nonzero(np.isfinite(turns) & (turns != 0))[0]
         shift = 2 * np.pi * turns[rows]
         z[np.ix_(rows, self.angle_cols)] -= shift[:, None]
         offset[rows] += shift
