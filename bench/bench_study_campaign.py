@@ -6,7 +6,7 @@ wall time to the serial estimate (the chunks' own wall times summed, divided by 
 perfect scaling, more is dask and start-up overhead (or other processes on the cores).
 
     PYTHONPATH=. python bench/bench_study_campaign.py [--preset activsg2000_vsm] [--n 200]
-        [--workers 2] [--t-end 20]
+        [--workers 2] [--t-end 20] [--no-screen]
 """
 
 from __future__ import annotations
@@ -28,10 +28,18 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=200)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--t-end", type=float, default=None, help="override simulation.t_end")
+    ap.add_argument("--no-screen", action="store_true",
+                    help="simulate every realisation (simulation.screen_eigen false): the "
+                    "time-domain cost even where criterion 2 or 3 already fails")
     args = ap.parse_args()
     over = {"n_realisations": args.n}
+    sim = {}
     if args.t_end is not None:
-        over["simulation"] = {"t_end": args.t_end}
+        sim["t_end"] = args.t_end
+    if args.no_screen:
+        sim["screen_eigen"] = False
+    if sim:
+        over["simulation"] = sim
     spec = spec_from_preset(args.preset, **over)
     with tempfile.TemporaryDirectory() as tmp:
         store = Store.open(Path(tmp))
@@ -44,7 +52,8 @@ def main() -> None:
         serial = sum(c.wall_s or 0.0 for c in chunks)
     print(json.dumps({
         "preset": args.preset, "n": args.n, "workers": args.workers,
-        "t_end": spec.simulation.t_end, "state": rec.state, "wall_s": wall,
+        "t_end": spec.simulation.t_end, "screen_eigen": spec.simulation.screen_eigen,
+        "state": rec.state, "wall_s": wall,
         "realisations_per_s": args.n / wall, "stable": rec.stable, "unstable": rec.unstable,
         "failed": rec.failed, "chunks_failed": rec.chunks_failed,
         "chunk_wall_sum_s": serial,
