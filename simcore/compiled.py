@@ -1,4 +1,4 @@
-"""Compiled Newton kernel (numba) for the campaign workload: network + GSC converters + ZIP loads.
+"""Compiled Newton kernel (numba): the Newton iteration of a step, one realisation at a time.
 
 The numpy integrator (simcore.integrate) works on whole batches: every Newton pass costs tens
 of array operations whatever the number of realisations still iterating, and the hard ones set
@@ -7,13 +7,14 @@ compiled code: the residual, the Jacobian, an LU factorisation with partial pivo
 solves are loops over a few dozen numbers, so a realisation costs what its own iterations cost.
 
 The equations are not restated here: the residual and the Jacobian entries are the models' own
-kernels (simcore.network, simcore.models.gsc, simcore.models.loads: ``*_residual``,
-``*_jacobian``), the same functions the numpy batched path runs over its batch; each model also
-gives its parameters (``kernel_params()``) and the positions of its Jacobian entries
-(``jacobian_positions()``). This module adds the step rows, the dense assembly and the Newton
-rules (those of TrapezoidIntegrator._newton_impl; the tests run both back-ends). Systems with
-any other model, extra algebraic variables or a non-diagonal mass matrix use the numpy path
-(:func:`supports` is False).
+kernels (the network in simcore.network; GSC converters, ZIP loads, synchronous machines,
+exciters, governors, stabilisers and static generators in simcore.models), the same functions
+the numpy batched path runs over its batch; each model gives its parameters
+(``kernel_params()``) and the positions of its Jacobian entries (``jacobian_positions()``), and
+simcore.compiled_models dispatches to them (one slot per kind). This module adds the step rows,
+the dense assembly and the Newton rules (those of TrapezoidIntegrator._newton_impl; the tests
+run both back-ends). Systems with any other model (:data:`SUPPORTED_MODELS`) or a non-diagonal
+mass matrix use the numpy path (:func:`supports` is False).
 """
 
 from __future__ import annotations
@@ -22,34 +23,43 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from simcore import compiled_models as _models
 from simcore import network as _network
+from simcore.compiled_models import (
+    KINDS,
+    jacobian_scratch,
+    model_slots,
+    models_jacobian,
+    models_residual,
+    models_scatter,
+)
 from simcore.jit import available, drop_stale_cache, numba
 from simcore.jit import njit as _njit
-from simcore.models import gsc as _gsc
-from simcore.models import loads as _loads
-from simcore.models.gsc import gsc_jacobian, gsc_residual
-from simcore.models.loads import zip_jacobian, zip_residual
 from simcore.network import network_jacobian, network_residual
 
-drop_stale_cache(__file__, _network.__file__, _gsc.__file__, _loads.__file__)
+drop_stale_cache(__file__, _network.__file__, _models.__file__)
 
-SUPPORTED_MODELS = {"gsc", "zip_load"}
+SUPPORTED_MODELS = frozenset(KINDS)
+"""Model names the kernel implements (simcore.compiled_models.KINDS)."""
+UNSUPPORTED_WHY = {
+    "gfl": "the grid-following converter's equations are numpy expressions with forward-mode "
+           "derivatives (simcore.models.gfl_regca), not a compiled kernel",
+    "infinite_bus": "the infinite bus has no compiled kernel",
+}
+"""Why a model is not on the compiled path (for messages)."""
 
 
 # ---------------------------------------------------------------------------- equations
-# ``sysargs = (nx, net, net_rows, net_cols, gsc, gsc_rows, gsc_cols, ld, ld_rows, ld_cols)``:
-# per model (the network first) its kernel parameters (``kernel_params()``, whose first entry
-# is ``n_bus``) and the positions of its Jacobian values (``jacobian_positions()``); see
-# :class:`KernelArrays`. The equations are the models' own kernels; this module adds the step
-# rows, the dense assembly and the Newton iteration.
+# ``sysargs = (nx, net, net_rows, net_cols, models)``: the network's kernel parameters
+# (``kernel_params()``, whose first entry is ``n_bus``) and the positions of its Jacobian
+# values (``jacobian_positions()``), then one ``(params, rows, cols)`` slot per model kind
+# (simcore.compiled_models); see :class:`KernelArrays`.
 @_njit
 def _residual(b, z, x0, fterm, h, sysargs, t_diag, alg, r, fr, work):
     """Step residual ``r (N,)`` and ``f (nx,)`` of realisation ``b`` at ``z (N,)``;
     ``work (4, n_bus)`` is scratch."""
-    nx, net, _, _, gsc, _, _, ld, _, _ = sysargs
+    nx, net, _, _, models = sysargs
     nb, indptr, ycols, gy, by, diag = net
-    _, x_idx, dev, coef, status, omega_b = gsc
-    _, ld_bus, p0, q0, v0, shares, const = ld
     N = z.shape[0]
     for i in range(N):
         r[i] = 0.0
@@ -59,8 +69,7 @@ def _residual(b, z, x0, fterm, h, sysargs, t_diag, alg, r, fr, work):
     x = z[:nx]
     y = z[nx:]
     network_residual(y, nb, indptr, ycols, gy, by, diag, work, g)
-    gsc_residual(b, x, y, nb, x_idx, dev, coef, status, omega_b, fr, g)
-    zip_residual(b, y, nb, ld_bus, p0, q0, v0, shares, const, g)
+    models_residual(b, x, y, models, fr, g)
     # step rows: T (x - x0) - c f - fterm
     for i in range(nx):
         cf = 1.0 if alg[b, i] else 0.5 * h
@@ -75,13 +84,11 @@ def _scatter(rows, cols, vals, J):
 
 
 @_njit
-def _jacobian(b, z, sysargs, J, work, net_vals, gsc_vals, ld_vals):
+def _jacobian(b, z, sysargs, J, work, net_vals, model_vals):
     """Dense ``[[f_x, f_y], [g_x, g_y]]`` ``(N, N)`` of realisation ``b`` at ``z``; ``work,
-    net_vals, gsc_vals, ld_vals`` are scratch (``(4, n_bus)`` and the models' value sizes)."""
-    nx, net, net_rows, net_cols, gsc, gsc_rows, gsc_cols, ld, ld_rows, ld_cols = sysargs
+    net_vals, model_vals`` are scratch (:func:`_scratch`)."""
+    nx, net, net_rows, net_cols, models = sysargs
     nb, indptr, ycols, gy, by, diag = net
-    _, x_idx, dev, coef, status, omega_b = gsc
-    _, ld_bus, p0, q0, v0, shares, const = ld
     N = z.shape[0]
     for i in range(N):
         for j in range(N):
@@ -90,11 +97,8 @@ def _jacobian(b, z, sysargs, J, work, net_vals, gsc_vals, ld_vals):
     y = z[nx:]
     network_jacobian(y, nb, indptr, ycols, gy, by, diag, work, net_vals)
     _scatter(net_rows, net_cols, net_vals, J)
-    gsc_jacobian(b, x, y, nb, x_idx, dev, coef, status, omega_b, gsc_vals)
-    _scatter(gsc_rows, gsc_cols, gsc_vals, J)
-    if ld_rows.shape[0]:
-        zip_jacobian(b, y, nb, ld_bus, p0, q0, v0, shares, const, ld_vals)
-        _scatter(ld_rows, ld_cols, ld_vals, J)
+    models_jacobian(b, x, y, models, model_vals)
+    models_scatter(models, model_vals, J)
 
 
 # ---------------------------------------------------------------------------- linear algebra
@@ -174,9 +178,9 @@ def _matvec(A, x, out):
 # ---------------------------------------------------------------------------- Newton
 @_njit
 def _scratch(sysargs):
-    """``(work (4, n_bus), network, GSC and load Jacobian values)`` for :func:`_jacobian`."""
+    """``(work (4, n_bus), network values, the models' values)`` for :func:`_jacobian`."""
     return (np.empty((4, sysargs[1][0])), np.empty(sysargs[2].shape[0]),
-            np.empty(sysargs[5].shape[0]), np.empty(sysargs[8].shape[0]))
+            jacobian_scratch(sysargs[4]))
 
 
 @_njit
@@ -312,47 +316,36 @@ def extrapolate_numpy(buf: np.ndarray, slots: np.ndarray, w: np.ndarray, rows: n
 # ---------------------------------------------------------------------------- Python side
 @dataclass
 class KernelArrays:
-    """The system's parameters as the kernel reads them (rebuilt after every event): per model,
-    the network first, its own kernel parameters and Jacobian positions."""
+    """The system's parameters as the kernel reads them (rebuilt after every event): the
+    network's kernel parameters and Jacobian positions, then a slot per model kind."""
 
     nx: int
     nb: int
     net: tuple  # NetworkModel.kernel_params()
     net_pos: tuple[np.ndarray, np.ndarray]  # NetworkModel.jacobian_positions()
-    gsc: tuple  # GSCModel.kernel_params()
-    gsc_pos: tuple[np.ndarray, np.ndarray]
-    ld: tuple  # ZIPLoadModel.kernel_params()
-    ld_pos: tuple[np.ndarray, np.ndarray]
+    models: tuple  # compiled_models.model_slots()
 
     def args(self) -> tuple:
         """``sysargs`` of the kernel functions."""
-        return (self.nx, self.net, *self.net_pos, self.gsc, *self.gsc_pos, self.ld,
-                *self.ld_pos)
+        return (self.nx, self.net, *self.net_pos, self.models)
+
+
+def unsupported_models(system) -> list[str]:
+    """Names of the models of ``system`` the kernel does not implement."""
+    return sorted({m.name for m in system.models} - SUPPORTED_MODELS)
 
 
 def supports(system) -> bool:
-    """Whether the kernel implements every model of ``system``."""
-    names = {m.name for m in system.models}
-    return (available() and names <= SUPPORTED_MODELS and "gsc" in names
-            and not system.layout.extra_algeb_names)
+    """Whether the kernel implements every model of ``system`` (and numba is there)."""
+    return available() and not unsupported_models(system)
 
 
 def kernel_arrays(system) -> KernelArrays:
     """Gather the current parameters of a supported system."""
     lay = system.layout
     net = system.network
-    gsc = system.model("gsc")
-    if system.has_model("zip_load"):
-        loads = system.model("zip_load")
-        ld, ld_pos = loads.kernel_params(), loads.jacobian_positions()
-    else:  # no loads: an empty constant demand
-        empty = np.zeros(0)
-        ld = (lay.n_bus, np.zeros(0, dtype=np.int64), empty, empty, empty, np.zeros(6),
-              np.zeros((system.B, 2 * lay.n_bus)))
-        ld_pos = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
-    return KernelArrays(
-        nx=lay.nx, nb=lay.n_bus, net=net.kernel_params(), net_pos=net.jacobian_positions(),
-        gsc=gsc.kernel_params(), gsc_pos=gsc.jacobian_positions(), ld=ld, ld_pos=ld_pos)
+    return KernelArrays(nx=lay.nx, nb=lay.n_bus, net=net.kernel_params(),
+                        net_pos=net.jacobian_positions(), models=model_slots(system))
 
 
 def residual(arrays: KernelArrays, z: np.ndarray, x0: np.ndarray, fterm: np.ndarray,

@@ -395,9 +395,23 @@ class TrapezoidIntegrator:
         if self.opt.backend == "auto" and self.N > SPARSE_ABOVE:
             return False  # "auto" never stores dense N x N inverses beyond the crossover
         if self.opt.backend == "compiled" and not possible:
-            raise ValueError("backend: 'compiled' needs numba, a system of GSC converters "
-                             "and ZIP loads only with a diagonal M, and the default solver")
+            raise ValueError("backend: 'compiled' needs numba, a diagonal mass matrix, the "
+                             "default solver and models the kernel implements "
+                             f"({sorted(compiled.SUPPORTED_MODELS)}); this system: "
+                             f"{self._compiled_obstacle()}")
         return possible and self.opt.backend != "numpy"
+
+    def _compiled_obstacle(self) -> str:
+        """Why this system cannot run on the compiled kernel (for the error)."""
+        if not compiled.available():
+            return "numba is not installed"
+        missing = compiled.unsupported_models(self.sys)
+        if missing:
+            return "; ".join(f"{m}: {compiled.UNSUPPORTED_WHY.get(m, 'no compiled kernel')}"
+                             for m in missing)
+        if not self.mass.diagonal:
+            return "the mass matrix is not diagonal (rotated rows)"
+        return "a caller's linear solver was given"
 
     def _order(self) -> int:
         return self.N if self.compiled else self.reduction.size

@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from simcore.dae import Block, EvalContext, Layout
+from simcore.jit import kernel, njit
+from simcore.models.blocks import kernel_rows
 
 
 class StaticGeneratorModel:
@@ -42,9 +44,15 @@ class StaticGeneratorModel:
         """``P + jQ`` into each bus, ``(b, n)`` pu system base (zero once tripped)."""
         return self.status[sel] * (self.p + 1j * self.q)
 
+    def kernel_params(self) -> tuple:
+        """The arguments of :func:`static_gen_residual` after ``b``: ``(n_bus, bus, p, q,
+        status)``; ``status`` is the model's own array (a trip shows at once)."""
+        return (self.layout.n_bus, self.bus_pos.astype(np.int64),
+                np.ascontiguousarray(self.p, dtype=float),
+                np.ascontiguousarray(self.q, dtype=float), self.status)
+
     def residual(self, ctx: EvalContext) -> None:
-        st = self.status[ctx.sel]
-        ctx.add_bus_power_real(self.bus_pos, st * self.p, st * self.q)
+        _residual_batch(kernel_rows(ctx.sel), *self.kernel_params(), ctx.g)
 
     def jacobian(self, ctx: EvalContext) -> list[Block]:
         return []
@@ -54,3 +62,20 @@ class StaticGeneratorModel:
 
     def angle_stiff(self) -> np.ndarray:
         return np.zeros(self.B, dtype=bool)
+
+
+# ---------------------------------------------------------------------------- kernels
+@kernel
+def static_gen_residual(b, nb, bus, p, q, status, g):
+    """Adds ``status (P + jQ)`` of every static generator to its bus balances (realisation
+    ``b``)."""
+    for k in range(bus.shape[0]):
+        w = status[b, k]
+        g[bus[k]] += w * p[k]
+        g[nb + bus[k]] += w * q[k]
+
+
+@njit
+def _residual_batch(sel, nb, bus, p, q, status, G):
+    for i in range(sel.shape[0]):
+        static_gen_residual(sel[i], nb, bus, p, q, status, G[i])
