@@ -9,7 +9,8 @@ import pytest
 
 from simcore import compiled
 from simcore.build import GSCSpec, build_system
-from simcore.events import BranchOutage, DeviceTrip, LoadStep
+from simcore.build_machines import MachineSpec
+from simcore.events import BranchOutage, DeviceTrip, GeneratorTrip, LoadStep
 from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
 from simcore.linsolve import DenseBatchedSolver
@@ -120,3 +121,103 @@ def test_compiled_extrapolation_has_the_bits_of_the_numpy_sum():
     for rows in (np.arange(40), np.array([1, 5, 39])):
         assert np.array_equal(compiled.extrapolate(buf, slots, w, rows),
                               compiled.extrapolate_numpy(buf, slots, w, rows))
+
+
+# ------------------------------------------------------------------ machines and controls
+MACHINE_SPECS = {
+    "classical": MachineSpec("classical"),
+    "two-axis+dc1": MachineSpec("two-axis", exciter="dc1"),
+    "sixth+paper": MachineSpec("sixth", controls="paper"),  # DC1 (Tr = 0), TG1, PSS2
+    "from-data+all": MachineSpec("from-data", exciter="dc1", governor="tg1", pss="pss2",
+                                 saturation=True),
+}
+
+
+def _machine_system(case, pf, spec: MachineSpec, B: int, static=()):
+    system = build_system(case, None, B=B, pf=pf, machines=spec, load_model="z",
+                          static_generators=static)
+    assert compiled.supports(system), [m.name for m in system.models]
+    return system
+
+
+@pytest.mark.parametrize("name", list(MACHINE_SPECS))
+def test_machine_residual_and_jacobian_equal_the_numpy_models(case, pf, name):
+    """Every model kind on the compiled path gives the numpy path's residual and Jacobian,
+    limits active and not, with a tripped machine and a static generator."""
+    rng = np.random.default_rng(3)
+    B = 5
+    system = _machine_system(case, pf, MACHINE_SPECS[name], B, static=(1,))
+    GeneratorTrip(1.0, 3).apply(system)
+    LoadStep(1.0, 5, 0.4, 0.3).apply(system)
+    names = {m.name for m in system.models}
+    assert "static_gen" in names
+    for limits in (True, False):
+        for m in system.models:
+            if hasattr(m, "limits_active"):
+                m.limits_active = limits
+        integ = TrapezoidIntegrator(system, IntegratorOptions(backend="numpy"))
+        nx = integ.nx
+        z = _perturbed(system, rng)
+        x0 = z[:, :nx] + rng.normal(0.0, 0.01, (B, nx))
+        fterm = rng.normal(0.0, 0.01, (B, nx))
+        sel = np.array([4, 0, 2])
+        r_np, fr_np = integ._residual(z[sel], x0[sel], fterm[sel], 0.01, sel)
+        arrays = compiled.kernel_arrays(system)
+        r_c, fr_c = compiled.residual(arrays, z[sel], x0[sel], fterm[sel], 0.01, sel,
+                                      integ.mass.Tt, integ.mass.alg)
+        np.testing.assert_allclose(r_c, r_np, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fr_c, fr_np, rtol=1e-12, atol=1e-12)
+        J_np = system.jacobian_dense(z[sel, :nx], z[sel, nx:], sel)
+        np.testing.assert_allclose(compiled.jacobian(arrays, z[sel], sel), J_np,
+                                   rtol=1e-12, atol=1e-12)
+
+
+def _machine_run(case, pf, spec, backend: str, margin: float, B: int = 4):
+    """Load steps of several sizes, a branch outage and a machine trip; the exciters'
+    ceilings ``margin`` above their initial ``vr`` and the governors' 0.1 pu above their
+    set-points, so that the limiters act."""
+    system = _machine_system(case, pf, spec, B)
+    for m in system.models:
+        if m.name == "exciter_dc1":
+            vr0 = system.x0[0, m.x_idx[:, 1]]
+            m.p["vr_max"] = np.broadcast_to(vr0 + margin, (B, m.n))
+        if m.name == "governor_tg1":
+            m.p["t_max"] = np.broadcast_to(m.setpoints["p_ref"] + 0.1, (B, m.n))
+    integ = TrapezoidIntegrator(system, IntegratorOptions(t_end=3.0, backend=backend))
+    size = np.linspace(0.05, 0.25, B)
+    events = [LoadStep(0.5, 5, size, size), BranchOutage(1.5, 8), GeneratorTrip(2.0, 3)]
+    return system, integ, integ.run(events)
+
+
+@pytest.mark.parametrize(("name", "margin", "on_limit"), [
+    ("two-axis+dc1", 0.1, True),  # vr reaches its ceiling, every run completes
+    ("sixth+paper", 0.5, False),  # the ceiling is hit and Newton gives up: the same way
+    ("from-data+all", 1.0, False),
+])
+def test_machine_runs_match_the_numpy_integrator(case, pf, name, margin, on_limit):
+    """Both back-ends give the same trajectories, failures and Newton counts."""
+    runs = {b: _machine_run(case, pf, MACHINE_SPECS[name], b, margin)
+            for b in ("numpy", "compiled")}
+    system, integ, res = runs["compiled"]
+    assert integ.compiled and not runs["numpy"][1].compiled
+    ref = runs["numpy"][2]
+    assert np.array_equal(res.failed, ref.failed)
+    assert list(res.reason) == list(ref.reason)
+    np.testing.assert_array_equal(res.fail_time, ref.fail_time)
+    np.testing.assert_allclose(res.z, ref.z, rtol=1e-10, atol=1e-10)
+    assert res.stats.newton_iterations == ref.stats.newton_iterations
+    if on_limit:  # the limiter acted: vr sits on its ceiling
+        assert not res.failed.any()
+        dc1 = system.model("exciter_dc1")
+        gap = dc1.p["vr_max"] - res.z[:, dc1.x_idx[:, 1]]
+        assert np.any(np.abs(gap) < 1e-6)
+
+
+def test_unsupported_models_are_named(case, pf):
+    system = build_system(case, None, B=1, pf=pf, machines=MachineSpec("classical"),
+                          infinite_buses=(1,))
+    assert compiled.unsupported_models(system) == ["infinite_bus"]
+    assert not compiled.supports(system)
+    assert not TrapezoidIntegrator(system, IntegratorOptions()).compiled
+    with pytest.raises(ValueError, match="infinite_bus"):
+        TrapezoidIntegrator(system, IntegratorOptions(backend="compiled"))

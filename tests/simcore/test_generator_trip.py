@@ -236,7 +236,7 @@ def test_static_generator_is_a_constant_injection(case, pf):
     assert np.abs(f).max() < 1e-12 and np.abs(g).max() < 1e-12
     x, y = perturbed_state(system, np.random.default_rng(3))
     assert_jacobian_matches_fd(system, x, y, np.arange(2))
-    assert not compiled.supports(system)  # the kernel knows GSC and ZIP loads only
+    assert compiled.supports(system)  # the static injection is a compiled kernel too
     with pytest.raises(ValueError, match="static_generators"):
         build_system(case, GSCSpec(**fast_vsm()), pf=pf, static_generators=(3,))
 
