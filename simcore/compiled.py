@@ -33,7 +33,7 @@ from simcore.compiled_models import (
     models_residual,
     models_scatter,
 )
-from simcore.jit import available, drop_stale_cache, numba
+from simcore.jit import available, drop_stale_cache, kernel, numba
 from simcore.jit import njit as _njit
 from simcore.network import network_jacobian, network_residual
 
@@ -54,7 +54,7 @@ UNSUPPORTED_WHY = {
 # (``kernel_params()``, whose first entry is ``n_bus``) and the positions of its Jacobian
 # values (``jacobian_positions()``), then one ``(params, rows, cols)`` slot per model kind
 # (simcore.compiled_models); see :class:`KernelArrays`.
-@_njit
+@kernel
 def _residual(b, z, x0, fterm, h, sysargs, t_diag, alg, r, fr, work):
     """Step residual ``r (N,)`` and ``f (nx,)`` of realisation ``b`` at ``z (N,)``;
     ``work (4, n_bus)`` is scratch."""
