@@ -15,9 +15,13 @@ COPY simcore simcore
 COPY campaigns campaigns
 COPY storage storage
 COPY service service
-# the second line compiles the Newton kernel (simcore/compiled.py) into numba's cache
+# the second and third lines compile the Newton kernel (simcore/compiled.py) into numba's
+# cache, for GSC converters and for two-axis machines with the paper's controls (each
+# combination of model kinds is its own specialisation, compiled on first use otherwise)
 RUN pip install . \
     && gsc simulate --no-event --t-end 0.5 --json > /dev/null \
+    && gsc simulate --generators two-axis --exciter dc1 --governor tg1 --pss pss2 --no-event \
+       --t-end 0.5 --json > /dev/null \
     && useradd --create-home --uid 10001 gsc \
     && mkdir -p /data \
     && chown gsc /data

@@ -61,17 +61,18 @@ def main() -> None:
           f"pss {args.pss}; B = {args.B}, {args.t_end:g} s at h = {args.dt:g} s")
     out = {}
     for backend in ("compiled", "numpy"):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         res = simulate(scenario(spec, args.B, args.t_end, args.dt, backend), record=False)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         st = res.integration.stats
-        out[backend] = (wall, res)
-        print(f"  {backend:9s} wall {wall:8.2f} s  ({args.B / wall:7.1f} realisations/s)  "
+        out[backend] = (wall, cpu, res)
+        print(f"  {backend:9s} wall {wall:8.2f} s, CPU {cpu:8.2f} s  "
+              f"({args.B / wall:7.1f} realisations/s)  "
               f"stages {({k: round(v, 2) for k, v in res.wall_s.items()})}  Newton "
               f"{st.newton_iterations} iterations, {st.jacobian_updates} matrices, "
               f"failed {int(res.integration.failed.sum())}")
-    (wc, rc), (wn, rn) = out["compiled"], out["numpy"]
-    print(f"  ratio numpy / compiled: whole run {wn / wc:.2f}x")
+    (wc, cc, rc), (wn, cn, rn) = out["compiled"], out["numpy"]
+    print(f"  ratio numpy / compiled: wall {wn / wc:.2f}x, CPU {cn / cc:.2f}x")
     a, c = rn.table(), rc.table()
     num = [col for col in a.columns if a[col].dtype.kind == "f" and col != "wall_s"]
     other = [col for col in a.columns if col not in num and col != "wall_s"]
