@@ -37,7 +37,7 @@ from simcore.jit import available, drop_stale_cache, kernel, numba
 from simcore.jit import njit as _njit
 from simcore.network import network_jacobian, network_residual
 
-drop_stale_cache(__file__, _network.__file__, _models.__file__)
+drop_stale_cache(__file__, _network.__file__, _models.__file__, *_models.DEPENDENCIES)
 
 SUPPORTED_MODELS = frozenset(KINDS)
 """Model names the kernel implements (simcore.compiled_models.KINDS)."""

@@ -38,8 +38,10 @@ from simcore.models.sixth_order import sixth_order_jacobian, sixth_order_residua
 from simcore.models.static_generator import static_gen_residual
 from simcore.models.two_axis import two_axis_jacobian, two_axis_residual
 
-drop_stale_cache(__file__, *(m.__file__ for m in (
-    _classical, _dc1, _tg1, _gsc, _loads, _machine, _pss2, _sixth, _static, _two_axis)))
+DEPENDENCIES = tuple(m.__file__ for m in (
+    _classical, _dc1, _tg1, _gsc, _loads, _machine, _pss2, _sixth, _static, _two_axis))
+"""The files whose kernels this module inlines (a module inlining it depends on them too)."""
+drop_stale_cache(__file__, *DEPENDENCIES)
 
 KINDS = ("gsc", "zip_load", "classical", "two_axis", "sixth_order", "exciter_dc1",
          "governor_tg1", "pss2", "static_gen")
