@@ -3,11 +3,12 @@
 1. Scaling table. For WSCC 9, IEEE 39, WECC 179, case300, ACTIVSg2000 and (where the file is
    there) ACTIVSg10k, with every generator a GSC VSM (the ``vsm`` preset's ``M, D, K``) and
    with classical machines: power flow, criteria eigenvalues (``analyse``, method ``auto``),
-   and a 20 s run at h = 0.01 s after a load step of 1 % of the total load at the bus of the
-   largest load (t = 1 s). Each row runs in a fresh process (``--one``), so that its peak
-   resident memory (``ru_maxrss``) is its own; times are wall seconds of that process with
-   ``OMP_NUM_THREADS=1`` (one core), CPU seconds beside them (on a shared machine the wall
-   time also counts the time other processes held the core).
+   and a 20 s run at h = 0.01 s after a load step of 1 % of the total load, at most 20 % of
+   that bus's load, at the bus of the largest load (t = 1 s). Each row runs in a fresh
+   process (``--one``), so that its peak resident memory (``ru_maxrss``) is its own; times
+   are wall seconds of that process with ``OMP_NUM_THREADS=1`` (one core), CPU seconds beside
+   them (on a shared machine the wall time also counts the time other processes held the
+   core).
    Classical machines: the DYR's H, D and x'd where the case has them (WSCC 9's built-in data,
    WECC 179's GENCLS file, ACTIVSg2000's GENROU/GENSAL through
    ``validation/activsg2000_classical.py``); elsewhere GENCLS H = 4 s, D = 2, x'd = 0.3 pu on a
@@ -96,7 +97,8 @@ def one(name: str, kind: str, t_end: float) -> dict:
     pf_s = time.perf_counter() - t0
     big = max(case.loads, key=lambda ld: abs(ld.p))
     total = sum(ld.p for ld in case.loads)
-    event = LoadStep(1.0, big.bus, 0.01 * total, 0.01 * total * big.q / big.p if big.p else 0.0)
+    step = min(0.01 * total, 0.2 * big.p)  # ACTIVSg10k: 1 % (1509 MW) at one bus collapses it
+    event = LoadStep(1.0, big.bus, step, step * big.q / big.p if big.p else 0.0)
     gsc = GSCSpec(**get_gsc_preset("vsm").matrices()) if kind == "gsc" else None
     machines = MachineSpec("classical") if kind == "classical" else None
     scenario = Scenario(case=case, gsc=gsc, machines=machines, events=(event,),
