@@ -335,6 +335,20 @@ def unsupported_models(system) -> list[str]:
     return sorted({m.name for m in system.models} - SUPPORTED_MODELS)
 
 
+AUTO_KINDS = frozenset({"gsc", "zip_load"})  # the campaign workload: compiled by "auto" at any B
+AUTO_OTHER_KINDS_FROM_B = 64  # "auto" compiles systems with other kinds from this batch size
+
+
+def auto_prefers(system) -> bool:
+    """Whether ``backend="auto"`` takes the kernel for a supported ``system``: always for
+    converters and loads only (the campaign workload, warmed in the Docker image); with
+    machines or controls from ``AUTO_OTHER_KINDS_FROM_B`` realisations, where the kernel's
+    1.8 to 2.4 x repays its first compilation (15 to 40 s per combination of model kinds,
+    then cached on disk; docs/model.md)."""
+    kinds = {m.name for m in system.models}
+    return kinds <= AUTO_KINDS or system.B >= AUTO_OTHER_KINDS_FROM_B
+
+
 def supports(system) -> bool:
     """Whether the kernel implements every model of ``system`` (and numba is there)."""
     return available() and not unsupported_models(system)

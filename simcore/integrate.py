@@ -416,6 +416,8 @@ class TrapezoidIntegrator:
         possible = compiled.supports(self.sys) and self.mass.diagonal and self.own_solver
         if self.opt.backend == "auto" and self.N > SPARSE_ABOVE:
             return False  # "auto" never stores dense N x N inverses beyond the crossover
+        if self.opt.backend == "auto" and possible and not compiled.auto_prefers(self.sys):
+            return False  # small batches of machine grids: not worth a first compilation
         if self.opt.backend == "compiled" and not possible:
             raise ValueError("backend: 'compiled' needs numba, a diagonal mass matrix, the "
                              "default solver and models the kernel implements "

@@ -221,3 +221,18 @@ def test_unsupported_models_are_named(case, pf):
     assert not TrapezoidIntegrator(system, IntegratorOptions()).compiled
     with pytest.raises(ValueError, match="infinite_bus"):
         TrapezoidIntegrator(system, IntegratorOptions(backend="compiled"))
+
+
+def test_auto_compiles_machine_grids_from_a_campaign_sized_batch(case, pf):
+    """``backend="auto"``: converters and loads compiled at any ``B``; machines and controls
+    only from ``AUTO_OTHER_KINDS_FROM_B`` realisations (a first compilation per combination of
+    kinds would cost a one-realisation run far more than it saves); ``"compiled"`` forces it."""
+    spec = MACHINE_SPECS["two-axis+dc1"]
+    small = _machine_system(case, pf, spec, B=1)
+    assert not compiled.auto_prefers(small)
+    assert not TrapezoidIntegrator(small, IntegratorOptions()).compiled
+    assert TrapezoidIntegrator(small, IntegratorOptions(backend="compiled")).compiled
+    big = _machine_system(case, pf, spec, B=compiled.AUTO_OTHER_KINDS_FROM_B)
+    assert TrapezoidIntegrator(big, IntegratorOptions()).compiled
+    gsc = build_system(case, GSCSpec(**get_gsc_preset("vsm").matrices()), B=1, pf=pf)
+    assert TrapezoidIntegrator(gsc, IntegratorOptions()).compiled
