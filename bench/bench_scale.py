@@ -2,7 +2,8 @@
 
 1. Scaling table. For WSCC 9, IEEE 39, WECC 179, case300, ACTIVSg2000 and (where the file is
    there) ACTIVSg10k, with every generator a GSC VSM (the ``vsm`` preset's ``M, D, K``) and
-   with classical machines: power flow, criteria eigenvalues (``analyse``, method ``auto``),
+   with classical machines: power flow, criteria eigenvalues (``analyse``, method ``auto``,
+   no participation factors, as campaign chunks compute them),
    and a 20 s run at h = 0.01 s after a load step of 1 % of the total load, at most 20 % of
    that bus's load, at the bus of the largest load (t = 1 s). Each row runs in a fresh
    process (``--one``), so that its peak resident memory (``ru_maxrss``) is its own; times
@@ -102,7 +103,8 @@ def one(name: str, kind: str, t_end: float) -> dict:
     gsc = GSCSpec(**get_gsc_preset("vsm").matrices()) if kind == "gsc" else None
     machines = MachineSpec("classical") if kind == "classical" else None
     scenario = Scenario(case=case, gsc=gsc, machines=machines, events=(event,),
-                        integrator=IntegratorOptions(t_end=t_end, dt=DT))
+                        integrator=IntegratorOptions(t_end=t_end, dt=DT),
+                        participation=False)  # the criteria's modes, as campaign chunks
     t0 = time.perf_counter()
     res = simulate(scenario, record=False, pf=pf)
     total_s = time.perf_counter() - t0
