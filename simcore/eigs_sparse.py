@@ -213,7 +213,8 @@ class Pencil:
         return apply
 
     def dense_a(self) -> np.ndarray:
-        """``A`` formed densely from the sparse LU: the fallback only."""
+        """``A`` formed densely from a sparse LU of ``J_aa``: every mode up to ``DENSE_BELOW``
+        coordinates, and the search's fallback."""
         a = self.J_dd.toarray()
         if self.J_aa.shape[0]:
             # only the coordinates that reach the algebraic rows need a solve (e.g. a machine's
