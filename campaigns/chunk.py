@@ -32,7 +32,7 @@ from campaigns.spec import (
     grid_case,
     resolve_base,
 )
-from simcore.build import PAPER_FLEET_MACHINES, GSCSpec, unit_assignment
+from simcore.build import PAPER_FLEET_MACHINES, FilterSpec, GSCSpec, unit_assignment
 from simcore.case import Case
 from simcore.criteria import CriteriaOptions
 from simcore.events import (
@@ -178,6 +178,14 @@ def build_events(spec: CampaignSpec, context: GridContext, draws: pd.DataFrame) 
     return tuple(events)
 
 
+def gsc_spec(spec: CampaignSpec, M: np.ndarray, D: np.ndarray, K: np.ndarray,
+             dual: np.ndarray) -> GSCSpec:
+    """The converters of one batch: these matrices with the spec's filter and dual sign."""
+    flt = spec.gsc.filter
+    return GSCSpec(M, D, K, dual, filter=FilterSpec() if flt is None
+                   else FilterSpec(**flt.model_dump()), dual_sign=spec.gsc.sign)
+
+
 def scenario_options(spec: CampaignSpec) -> dict:
     """``integrator``, ``criteria``, ``weights`` and ``screen_eigen`` of a simcore Scenario."""
     s, c, w = spec.simulation, spec.criteria, spec.weights
@@ -253,7 +261,7 @@ def run_chunk(spec: CampaignSpec, context: GridContext, indices, *,
         M[~valid] = context.M  # placeholder rows, overwritten below
     scenario = Scenario(
         context.case,
-        GSCSpec(M, D, K, dual, dual_sign=spec.gsc.sign),
+        gsc_spec(spec, M, D, K, dual),
         B=idx.size,
         events=build_events(spec, context, draws),
         static_generators=context.imports,

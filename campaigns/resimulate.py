@@ -10,16 +10,18 @@ from campaigns.analysis import top_configurations
 from campaigns.sampling import parameter_arrays
 from campaigns.spec import CampaignSpec
 
+SHOWN_CONVERTERS_MAX = 12  # converter trajectories in a realisation view (the largest ones)
+
 
 def resimulate(spec: CampaignSpec, row: pd.DataFrame, resolver=None) -> dict:
     """Simulate the realisation in ``row`` (one row of the results table) again, with the full
-    trajectory: ``{"t": [...], "omega": {bus: [...]}, "v": {bus: [...]}, "configuration": {..},
-    "eigenvalues": {"re": [...], "im": [...]}}`` (internal converter frequency in pu and
-    terminal voltage in pu, per converter bus; the small-signal eigenvalues in 1/s, the
-    structural zero mode removed)."""
+    trajectory: ``{"t": [...], "omega": {unit: [...]}, "v": {unit: [...]}, "omega_coi": [...],
+    "converters_total": n, "configuration": {..}, "eigenvalues": {"re": [...], "im": [...]}}``
+    (internal converter frequency and terminal voltage in pu of :func:`shown_converters`, keyed
+    by bus number, or ``BUS_ID`` where a bus has several units; the centre-of-inertia
+    frequency in pu; the small-signal eigenvalues in 1/s, the structural zero mode removed)."""
     # the simulator (numba) is imported here, not with the readers of results (REST service)
-    from campaigns.chunk import build_events, prepare, scenario_options
-    from simcore.build import GSCSpec
+    from campaigns.chunk import build_events, gsc_spec, prepare, scenario_options
     from simcore.run import Scenario, simulate
 
     if len(row) != 1:
@@ -28,14 +30,19 @@ def resimulate(spec: CampaignSpec, row: pd.DataFrame, resolver=None) -> dict:
     M, D, K, dual = parameter_arrays(spec, row, context.n_gsc, context.gsc_buses,
                                      base=context.base)
     options = scenario_options(spec) | {"screen_eigen": False}
-    scenario = Scenario(context.case, GSCSpec(M, D, K, dual, dual_sign=spec.gsc.sign), B=1,
-                        events=build_events(spec, context, row), **options)
+    scenario = Scenario(context.case, gsc_spec(spec, M, D, K, dual), B=1,
+                        events=build_events(spec, context, row),
+                        static_generators=context.imports, fleet=context.fleet, **options)
     result = simulate(scenario, record=True, pf=context.pf)
     tr = result.trajectory
     gsc = result.system.model("gsc")
-    omega = {bus: tr.values[0, :, gsc.x_idx[k, 3]].tolist() for k, bus in
-             enumerate(result.gen_buses)}
-    v = {bus: tr.column(f"v_{bus}")[0].tolist() for bus in result.gen_buses}
+    shown = shown_converters(gsc.scale)
+    numbers = context.case.bus_numbers
+    omega, v = {}, {}
+    for k in shown:
+        key = gsc.labels[k].removeprefix("gsc_")  # the bus, or BUS_ID where a bus has several
+        omega[key] = tr.values[0, :, gsc.x_idx[k, 3]].tolist()
+        v[key] = tr.column(f"v_{numbers[gsc.bus_pos[k]]}")[0].tolist()
     config = {col: float(row[col].iloc[0]) for col in spec.draw_columns if col in row}
     config |= {"index": int(row["index"].iloc[0]),
                "mu_ts": float(result.mu["total"]["ts"][0]),
@@ -43,8 +50,21 @@ def resimulate(spec: CampaignSpec, row: pd.DataFrame, resolver=None) -> dict:
     lam = result.small_signal.eigenvalues[0]
     lam = lam[np.isfinite(lam)]
     eig = {"re": lam.real.tolist(), "im": lam.imag.tolist()}
-    return {"t": np.asarray(tr.t).tolist(), "omega": omega, "v": v, "configuration": config,
-            "eigenvalues": eig}
+    t_coi, omega_coi = result.series["t"], result.series["omega_coi"][0]
+    if not np.array_equal(t_coi, tr.t):
+        omega_coi = np.interp(tr.t, t_coi, omega_coi)
+    return {"t": np.asarray(tr.t).tolist(), "omega": omega, "v": v,
+            "omega_coi": np.asarray(omega_coi).tolist(), "converters_total": gsc.n,
+            "configuration": config, "eigenvalues": eig}
+
+
+def shown_converters(rating: np.ndarray, most: int = SHOWN_CONVERTERS_MAX) -> list[int]:
+    """Positions of the converters whose trajectories a realisation view shows: every one up
+    to ``most``, else the ``most`` largest by ``rating``, in their order in the system."""
+    rating = np.asarray(rating, dtype=float)
+    if rating.size <= most:
+        return list(range(rating.size))
+    return sorted(int(k) for k in np.argsort(-rating, kind="stable")[:most])
 
 
 def resimulate_best(spec: CampaignSpec, df: pd.DataFrame, resolver=None, rank: int = 1):

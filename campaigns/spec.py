@@ -77,6 +77,7 @@ __all__ = [
     "CampaignSpec",
     "CriteriaSpec",
     "DeviceTripSpec",
+    "FilterConfig",
     "FocusSpec",
     "GSCConfig",
     "GeneratorTripSpec",
@@ -194,6 +195,19 @@ class BaseFrom(_Model):
     rank: Int = Field(1, ge=1)
 
 
+class FilterConfig(_Model):
+    """The converters' LC filter (simcore.build.FilterSpec): the paper's physical values, or
+    with ``per_unit`` the per-unit ones on each converter's rating."""
+
+    lf_mH: Float = Field(0.2, gt=0)
+    rf_ohm: Float = Field(0.0, ge=0)
+    cf_uF: Float = Field(0.265, ge=0)
+    per_unit: Bool = False
+    x_pu: Float = Field(0.05, gt=0)
+    r_pu: Float = Field(0.0, ge=0)
+    b_pu: Float = Field(1.5e-4, ge=0)
+
+
 class GSCConfig(_Model):
     preset: str | None = "vsm"
     M: Matrix2 | None = None
@@ -203,6 +217,7 @@ class GSCConfig(_Model):
     base_from: BaseFrom | None = None
     # sign of p_o - p in the voltage row of a dual converter (docs/model.md); None: +1
     dual_sign: Literal[1, -1] | None = None
+    filter: FilterConfig | None = None  # None: the paper's physical filter
 
     @field_validator("dual_sign", mode="before")
     @classmethod
@@ -687,8 +702,9 @@ class CampaignSpec(_Model):
         for key in ("focus", "points"):
             if data["sampling"][key] is None:
                 del data["sampling"][key]
-        if data["gsc"]["dual_sign"] is None:
-            del data["gsc"]["dual_sign"]
+        for key in ("dual_sign", "filter"):
+            if data["gsc"][key] is None:
+                del data["gsc"][key]
         if data["grid_code"] == GridCodeSpec().model_dump(mode="json"):
             del data["grid_code"]  # absent or the defaults: the hash of specs before it
         for key, default in GRID_DEFAULTS_UNHASHED.items():  # specs from before these fields

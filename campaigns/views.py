@@ -77,11 +77,13 @@ def _decimate(n: int, max_points: int) -> np.ndarray:
 def realisation_detail(store: Store, rec: CampaignRecord, index: int,
                        max_points: int = 2000) -> dict[str, Any]:
     """Re-simulate realisation ``index`` of a stored campaign (:func:`resimulate`):
-    ``{"index", "configuration", "stored", "t", "omega", "v", "eigenvalues", "t_min",
-    "bounds"}``.
+    ``{"index", "configuration", "stored", "t", "omega", "v", "omega_coi", "converters_total",
+    "eigenvalues", "t_min", "bounds"}``.
 
-    ``t`` (s), ``omega`` and ``v`` ({bus: [...]}, pu) keep at most ``max_points`` samples
-    (evenly spaced, first and last kept). ``eigenvalues``: ``{"re", "im"}`` in 1/s.
+    ``t`` (s), ``omega`` and ``v`` ({unit: [...]}, pu; at most 12 converters, the largest, of
+    ``converters_total``) and ``omega_coi`` (the centre-of-inertia frequency, pu) keep at most
+    ``max_points`` samples (evenly spaced, first and last kept).
+    ``eigenvalues``: ``{"re", "im"}`` in 1/s.
     ``bounds``: the limits of criterion 3, ``-Re(lambda) < 1/t_min`` and
     ``|Im(lambda)| < 2 pi / t_min`` (``re_min = -1/t_min``, ``im_max = 2 pi/t_min``).
     ``stored``: the verdict columns of the stored row. :class:`ViewError` (field ``index``)
@@ -109,6 +111,8 @@ def realisation_detail(store: Store, rec: CampaignRecord, index: int,
         "t": pick(detail["t"]),
         "omega": {str(bus): pick(v) for bus, v in detail["omega"].items()},
         "v": {str(bus): pick(v) for bus, v in detail["v"].items()},
+        "omega_coi": pick(detail["omega_coi"]),
+        "converters_total": detail["converters_total"],
         "eigenvalues": detail["eigenvalues"],
         "t_min": t_min,
         "bounds": {"re_min": -1.0 / t_min, "im_max": 2 * math.pi / t_min},

@@ -13,6 +13,7 @@ from typing import NoReturn
 from service import simulate_cmd
 from service.campaign_cmd import add_campaign_parser
 from service.errors import CLIError
+from service.filter_args import add_filter_arguments
 from service.outputs import FORMATS
 from service.serve_cmd import add_serve_parser
 from service.study_cmd import add_study_parser
@@ -100,6 +101,7 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
         choices=sorted(LOAD_MODELS),
         help="loads as constant power (p), current (i) or impedance (z); default %(default)s",
     )
+    add_filter_arguments(g, default="paper")
     g.add_argument(
         "--no-q-limits",
         dest="q_limits",

@@ -25,8 +25,9 @@ from typing import TextIO
 import numpy as np
 
 from service.errors import CLIError
+from service.filter_args import filter_json, filter_spec
 from service.summary import render_text, summarise, to_json
-from simcore.build import PAPER_FLEET_MACHINES, GSCSpec, unit_assignment
+from simcore.build import PAPER_FLEET_MACHINES, FilterSpec, GSCSpec, unit_assignment
 from simcore.build_machines import (
     EXCITERS,
     GOVERNORS,
@@ -108,9 +109,10 @@ class SimulateRequest:
     grid_code: GridCode = field(default_factory=GridCode)  # --gc-*
     monitor_buses: tuple[int, ...] | None = None  # --monitor-buses
     monitor_units: tuple[int, ...] | None = None  # --monitor-units
+    filter: FilterSpec = field(default_factory=FilterSpec)  # --filter*
 
     def scenario(self, extra_trips: tuple[GeneratorTrip, ...] = ()) -> Scenario:
-        gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual)
+        gsc = GSCSpec(M=self.M, D=self.D, K=self.K, dual=self.dual, filter=self.filter)
         events = ((self.event,) if self.event else ()) + self.trips + extra_trips
         return Scenario(
             case=self.case,
@@ -195,6 +197,7 @@ class SimulateRequest:
             },
             "monitor_buses": self.monitor_buses,
             "monitor_units": self.monitor_units,
+            "filter": filter_json(self.filter),
         }
 
 
@@ -306,6 +309,7 @@ def build_request(args: argparse.Namespace) -> SimulateRequest:
         _grid_code(args),
         _bus_list(args, case, "monitor_buses"),
         _bus_list(args, case, "monitor_units"),
+        filter_spec(args, default="paper"),
     )
 
 

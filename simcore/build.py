@@ -42,11 +42,32 @@ from simcore.units import (
 
 @dataclass(frozen=True)
 class FilterSpec:
-    """Physical LC filter of every converter (the paper's values by default)."""
+    """LC filter of every converter: the physical ``lf_mH``, ``rf_ohm``, ``cf_uF`` (the paper's
+    values, the default) converted on each device's base with its bus's kV, or, with
+    ``per_unit``, ``x_pu``, ``r_pu``, ``b_pu`` on each device's base: a filter sized to the
+    unit's rating, for grids whose units sit on buses of any voltage and size (the defaults are
+    the paper's filter on WSCC's converter at bus 3, 13.8 kV and 128 MVA; docs/model.md)."""
 
     lf_mH: float = 0.2
     rf_ohm: float = 0.0
     cf_uF: float = 0.265
+    per_unit: bool = False
+    x_pu: float = 0.05
+    r_pu: float = 0.0
+    b_pu: float = 1.5e-4
+
+    def device_values(self, v_n_kv: np.ndarray, s_n_mva: np.ndarray, f_hz: float) -> GSCFilter:
+        """Series ``r + j x`` and shunt ``b``, pu on the devices' bases ``(v_n_kv, s_n_mva)``."""
+        shape = np.shape(s_n_mva)
+        if self.per_unit:
+            r, x, b = self.r_pu, self.x_pu, self.b_pu
+        else:
+            r = resistance_to_pu(self.rf_ohm, v_n_kv, s_n_mva)
+            x = inductance_to_reactance_pu(self.lf_mH, v_n_kv, s_n_mva, f_hz)
+            b = capacitance_to_susceptance_pu(self.cf_uF, v_n_kv, s_n_mva, f_hz)
+        r, x, b = (np.broadcast_to(np.asarray(a, dtype=float), shape).copy() for a in (r, x, b))
+        return GSCFilter(r=r, x=x, b=b, names=("x_pu", "r_pu", "b_pu") if self.per_unit
+                         else ("lf_mH", "rf_ohm", "cf_uF"))
 
 
 @dataclass(frozen=True)
@@ -191,13 +212,7 @@ def _gsc_model(layout: Layout, case: Case, conv: list, gsc: GSCSpec, B: int,
     bus_pos = np.array([case.bus_index(g.bus) for _, g in conv])
     s_n = np.array([g.mbase for _, g in conv])
     v_n = np.array([case.buses[i].base_kv for i in bus_pos])
-    flt = gsc.filter
-    filt = GSCFilter(
-        r=np.broadcast_to(resistance_to_pu(flt.rf_ohm, v_n, s_n), s_n.shape).copy(),
-        x=np.broadcast_to(inductance_to_reactance_pu(flt.lf_mH, v_n, s_n, case.f_hz),
-                          s_n.shape).copy(),
-        b=capacitance_to_susceptance_pu(flt.cf_uF, v_n, s_n, case.f_hz),
-    )
+    filt = gsc.filter.device_values(v_n, s_n, case.f_hz)
     params = GSCParams.broadcast(gsc.M, gsc.D, gsc.K, gsc.dual, B, len(conv), gsc.dual_sign)
     model = GSCModel(layout, bus_pos, s_n, case.base_mva, omega_base(case.f_hz), filt,
                      params, _labels("gsc", [g.bus for _, g in conv]))

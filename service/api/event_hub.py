@@ -131,8 +131,12 @@ class EventHub:
             feed = self._feeds[campaign_id] = Feed(campaign_id)
             feed.task = asyncio.create_task(self._poll(feed), name=f"events-{campaign_id[:8]}")
         feed.streams += 1
-        async with feed.changed:
-            await feed.changed.wait_for(lambda: feed.version > 0 or feed.task.done())
+        try:
+            async with feed.changed:
+                await feed.changed.wait_for(lambda: feed.version > 0 or feed.task.done())
+        except BaseException:  # cancelled while waiting (the client left): not a subscriber
+            self.leave(feed)
+            raise
         return feed
 
     def leave(self, feed: Feed) -> None:

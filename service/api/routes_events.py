@@ -57,7 +57,10 @@ class _Stream(StreamingResponse):
             await super().__call__(scope, receive, send)
         finally:
             watcher.cancel()
-            self._release()
+            try:  # a disconnect can leave the body suspended at a yield: close it now (its
+                await self.body_iterator.aclose()  # finally leaves the feed), not at GC
+            finally:
+                self._release()
 
 
 async def _wait_change(feed: Feed, seen: int, gone: asyncio.Event, timeout: float) -> None:

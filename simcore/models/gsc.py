@@ -81,15 +81,18 @@ class GSCFilter:
     r: np.ndarray  # (n,)
     x: np.ndarray  # (n,)
     b: np.ndarray  # (n,)
+    # the fields the values came from, named in errors: (x, r, b)
+    names: tuple[str, str, str] = ("lf_mH", "rf_ohm", "cf_uF")
 
     def __post_init__(self) -> None:
+        x_name, r_name, b_name = self.names
         if not np.all(np.isfinite(self.x) & (self.x > 0)):
-            raise ModelError("lf_mH: the filter inductance must be finite and > 0 (L_f = 0 "
+            raise ModelError(f"{x_name}: the filter inductance must be finite and > 0 (L_f = 0 "
                              "would fix the bus voltage, which a phasor model cannot represent)")
         if not np.all(np.isfinite(self.r) & (self.r >= 0)):
-            raise ModelError("rf_ohm: the filter resistance must be finite and >= 0")
+            raise ModelError(f"{r_name}: the filter resistance must be finite and >= 0")
         if not np.all(np.isfinite(self.b) & (self.b >= 0)):
-            raise ModelError("cf_uF: the filter capacitance must be finite and >= 0")
+            raise ModelError(f"{b_name}: the filter capacitance must be finite and >= 0")
 
 
 class GSCModel:

@@ -66,6 +66,6 @@ def test_resimulation_of_the_best_configuration_matches_its_row(tmp_path):
     row = df[df["index"] == best["configuration"]["index"]].iloc[0]
     assert best["configuration"]["stable"] and bool(row["stable"])
     np.testing.assert_allclose(best["configuration"]["mu_ts"], row["mu_ts"], rtol=1e-9)
-    assert set(best["omega"]) == {1, 2, 3} and set(best["v"]) == {1, 2, 3}
-    assert len(best["t"]) == len(best["omega"][1]) == len(best["v"][3])
+    assert set(best["omega"]) == {"1", "2", "3"} and set(best["v"]) == {"1", "2", "3"}
+    assert len(best["t"]) == len(best["omega"]["1"]) == len(best["v"]["3"])
     assert best["t"][-1] == spec.simulation.t_end

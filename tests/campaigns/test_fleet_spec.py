@@ -93,3 +93,68 @@ def test_spec_with_replace_all_runs_as_before():
     s = spec()
     ctx = prepare(s)
     assert ctx.gsc_buses == (1, 2, 3) and ctx.fleet is None and ctx.imports == ()
+
+
+def test_a_mixed_fleet_realisation_resimulates_as_its_chunk_ran_it():
+    """The realisation view re-runs a row with the spec's fleet and imports: same mu_ts and
+    verdict as the chunk; only the converters (G2, G3) have internal frequencies."""
+    from campaigns.resimulate import resimulate
+
+    s = spec({"replace": ["2", "3"]},
+             [{"type": "import_trip", "bus": 7, "mw": 40.0, "time": 1.0}])
+    ctx = prepare(s)
+    table = run_chunk(s, ctx, [0])
+    detail = resimulate(s, table)
+    np.testing.assert_allclose(detail["configuration"]["mu_ts"], table["mu_ts"].iloc[0],
+                               rtol=1e-9)
+    assert detail["configuration"]["stable"] is bool(table["stable"].iloc[0])
+    assert set(detail["omega"]) == set(detail["v"]) == {"2", "3"}
+    assert detail["converters_total"] == 2
+    coi = np.asarray(detail["omega_coi"])
+    assert coi.shape == (len(detail["t"]),) and coi[0] == pytest.approx(1.0, abs=1e-9)
+    np.testing.assert_allclose(coi[-1], table["coi_final_hz"].iloc[0] / ctx.case.f_hz,
+                               rtol=1e-9)
+
+
+def test_the_view_shows_the_largest_converters_of_a_large_fleet():
+    from campaigns.resimulate import shown_converters
+
+    assert shown_converters(np.array([5.0, 1.0, 3.0])) == [0, 1, 2]
+    rating = np.array([10.0, 900.0, 50.0, 900.0, 1.0])
+    assert shown_converters(rating, most=3) == [1, 2, 3]  # system order, ties by position
+
+
+def test_the_filter_is_part_of_the_spec_and_of_its_hash():
+    base = spec()
+    assert '"filter"' not in base.to_json()  # specs from before the field keep their hash
+    per_unit = spec(gsc={"preset": "vsm", "filter": {"per_unit": True}})
+    assert per_unit.gsc.filter.x_pu == 0.05 and per_unit.gsc.filter.b_pu == 1.5e-4
+    assert spec_hash(per_unit) != spec_hash(base)
+    bad = load_spec_error(gsc={"preset": "vsm", "filter": {"per_unit": True, "x_pu": 0}})
+    assert "gsc.filter.x_pu" in bad and "greater than 0" in bad
+    assert "gsc.filter.lf_mH" in load_spec_error(gsc={"preset": "vsm", "filter": {"lf_mH": -1}})
+    assert "gsc.filter.x" in load_spec_error(gsc={"preset": "vsm", "filter": {"x": 0.1}})
+
+
+def test_a_per_unit_filter_reaches_the_converters():
+    """The chunk's converters get the spec's per-unit filter: a stiffer one (x_f = 0.01 pu)
+    moves the results, the default paper filter leaves them as before."""
+    from campaigns.chunk import gsc_spec
+
+    s = spec(gsc={"preset": "vsm", "filter": {"per_unit": True, "x_pu": 0.01, "b_pu": 0.0}})
+    one = np.ones((1, 3, 2, 2))
+    flt = gsc_spec(s, one, one, one, np.zeros((1, 3), bool)).filter
+    assert flt.per_unit and flt.x_pu == 0.01 and flt.b_pu == 0.0
+    a = run_chunk(s, prepare(s), [0])
+    b = run_chunk(spec(), prepare(spec()), [0])
+    assert a["sim_ok"].all() and b["sim_ok"].all()
+    assert abs(a["mu_ts"].iloc[0] - b["mu_ts"].iloc[0]) > 1e-6 * abs(b["mu_ts"].iloc[0])
+
+
+def load_spec_error(**kw) -> str:
+    from campaigns.spec import SpecError
+
+    with pytest.raises((ValidationError, SpecError)) as exc:
+        spec(**kw)
+    err = exc.value
+    return format_validation_error(err) if isinstance(err, ValidationError) else str(err)

@@ -98,6 +98,13 @@ def test_realisation_is_resimulated_with_trajectories_and_eigenvalues(client, fi
     assert body["t"][0] == 0.0 and body["t"][-1] == pytest.approx(3.0)
     assert all(len(v) == len(body["t"]) for v in [*body["omega"].values(), *body["v"].values()])
     assert body["omega"]["1"][0] == pytest.approx(1.0, abs=1e-6)
+    assert body["converters_total"] == 3
+    coi = body["omega_coi"]
+    assert len(coi) == len(body["t"]) and coi[0] == pytest.approx(1.0, abs=1e-6)
+    # the CoI frequency lies between the converters' own (a weighted mean of them)
+    lo = [min(w[i] for w in body["omega"].values()) for i in range(len(coi))]
+    hi = [max(w[i] for w in body["omega"].values()) for i in range(len(coi))]
+    assert all(a - 1e-12 <= c <= b + 1e-12 for a, c, b in zip(lo, coi, hi, strict=True))
     lam = body["eigenvalues"]
     assert len(lam["re"]) == len(lam["im"]) > 0
     assert max(lam["re"]) == pytest.approx(row["max_real_eig"], rel=1e-6, abs=1e-9)

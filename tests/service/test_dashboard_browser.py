@@ -206,6 +206,7 @@ def test_dashboard_end_to_end(service, browser_page, artifacts):
     page.wait_for_selector(".realisation-page[data-ready]", timeout=60_000)
     assert page.locator(".traj-omega polyline.series").count() == 3  # the IBR buses 1, 2, 3
     assert page.locator(".traj-v polyline.series").count() == 3
+    assert page.locator(".traj-coi polyline.series").count() == 1  # the CoI frequency
     eig = page.locator(".eigen-panel svg").first
     assert eig.locator("circle.eig").count() > 0
     assert eig.locator("line.bound-tmin").count() == 3  # Re = -1/T_min, Im = +-2 pi/T_min

@@ -1,6 +1,6 @@
-// Realisation view: re-simulate one stored realisation on demand and show the internal
-// frequency and terminal voltage at every converter (IBR) bus, and its eigenvalues in the
-// complex plane with the T_min bounds.
+// Realisation view: re-simulate one stored realisation on demand and show the centre-of-inertia
+// frequency, the internal frequency and terminal voltage of the converters (IBRs; the 12
+// largest on a large grid), and its eigenvalues in the complex plane with the T_min bounds.
 
 import { get } from "./api.js";
 import { eigenChart, eigenLegend, lineChart } from "./charts.js";
@@ -9,6 +9,13 @@ import { errorBox } from "./util.js";
 
 function busSeries(map) {
   return Object.fromEntries(Object.entries(map).map(([bus, v]) => [`bus ${bus}`, v]));
+}
+
+function shownTitle(r) {
+  const shown = Object.keys(r.omega).length;
+  return shown < r.converters_total
+    ? `Internal frequency ω (the ${shown} largest of ${r.converters_total} converters)`
+    : "Internal frequency ω";
 }
 
 export function render(root, { id, index }) {
@@ -35,8 +42,10 @@ export function render(root, { id, index }) {
         params.flatMap(([k, v]) => [h("dt", {}, k), h("dd", {}, fmt(v, 4))]),
         h("dt", {}, "T_min"), h("dd", {}, `${r.t_min} s`),
         h("dt", {}, "answered in"), h("dd", {}, `${took.toFixed(1)} s (cached after the first)`)),
+      h("section", { class: "panel traj-coi" }, h("h2", {}, "Centre-of-inertia frequency"),
+        lineChart(r.t, { "ω CoI": r.omega_coi }, { ylabel: "ω_CoI (pu)" })),
       h("div", { class: "chart-grid two" },
-        h("section", { class: "panel traj-omega" }, h("h2", {}, "Internal frequency ω"),
+        h("section", { class: "panel traj-omega" }, h("h2", {}, shownTitle(r)),
           lineChart(r.t, busSeries(r.omega), { ylabel: "ω (pu)" })),
         h("section", { class: "panel traj-v" }, h("h2", {}, "Terminal voltage"),
           lineChart(r.t, busSeries(r.v), { ylabel: "|v| (pu)" }))),
