@@ -56,9 +56,3 @@ def filter_spec(args: argparse.Namespace, default: str) -> FilterSpec:
     return FilterSpec(per_unit=True, x_pu=_PER_UNIT.x_pu if x is None else x,
                       b_pu=_PER_UNIT.b_pu if b is None else b)
 
-
-def filter_json(spec: FilterSpec) -> dict:
-    """The filter as the summaries' ``filter`` key: ``kind`` and its values."""
-    if spec.per_unit:
-        return {"kind": "per-unit", "x_pu": spec.x_pu, "r_pu": spec.r_pu, "b_pu": spec.b_pu}
-    return {"kind": "paper", "lf_mH": spec.lf_mH, "rf_ohm": spec.rf_ohm, "cf_uF": spec.cf_uF}

@@ -25,7 +25,7 @@ from typing import TextIO
 import numpy as np
 
 from service.errors import CLIError
-from service.filter_args import filter_json, filter_spec
+from service.filter_args import filter_spec
 from service.summary import render_text, summarise, to_json
 from simcore.build import PAPER_FLEET_MACHINES, FilterSpec, GSCSpec, unit_assignment
 from simcore.build_machines import (
@@ -197,7 +197,7 @@ class SimulateRequest:
             },
             "monitor_buses": self.monitor_buses,
             "monitor_units": self.monitor_units,
-            "filter": filter_json(self.filter),
+            "filter": self.filter.to_dict(),
         }
 
 

@@ -13,6 +13,7 @@ from campaigns.study import StudyError, StudyOptions, run_study, write_study
 from campaigns.study.setup import LOAD_MODELS, MATCH_CHOICES, RENEWABLES
 from service.campaign_cmd import DEFAULT_DIR
 from service.errors import CLIError
+from service.filter_args import add_filter_arguments, filter_spec
 from service.simulate_cmd import (
     bus_numbers,
     generator_ref,
@@ -63,6 +64,7 @@ def add_study_parser(sub) -> None:
                    "conversion for transient studies, ANDES's too), i (constant current) or p "
                    "(constant power, the paper's: ACTIVSg2000's sm base then loses voltage "
                    "stability after the largest unit trips, docs/study.md)")
+    add_filter_arguments(g, default="per-unit")
     e = run.add_argument_group("event (default: the loss of the largest infeed)")
     e.add_argument("--trip-largest", nargs="?", const=1, default=None, type=positive_count,
                    metavar="N", help="trip the N largest infeeds (default 1 unless "
@@ -116,7 +118,7 @@ def options(args: argparse.Namespace) -> StudyOptions:
             trip_imports=tuple(args.trip_import or ()), match=tuple(args.match),
             match_t_end=args.match_t_end, dvsm_from=args.dvsm_from,
             data_dir=Path(args.data_dir), renewables=args.renewables,
-            load_model=args.load_model,
+            load_model=args.load_model, filter=filter_spec(args, default="per-unit"),
             monitor_buses=args.monitor_buses, named_units=args.units,
             grid_code=GridCode(rocof_window_s=args.gc_rocof_window_s))
     except StudyError as exc:

@@ -56,6 +56,13 @@ class FilterSpec:
     r_pu: float = 0.0
     b_pu: float = 1.5e-4
 
+    def to_dict(self) -> dict:
+        """The filter as summaries state it: ``kind`` (``paper`` or ``per-unit``), its values."""
+        if self.per_unit:
+            return {"kind": "per-unit", "x_pu": self.x_pu, "r_pu": self.r_pu, "b_pu": self.b_pu}
+        return {"kind": "paper", "lf_mH": self.lf_mH, "rf_ohm": self.rf_ohm,
+                "cf_uF": self.cf_uF}
+
     def device_values(self, v_n_kv: np.ndarray, s_n_mva: np.ndarray, f_hz: float) -> GSCFilter:
         """Series ``r + j x`` and shunt ``b``, pu on the devices' bases ``(v_n_kv, s_n_mva)``."""
         shape = np.shape(s_n_mva)

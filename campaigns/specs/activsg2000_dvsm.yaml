@@ -15,6 +15,10 @@ grid:
 gsc:
   preset: dvsm
   dual: true
+  # the filter in pu of each converter's rating (x_f 0.05, b_f 1.5e-4: the paper's filter on
+  # WSCC's 128 MVA, 13.8 kV converter): the paper's 0.2 mH at this grid's 230 and 500 kV
+  # generator buses is 1e-4 pu or less and fails criterion 3 everywhere (docs/study.md)
+  filter: {per_unit: true}
 parameters:
   - {name: M11, distribution: log_uniform, low: 0.01, high: 100}
   - {name: M22, distribution: log_uniform, low: 0.01, high: 100}

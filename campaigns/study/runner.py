@@ -158,7 +158,7 @@ def _settings(opt: StudyOptions) -> dict:
             "trip_imports": [{"bus": b, "mw": mw} for b, mw in opt.trip_imports],
             "match": list(opt.match), "match_t_end_s": opt.match_t_end,
             "dvsm_from": opt.dvsm_from, "renewables": opt.renewables,
-            "load_model": opt.load_model,
+            "load_model": opt.load_model, "filter": opt.filter.to_dict(),
             "scenarios": list(opt.scenarios),
             "grid_code": {"frequency_hz": gc.frequency_hz, "voltage_kv": list(gc.voltage_kv),
                           "voltage_nominal_kv": gc.voltage_nominal_kv,

@@ -62,11 +62,12 @@ def build_scenario(sc: StudyCase, opt: StudyOptions, name: str,
     """The simcore scenario of ``name`` (``params`` unused for ``sm``), run to ``t_end``
     (default the study's)."""
     if name == SM:
-        fleet, gsc = FleetSpec("none", opt.renewables), GSCSpec(**_matrices(preset_params("vsm")))
+        fleet, params = FleetSpec("none", opt.renewables), preset_params("vsm")  # unused
     else:
         if params is None:
             raise ValueError(f"scenario {name}: converter parameters missing")
-        fleet, gsc = FleetSpec("synchronous", opt.renewables), GSCSpec(**_matrices(params))
+        fleet = FleetSpec("synchronous", opt.renewables)
+    gsc = GSCSpec(**_matrices(params), filter=opt.filter)
     return Scenario(
         case=sc.case, gsc=gsc, events=sc.trips, load_model=opt.load_model,
         integrator=IntegratorOptions(t_end=opt.t_end if t_end is None else t_end, dt=opt.dt),

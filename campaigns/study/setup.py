@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from simcore.build import FilterSpec
 from simcore.case import Case, CaseError
 from simcore.cases import load_case
 from simcore.events import (
@@ -61,6 +62,9 @@ class StudyOptions:
     named_units: tuple[int, ...] | None = None  # generator buses; None: the two largest
     grid_code: GridCode = field(default_factory=GridCode)
     scenarios: tuple[str, ...] = ("sm", "vsm", "vsm_coupled", "dvsm")
+    # the converters' filter: per unit of each rating (the paper's 0.2 mH is 1e-4 pu or less at
+    # ACTIVSg2000's 230 and 500 kV generator buses; docs/study.md)
+    filter: FilterSpec = field(default_factory=lambda: FilterSpec(per_unit=True))
 
     def __post_init__(self) -> None:
         for name in ("t_end", "dt", "trip_time"):

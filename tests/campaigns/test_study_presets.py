@@ -15,7 +15,9 @@ def test_activsg2000_presets_sample_the_wscc_parameters(name):
     assert big.grid.case == "activsg2000" and big.grid.replace == "synchronous"
     assert big.grid.renewables == "constant-power"
     assert big.parameters == small.parameters and big.ties == small.ties
-    assert big.gsc == small.gsc
+    # the same converters, with the filter in pu of each rating (the paper's physical one on WSCC)
+    assert big.gsc.model_copy(update={"filter": None}) == small.gsc
+    assert small.gsc.filter is None and big.gsc.filter.per_unit
     assert big.contingency == [LargestInfeedTripSpec(type="largest_infeed_trip", n=1, time=1.0)]
     assert big.simulation == small.simulation and big.criteria == small.criteria
     assert big.n_realisations == 200 and big.chunk_size <= 4

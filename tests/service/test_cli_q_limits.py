@@ -49,3 +49,19 @@ def test_activsg2000_loads_from_the_package_with_its_dyr():
     assert request.case.n_bus == 2000 and request.case.dynamics is not None
     assert request.settings()["case_arg"] == "activsg2000"
     assert request.settings()["dyr"].endswith("ACTIVSg2000.dyr")
+
+
+def test_filter_defaults_to_the_papers_and_per_unit_is_echoed(capsys, tmp_path):
+    """``gsc simulate`` keeps the paper's physical filter by default; ``--filter per-unit``
+    gives every converter x_f = 0.05 pu of its rating, which moves the operating point of the
+    converters' internal nodes (their voltages) but not the power flow."""
+    paper = _run(capsys, tmp_path)
+    assert paper["settings"]["filter"] == {"kind": "paper", "lf_mH": 0.2, "rf_ohm": 0.0,
+                                           "cf_uF": 0.265}
+    per_unit = _run(capsys, tmp_path, "--filter", "per-unit", "--filter-x-pu", "0.08")
+    assert per_unit["settings"]["filter"] == {"kind": "per-unit", "x_pu": 0.08, "r_pu": 0.0,
+                                              "b_pu": 1.5e-4}
+    assert per_unit["power_flow"] == paper["power_flow"]
+    assert per_unit["eigenvalues"] != paper["eigenvalues"]
+    assert main(["simulate", "--filter-x-pu", "-1", *SHORT]) == 2
+    assert "--filter-x-pu" in capsys.readouterr().err

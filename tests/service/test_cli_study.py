@@ -66,3 +66,23 @@ def test_load_model_option(capsys):
     with pytest.raises(SystemExit):
         parse(["study", "run", "--out", "x", "--load-model", "zip"])
     assert "--load-model" in capsys.readouterr().err
+
+
+def test_filter_options():
+    """The study's converters default to the per-unit filter; ``--filter paper`` and the
+    per-unit values are options; contradictory or zero values name the option."""
+    from service.cli import build_parser
+    from service.errors import CLIError
+    from service.study_cmd import options
+
+    parse = build_parser().parse_args
+    flt = options(parse(["study", "run", "--out", "x"])).filter
+    assert flt.per_unit and (flt.x_pu, flt.b_pu) == (0.05, 1.5e-4)
+    assert not options(parse(["study", "run", "--out", "x", "--filter", "paper"])).filter.per_unit
+    flt = options(parse(["study", "run", "--out", "x", "--filter-x-pu", "0.1"])).filter
+    assert flt.per_unit and flt.x_pu == 0.1 and flt.b_pu == 1.5e-4
+    with pytest.raises(CLIError, match="sets the per-unit filter"):
+        options(parse(["study", "run", "--out", "x", "--filter", "paper", "--filter-b-pu", "0"]))
+    with pytest.raises(CLIError, match="must be > 0") as exc:
+        options(parse(["study", "run", "--out", "x", "--filter-x-pu", "0"]))
+    assert exc.value.option == "--filter-x-pu"

@@ -163,6 +163,24 @@ def test_filter_reactance_of_the_bus1_converter(case, pf):
     assert gsc.filt.b[0] == pytest.approx(2 * np.pi * 60 * 0.265e-6 * 16.5**2 / 247.5)
 
 
+def test_a_per_unit_filter_is_the_same_on_every_converter(case, pf):
+    """``per_unit``: x_f, r_f, b_f in pu of each converter's rating, whatever its bus's kV;
+    its defaults are the paper's filter on the 13.8 kV, 128 MVA converter (bus 3)."""
+    M, D, K = np.diag([0.0, 2.0]), np.diag([1.0, 10.0]), np.diag([5.0, 0.0])
+    paper = build_system(case, GSCSpec(M=M, D=D, K=K), pf=pf).model("gsc").filt
+    flt = FilterSpec(per_unit=True)
+    per_unit = build_system(case, GSCSpec(M=M, D=D, K=K, filter=flt), pf=pf).model("gsc").filt
+    np.testing.assert_array_equal(per_unit.x, [0.05] * 3)
+    np.testing.assert_array_equal(per_unit.b, [1.5e-4] * 3)
+    np.testing.assert_array_equal(per_unit.r, [0.0] * 3)
+    assert paper.x[2] == pytest.approx(0.05, rel=0.02) and paper.b[2] == pytest.approx(
+        1.5e-4, rel=0.02)
+    assert flt.to_dict() == {"kind": "per-unit", "x_pu": 0.05, "r_pu": 0.0, "b_pu": 1.5e-4}
+    bad = GSCSpec(M=M, D=D, K=K, filter=FilterSpec(per_unit=True, x_pu=0.0))
+    with pytest.raises(ModelError, match=r"^x_pu: "):
+        build_system(case, bad, pf=pf)
+
+
 @pytest.mark.parametrize("lf_mH", [0.0, -0.1])
 def test_zero_filter_inductance_is_rejected(case, pf, lf_mH):
     spec = GSCSpec(
