@@ -9,11 +9,12 @@ import pytest
 
 from simcore import compiled
 from simcore.build import GSCSpec, build_system
-from simcore.build_machines import MachineSpec
-from simcore.events import BranchOutage, DeviceTrip, GeneratorTrip, LoadStep
+from simcore.build_machines import MachineSpec, builtin_dynamic_data
+from simcore.events import BranchOutage, DeviceTrip, GeneratorTrip, LoadStep, add_import
 from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
 from simcore.linsolve import DenseBatchedSolver
+from simcore.powerflow import solve_power_flow
 from simcore.run import Scenario, simulate
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba is not installed")
@@ -124,33 +125,49 @@ def test_compiled_extrapolation_has_the_bits_of_the_numpy_sum():
 
 
 # ------------------------------------------------------------------ machines and controls
-MACHINE_SPECS = {
-    "classical": MachineSpec("classical"),
-    "two-axis+dc1": MachineSpec("two-axis", exciter="dc1"),
-    "sixth+paper": MachineSpec("sixth", controls="paper"),  # DC1 (Tr = 0), TG1, PSS2
-    "from-data+all": MachineSpec("from-data", exciter="dc1", governor="tg1", pss="pss2",
-                                 saturation=True),
-}
+# One system with every kind the compiled path has (numba compiles one specialisation per
+# combination of kinds, so one combination tests them all for the price of one compilation):
+# G1 classical with a TG1 governor, G2 two-axis and G3 sixth order, each with DC1, TG1 and
+# PSS2, d-axis saturation, a static generator (a 40 MW import at bus 7) and ZIP loads.
+MIXED_KINDS = ("classical", "two-axis", "sixth")
 
 
-def _machine_system(case, pf, spec: MachineSpec, B: int, static=()):
+@pytest.fixture(scope="module")
+def mixed(case):
+    """``(case, pf, spec, static)`` of the every-kind system."""
+    dyn = builtin_dynamic_data("wscc9")
+    machines = tuple(dataclasses.replace(m, kind=k) for m, k in zip(dyn.machines, MIXED_KINDS,
+                                                                    strict=True))
+    data = dataclasses.replace(  # a classical machine has no field winding: no exciter, no PSS
+        dyn, machines=machines, exciters=tuple(e for e in dyn.exciters if e.bus != 1),
+        pss=tuple(p for p in dyn.pss if p.bus != 1))
+    spec = MachineSpec("from-data", exciter="from-data", governor="tg1", pss="from-data",
+                       saturation=True, data=data)
+    with_import, k = add_import(case, 7, 40.0)
+    return with_import, solve_power_flow(with_import), spec, (k,)
+
+
+def _machine_system(mixed, B: int):
+    case, pf, spec, static = mixed
     system = build_system(case, None, B=B, pf=pf, machines=spec, load_model="z",
                           static_generators=static)
     assert compiled.supports(system), [m.name for m in system.models]
     return system
 
 
-@pytest.mark.parametrize("name", list(MACHINE_SPECS))
-def test_machine_residual_and_jacobian_equal_the_numpy_models(case, pf, name):
+def test_the_mixed_system_has_every_compiled_kind(mixed):
+    names = {m.name for m in _machine_system(mixed, 1).models}
+    assert names == set(compiled.KINDS) - {"gsc"}
+
+
+def test_machine_residual_and_jacobian_equal_the_numpy_models(mixed):
     """Every model kind on the compiled path gives the numpy path's residual and Jacobian,
     limits active and not, with a tripped machine and a static generator."""
     rng = np.random.default_rng(3)
     B = 5
-    system = _machine_system(case, pf, MACHINE_SPECS[name], B, static=(1,))
+    system = _machine_system(mixed, B)
     GeneratorTrip(1.0, 3).apply(system)
     LoadStep(1.0, 5, 0.4, 0.3).apply(system)
-    names = {m.name for m in system.models}
-    assert "static_gen" in names
     for limits in (True, False):
         for m in system.models:
             if hasattr(m, "limits_active"):
@@ -172,11 +189,11 @@ def test_machine_residual_and_jacobian_equal_the_numpy_models(case, pf, name):
                                    rtol=1e-12, atol=1e-12)
 
 
-def _machine_run(case, pf, spec, backend: str, margin: float, B: int = 4):
+def _machine_run(mixed, backend: str, margin: float, B: int = 4):
     """Load steps of several sizes, a branch outage and a machine trip; the exciters'
     ceilings ``margin`` above their initial ``vr`` and the governors' 0.1 pu above their
     set-points, so that the limiters act."""
-    system = _machine_system(case, pf, spec, B)
+    system = _machine_system(mixed, B)
     for m in system.models:
         if m.name == "exciter_dc1":
             vr0 = system.x0[0, m.x_idx[:, 1]]
@@ -189,15 +206,15 @@ def _machine_run(case, pf, spec, backend: str, margin: float, B: int = 4):
     return system, integ, integ.run(events)
 
 
-@pytest.mark.parametrize(("name", "margin", "on_limit"), [
-    ("two-axis+dc1", 0.1, True),  # vr reaches its ceiling, every run completes
-    ("sixth+paper", 0.5, False),  # the ceiling is hit and Newton gives up: the same way
-    ("from-data+all", 1.0, False),
+@pytest.mark.parametrize(("margin", "on_limit"), [
+    # the ceilings are hit: two realisations end on them, Newton gives up on the others
+    # (the larger load steps), the same way on both back-ends
+    (0.02, True),
+    (1.0, False),  # the limiters act for a while, every run completes
 ])
-def test_machine_runs_match_the_numpy_integrator(case, pf, name, margin, on_limit):
+def test_machine_runs_match_the_numpy_integrator(mixed, margin, on_limit):
     """Both back-ends give the same trajectories, failures and Newton counts."""
-    runs = {b: _machine_run(case, pf, MACHINE_SPECS[name], b, margin)
-            for b in ("numpy", "compiled")}
+    runs = {b: _machine_run(mixed, b, margin) for b in ("numpy", "compiled")}
     system, integ, res = runs["compiled"]
     assert integ.compiled and not runs["numpy"][1].compiled
     ref = runs["numpy"][2]
@@ -206,11 +223,13 @@ def test_machine_runs_match_the_numpy_integrator(case, pf, name, margin, on_limi
     np.testing.assert_array_equal(res.fail_time, ref.fail_time)
     np.testing.assert_allclose(res.z, ref.z, rtol=1e-10, atol=1e-10)
     assert res.stats.newton_iterations == ref.stats.newton_iterations
-    if on_limit:  # the limiter acted: vr sits on its ceiling
-        assert not res.failed.any()
+    if on_limit:  # the limiter acted: vr sits on its ceiling where the run completed
+        assert res.failed.any() and not res.failed.all()
         dc1 = system.model("exciter_dc1")
         gap = dc1.p["vr_max"] - res.z[:, dc1.x_idx[:, 1]]
-        assert np.any(np.abs(gap) < 1e-6)
+        assert np.all(np.abs(gap[~res.failed]).min(axis=1) < 1e-9)
+    else:
+        assert not res.failed.any()
 
 
 def test_unsupported_models_are_named(case, pf):
@@ -223,16 +242,15 @@ def test_unsupported_models_are_named(case, pf):
         TrapezoidIntegrator(system, IntegratorOptions(backend="compiled"))
 
 
-def test_auto_compiles_machine_grids_from_a_campaign_sized_batch(case, pf):
+def test_auto_compiles_machine_grids_from_a_campaign_sized_batch(case, pf, mixed):
     """``backend="auto"``: converters and loads compiled at any ``B``; machines and controls
     only from ``AUTO_OTHER_KINDS_FROM_B`` realisations (a first compilation per combination of
     kinds would cost a one-realisation run far more than it saves); ``"compiled"`` forces it."""
-    spec = MACHINE_SPECS["two-axis+dc1"]
-    small = _machine_system(case, pf, spec, B=1)
+    small = _machine_system(mixed, B=1)
     assert not compiled.auto_prefers(small)
     assert not TrapezoidIntegrator(small, IntegratorOptions()).compiled
     assert TrapezoidIntegrator(small, IntegratorOptions(backend="compiled")).compiled
-    big = _machine_system(case, pf, spec, B=compiled.AUTO_OTHER_KINDS_FROM_B)
+    big = _machine_system(mixed, B=compiled.AUTO_OTHER_KINDS_FROM_B)
     assert TrapezoidIntegrator(big, IntegratorOptions()).compiled
     gsc = build_system(case, GSCSpec(**get_gsc_preset("vsm").matrices()), B=1, pf=pf)
     assert TrapezoidIntegrator(gsc, IntegratorOptions()).compiled
