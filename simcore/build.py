@@ -6,6 +6,7 @@ The paper's study replaces every synchronous generator by a GSC converter of the
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -238,8 +239,11 @@ def _gfl_parts(layout: Layout, case: Case, units: list, s_gen: np.ndarray,
 
 
 def _labels(prefix: str, buses: list[int]) -> list[str]:
+    """``prefix_BUS``, or ``prefix_BUS_R`` (R: 1-based rank at the bus) where a bus has several."""
+    count = Counter(buses)
+    seen: Counter = Counter()
     out = []
-    for k, bus in enumerate(buses):
-        same = [j for j, b in enumerate(buses) if b == bus]
-        out.append(f"{prefix}_{bus}" if len(same) == 1 else f"{prefix}_{bus}_{same.index(k) + 1}")
+    for bus in buses:
+        seen[bus] += 1
+        out.append(f"{prefix}_{bus}" if count[bus] == 1 else f"{prefix}_{bus}_{seen[bus]}")
     return out

@@ -181,10 +181,12 @@ def simulate(scenario: Scenario, record: bool | list[str] = True,
         observers.append(powers)
         all_names = lay.state_names + lay.algeb_names
         names = all_names if record is True else list(record)
-        unknown = [n for n in names if n not in all_names]
+        position = {n: k for k, n in reversed(list(enumerate(all_names)))}  # first, as index
+        unknown = [n for n in names if n not in position]
         if unknown:
-            raise ValueError(f"record: unknown variables {unknown} (known: {all_names})")
-        cols = np.array([all_names.index(n) for n in names], dtype=int)
+            raise ValueError(f"record: {len(unknown)} unknown variables, e.g. {unknown[:5]} "
+                             f"(the system has {len(all_names)}, e.g. {all_names[:5]})")
+        cols = np.array([position[n] for n in names], dtype=int)
         recorder = TrajectoryRecorder(cols, names, system.angle_vector() > 0)
         observers.append(recorder)
     t0 = time.perf_counter()

@@ -3,6 +3,7 @@
 import dataclasses
 
 import numpy as np
+import pytest
 
 from simcore.build import GSCSpec
 from simcore.events import LoadStep
@@ -52,3 +53,20 @@ def test_screened_failure_reasons_do_not_depend_on_the_batch(case):
     )
     small = simulate(sub, record=False).table()
     np.testing.assert_array_equal(small["failure_reason"], big["failure_reason"][:7])
+
+
+def test_recorded_variables_are_checked_and_named(case):
+    """``record`` takes the layout's names; unknown ones are refused with a count and a few
+    examples, not the whole list (10,000 names on a large grid)."""
+    sc = Scenario(case, GSCSpec(**get_gsc_preset("vsm").matrices()),
+                  integrator=IntegratorOptions(t_end=0.05), events=())
+    r = simulate(sc, record=["v_5", "gsc_2.omega"])
+    assert r.trajectory.names == ["v_5", "gsc_2.omega"]
+    with pytest.raises(ValueError, match=r"record: 2 unknown variables, e\.g\. \['v_99', 'x'\]"):
+        simulate(sc, record=["v_5", "v_99", "x"])
+
+
+def test_labels_rank_the_units_of_a_bus():
+    from simcore.build import _labels
+
+    assert _labels("gsc", [1, 7, 1, 3, 1]) == ["gsc_1_1", "gsc_7", "gsc_1_2", "gsc_3", "gsc_1_3"]
