@@ -159,7 +159,9 @@ def task_echo(spec, shared, indices, **kwargs):
 
 
 def task_sleep(spec, shared, indices, **kwargs):
-    time.sleep(30)
+    # long enough to be running when the tests cancel it or stop waiting for it (at once);
+    # a cancelled task still holds the only worker thread until it returns
+    time.sleep(3)
 
 
 def test_submitter_keys_priorities_resubmits_and_cancel(client, store):
