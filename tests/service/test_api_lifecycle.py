@@ -270,7 +270,8 @@ def test_one_chunk_campaign_moves_in_the_campaign_object_and_the_events(client):
     states = [e["data"] for e in events if e["event"] == "state"]
     before = [s["counts"]["simulated"] for s in states if s["counts"]["done"] == 0]
     assert len(set(before)) > 2, before
-    assert before == sorted(before) and all(0 <= v < n for v in before)
+    # <= n: the last realisation can be reported simulated before its chunk is stored
+    assert before == sorted(before) and all(0 <= v <= n for v in before)
     assert all(s["progress"] == pytest.approx(s["counts"]["simulated"] / n) for s in states)
     end = client.get(f"{API}/campaigns/{cid}", headers=READ).json()
     assert end["state"] == "completed" and end["counts"]["simulated"] == end["counts"]["done"] == n
