@@ -8,13 +8,14 @@ solves are loops over a few dozen numbers, so a realisation costs what its own i
 
 The equations are not restated here: the residual and the Jacobian entries are the models' own
 kernels (the network in simcore.network; GSC converters, ZIP loads, synchronous machines,
-exciters, governors, stabilisers and static generators in simcore.models), the same functions
-the numpy batched path runs over its batch; each model gives its parameters
-(``kernel_params()``) and the positions of its Jacobian entries (``jacobian_positions()``), and
-simcore.compiled_models dispatches to them (one slot per kind). This module adds the step rows,
-the dense assembly and the Newton rules (those of TrapezoidIntegrator._newton_impl; the tests
-run both back-ends). Systems with any other model (:data:`SUPPORTED_MODELS`) or a non-diagonal
-mass matrix use the numpy path (:func:`supports` is False).
+exciters, governors, stabilisers, static generators, grid-following converters and infinite
+buses in simcore.models), the same functions the numpy batched path runs over its batch;
+each model gives its parameters (``kernel_params()``) and the positions of its Jacobian
+entries (``jacobian_positions()``), and simcore.compiled_models dispatches to them (one slot
+per kind). This module adds the step rows, the dense assembly and the Newton rules (those of
+TrapezoidIntegrator._newton_impl; the tests run both back-ends). Systems with any other model
+(:data:`SUPPORTED_MODELS`) or a non-diagonal mass matrix use the numpy path (:func:`supports`
+is False).
 """
 
 from __future__ import annotations
@@ -41,12 +42,9 @@ drop_stale_cache(__file__, _network.__file__, _models.__file__, *_models.DEPENDE
 
 SUPPORTED_MODELS = frozenset(KINDS)
 """Model names the kernel implements (simcore.compiled_models.KINDS)."""
-UNSUPPORTED_WHY = {
-    "gfl": "the grid-following converter's equations are numpy expressions with forward-mode "
-           "derivatives (simcore.models.gfl_regca), not a compiled kernel",
-    "infinite_bus": "the infinite bus has no compiled kernel",
-}
-"""Why a model is not on the compiled path (for messages)."""
+UNSUPPORTED_WHY: dict[str, str] = {}
+"""Why a model is not on the compiled path (for messages; every model of simcore.models is on
+it now, so a model missing from :data:`SUPPORTED_MODELS` gets "no compiled kernel")."""
 
 
 # ---------------------------------------------------------------------------- equations

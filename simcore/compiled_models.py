@@ -20,8 +20,10 @@ import numpy as np
 from simcore.jit import FASTMATH, drop_stale_cache, kernel, numba
 from simcore.models import classical as _classical
 from simcore.models import exciter_dc1 as _dc1
+from simcore.models import gfl_regca as _gfl
 from simcore.models import governor_tg1 as _tg1
 from simcore.models import gsc as _gsc
+from simcore.models import infinite_bus as _ib
 from simcore.models import loads as _loads
 from simcore.models import machine as _machine
 from simcore.models import pss2 as _pss2
@@ -29,8 +31,10 @@ from simcore.models import sixth_order as _sixth
 from simcore.models import static_generator as _static
 from simcore.models import two_axis as _two_axis
 from simcore.models.exciter_dc1 import dc1_jacobian, dc1_residual
+from simcore.models.gfl_regca import gfl_jacobian, gfl_residual
 from simcore.models.governor_tg1 import tg1_jacobian, tg1_residual
 from simcore.models.gsc import gsc_jacobian, gsc_residual
+from simcore.models.infinite_bus import infinite_bus_jacobian, infinite_bus_residual
 from simcore.models.loads import zip_jacobian, zip_residual
 from simcore.models.machine import machine_jacobian, machine_residual
 from simcore.models.pss2 import pss2_jacobian, pss2_residual
@@ -39,12 +43,13 @@ from simcore.models.static_generator import static_gen_residual
 from simcore.models.two_axis import two_axis_jacobian, two_axis_residual
 
 DEPENDENCIES = tuple(m.__file__ for m in (
-    _classical, _dc1, _tg1, _gsc, _loads, _machine, _pss2, _sixth, _static, _two_axis))
+    _classical, _dc1, _tg1, _gsc, _loads, _machine, _pss2, _sixth, _static, _two_axis, _gfl,
+    _ib))
 """The files whose kernels this module inlines (a module inlining it depends on them too)."""
 drop_stale_cache(__file__, *DEPENDENCIES)
 
 KINDS = ("gsc", "zip_load", "classical", "two_axis", "sixth_order", "exciter_dc1",
-         "governor_tg1", "pss2", "static_gen")
+         "governor_tg1", "pss2", "static_gen", "gfl", "infinite_bus")
 """Model names (``Model.name``) the kernel implements, in slot order."""
 
 def _i(*shape) -> np.ndarray:
@@ -196,6 +201,32 @@ def _static_res(b, x, y, a, f, g):
 
 
 @kernel
+def _gfl_res(b, x, y, a, f, g):
+    nb, x_idx, bus, prm, flags, setp, status, scale, vq, iq, vp, ip = a
+    gfl_residual(b, x, y, nb, x_idx, bus, prm, flags, setp, status, scale, vq, iq, vp, ip,
+                 f, g)
+
+
+@kernel
+def _gfl_jac(b, x, y, a, vals):
+    nb, x_idx, bus, prm, flags, setp, status, scale, vq, iq, vp, ip = a
+    gfl_jacobian(b, x, y, nb, x_idx, bus, prm, flags, setp, status, scale, vq, iq, vp, ip,
+                 vals)
+
+
+@kernel
+def _ib_res(b, x, y, a, f, g):
+    nb, bus, y_idx, ref = a
+    infinite_bus_residual(b, x, y, nb, bus, y_idx, ref, f, g)
+
+
+@kernel
+def _ib_jac(b, x, y, a, vals):
+    nb, bus, y_idx, ref = a
+    infinite_bus_jacobian(b, x, y, nb, bus, y_idx, ref, vals)
+
+
+@kernel
 def _no_jac(b, x, y, a, vals):
     """A constant injection: no Jacobian entries."""
 
@@ -207,6 +238,7 @@ def _slot_kernels(kind: str) -> tuple:
         "two_axis": (_two_axis_res, _two_axis_jac), "sixth_order": (_sixth_res, _sixth_jac),
         "exciter_dc1": (_dc1_res, _dc1_jac), "governor_tg1": (_tg1_res, _tg1_jac),
         "pss2": (_pss2_res, _pss2_jac), "static_gen": (_static_res, _no_jac),
+        "gfl": (_gfl_res, _gfl_jac), "infinite_bus": (_ib_res, _ib_jac),
     }[kind]
 
 
@@ -285,9 +317,9 @@ if numba is not None:
                 J[rows[k], cols[k]] += vals[k]
         return impl
 
-(_R_GSC, _R_ZIP, _R_CL, _R_TA, _R_SO, _R_DC1, _R_TG1, _R_PSS, _R_SG) = (
+(_R_GSC, _R_ZIP, _R_CL, _R_TA, _R_SO, _R_DC1, _R_TG1, _R_PSS, _R_SG, _R_GFL, _R_IB) = (
     _residual_on_slot(_slot_kernels(k)[0]) for k in KINDS)
-(_J_GSC, _J_ZIP, _J_CL, _J_TA, _J_SO, _J_DC1, _J_TG1, _J_PSS, _J_SG) = (
+(_J_GSC, _J_ZIP, _J_CL, _J_TA, _J_SO, _J_DC1, _J_TG1, _J_PSS, _J_SG, _J_GFL, _J_IB) = (
     _jacobian_on_slot(_slot_kernels(k)[1]) for k in KINDS)
 
 
@@ -303,6 +335,8 @@ def models_residual(b, x, y, m, f, g):
     _R_TG1(b, x, y, m[6], f, g)
     _R_PSS(b, x, y, m[7], f, g)
     _R_SG(b, x, y, m[8], f, g)
+    _R_GFL(b, x, y, m[9], f, g)
+    _R_IB(b, x, y, m[10], f, g)
 
 
 @kernel
@@ -318,13 +352,16 @@ def models_jacobian(b, x, y, m, vals):
     _J_TG1(b, x, y, m[6], vals[6])
     _J_PSS(b, x, y, m[7], vals[7])
     _J_SG(b, x, y, m[8], vals[8])
+    _J_GFL(b, x, y, m[9], vals[9])
+    _J_IB(b, x, y, m[10], vals[10])
 
 
 @kernel
 def jacobian_scratch(m):
     """The value arrays :func:`models_jacobian` writes, one per slot."""
     return (_values(m[0]), _values(m[1]), _values(m[2]), _values(m[3]), _values(m[4]),
-            _values(m[5]), _values(m[6]), _values(m[7]), _values(m[8]))
+            _values(m[5]), _values(m[6]), _values(m[7]), _values(m[8]), _values(m[9]),
+            _values(m[10]))
 
 
 @kernel
@@ -339,3 +376,5 @@ def models_scatter(m, vals, J):
     _scatter_slot(m[6], vals[6], J)
     _scatter_slot(m[7], vals[7], J)
     _scatter_slot(m[8], vals[8], J)
+    _scatter_slot(m[9], vals[9], J)
+    _scatter_slot(m[10], vals[10], J)

@@ -33,16 +33,19 @@ Imax)``, ``Iqmax = sqrt(max(Imax^2 - Ipcmd^2, 0))``. Output (REGC_A): ``Ipout = 
 Limits, the dip flag and the freeze are chosen at every residual evaluation;
 ``limits_active = False`` linearises without any of them (small-signal analysis). A time
 constant 0 makes its state algebraic (``0 = u - x``; such a state is not frozen).
-The residual and the Jacobian come from one evaluation with forward derivatives
-(:class:`_D`), so the equations live in :meth:`GFLModel._equations` only.
+The equations are written once, in the compiled kernel :func:`_device` (one converter of one
+realisation, with its forward derivatives with respect to ``v, theta`` and its own states):
+the numpy batched path (:class:`~simcore.models.blocks.KernelEvaluation`), the injection and
+the compiled Newton kernel (simcore.compiled) call it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from simcore.dae import Block, EvalContext, Layout
-from simcore.models.blocks import BlockBuilder
+from simcore.dae import Block, Layout
+from simcore.jit import kernel, njit
+from simcore.models.blocks import BlockBuilder, KernelEvaluation, kernel_rows
 from simcore.models.gfl_params import GFLParams
 
 V_FLOOR = 0.01  # pu: vp = max(v, V_FLOOR)
@@ -52,101 +55,7 @@ MASS = {"vt": "Trv", "pe": "Tp", "s4": "Tiq", "pord": "Tpord", "ip": "Tg", "iq":
         "vl": "Tfltr"}
 
 
-class _D:
-    """A value ``(b, n)`` with its partial derivatives ``{variable: (b, n)}``."""
-
-    __slots__ = ("d", "v")
-
-    def __init__(self, v, d=None):
-        self.v = v
-        self.d = d or {}
-
-    def _lin(self, other, a: float, c: float) -> _D:  # a * self + c * other
-        if not isinstance(other, _D):
-            return _D(a * self.v + c * other, {k: a * g for k, g in self.d.items()})
-        d = {k: a * g for k, g in self.d.items()}
-        for k, g in other.d.items():
-            d[k] = d[k] + c * g if k in d else c * g
-        return _D(a * self.v + c * other.v, d)
-
-    def __add__(self, o):
-        return self._lin(o, 1.0, 1.0)
-
-    __radd__ = __add__
-
-    def __sub__(self, o):
-        return self._lin(o, 1.0, -1.0)
-
-    def __rsub__(self, o):
-        return self._lin(o, -1.0, 1.0)
-
-    def __neg__(self):
-        return self.scale(-1.0)
-
-    def scale(self, s) -> _D:
-        return _D(s * self.v, {k: s * g for k, g in self.d.items()})
-
-    def __mul__(self, o):
-        if not isinstance(o, _D):
-            return self.scale(o)
-        d = {k: g * o.v for k, g in self.d.items()}
-        for k, g in o.d.items():
-            d[k] = d[k] + self.v * g if k in d else self.v * g
-        return _D(self.v * o.v, d)
-
-    __rmul__ = __mul__
-
-    def __truediv__(self, o):
-        if not isinstance(o, _D):
-            return self.scale(1.0 / o)
-        return self * o.inv()
-
-    def inv(self) -> _D:
-        return _D(1.0 / self.v, {k: -g / self.v**2 for k, g in self.d.items()})
-
-    def func(self, value, slope) -> _D:
-        """``f(self)`` given ``f``'s value and slope at ``self.v``."""
-        return _D(value, {k: slope * g for k, g in self.d.items()})
-
-    def where(self, mask, other) -> _D:
-        """``self`` where ``mask``, ``other`` elsewhere."""
-        other = other if isinstance(other, _D) else _D(np.broadcast_to(other, self.v.shape))
-        d = {}
-        for k in set(self.d) | set(other.d):
-            a, c = self.d.get(k, 0.0), other.d.get(k, 0.0)
-            d[k] = np.where(mask, a, c)
-        return _D(np.where(mask, self.v, other.v), d)
-
-
-def _clip_lo_first(u: _D, lo, hi, active: bool) -> _D:
-    """``min(max(u, lo), hi)``: ``hi`` wins where ``lo > hi``."""
-    if not active:
-        return u
-    lo = lo if isinstance(lo, _D) else _D(np.broadcast_to(lo, u.v.shape))
-    hi = hi if isinstance(hi, _D) else _D(np.broadcast_to(hi, u.v.shape))
-    w = u.where(u.v >= lo.v, lo)
-    return w.where(w.v <= hi.v, hi)
-
-
-def _sqrt_pos(u: _D) -> _D:
-    """``sqrt(max(u, 0))`` (slope 0 at and below 0)."""
-    pos = u.v > 0
-    r = np.sqrt(np.where(pos, u.v, 0.0))
-    return u.func(r, np.where(pos, 0.5 / np.where(pos, r, 1.0), 0.0))
-
-
-def _piecewise(u: _D, xs, ys) -> _D:
-    """Piecewise-linear ``ys(xs)`` (one table ``(k,)`` for every device) at ``u``, flat
-    outside ``[xs[0], xs[-1]]``; the slope is 0 outside and on flat segments."""
-    x, y = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
-    val = np.interp(u.v, x, y)
-    seg = np.clip(np.searchsorted(x, u.v, side="right") - 1, 0, x.size - 2)
-    slopes = np.diff(y) / np.diff(x)
-    inside = (u.v > x[0]) & (u.v < x[-1])
-    return u.func(val, np.where(inside, slopes[seg], 0.0))
-
-
-class GFLModel:
+class GFLModel(KernelEvaluation):
     """All grid-following converters of a system (one control mode and PLL option for all).
 
     ``bus_pos`` (n,), ``s_n`` (n,) MVA ratings, ``params`` a :class:`GFLParams`, ``B`` the
@@ -179,12 +88,6 @@ class GFLModel:
     # --- layout helpers -------------------------------------------------------------------
     def col(self, state: str) -> np.ndarray:
         return self.x_idx[:, self.STATES.index(state)]
-
-    def _var_cols(self) -> dict[str, np.ndarray]:
-        lay = self.layout
-        cols = {"v": lay.v_col(self.bus_pos), "theta": lay.theta_col(self.bus_pos)}
-        cols.update({s: self.col(s) for s in self.STATES})
-        return cols
 
     def angle_columns(self) -> np.ndarray:
         """The PLL angles move with a uniform shift of all angles."""
@@ -231,143 +134,39 @@ class GFLModel:
                 "th": theta[self.bus_pos], "w": np.zeros(self.n)}
         return np.stack([cols[s] for s in self.STATES], axis=-1)
 
-    # --- equations ------------------------------------------------------------------------
-    def _equations(self, ctx: EvalContext, derivs: bool):
-        """Right-hand sides ``{state: _D}`` and the injection ``(P, Q)`` (pu MBASE, as _D)."""
-        p, lim = self.params, self.limits_active
-        sel = ctx.sel
-        sp = self.setpoints if ctx.full else {k: a[sel] for k, a in self.setpoints.items()}
-        b = ctx.x.shape[0]
-        one = np.ones((b, self.n))
+    # --- compiled equations (kernels below) -----------------------------------------------
+    def kernel_params(self) -> tuple:
+        """The arguments of :func:`gfl_residual` after ``b, x, y``: ``(n_bus, x_idx, bus, prm,
+        flags, setp, status, scale, vq, iq, vp, ip)``; ``prm`` the parameters
+        (:data:`KERNEL_PARAMS`), ``flags`` the options (:data:`FLAGS`), ``setp (B, n, 5)``
+        the set-points (:data:`SETPOINTS`, re-read at every call: an event may replace them),
+        ``status`` the model's own array (a trip shows at once), ``vq .. ip`` the VDL tables."""
+        p = self.params
+        prm = np.array([float(getattr(p, k)) for k in KERNEL_PARAMS])
+        flags = np.array([Q_CODES[p.q_control], int(p.pq_priority == "p"), int(p.pll),
+                          int(p.lvplsw), int(p.vdl), int(bool(self.limits_active))],
+                         dtype=np.int64)
+        setp = np.ascontiguousarray(np.stack(
+            [np.broadcast_to(self.setpoints[k], (self.B, self.n)) for k in SETPOINTS], -1),
+            dtype=float)
+        tables = tuple(np.asarray(getattr(p, k), dtype=float)
+                       for k in ("vq_points", "iq_points", "vp_points", "ip_points"))
+        return (self.layout.n_bus, np.ascontiguousarray(self.x_idx, dtype=np.int64),
+                self.bus_pos.astype(np.int64), prm, flags, setp, self.status,
+                np.ascontiguousarray(self.scale, dtype=float), *tables)
 
-        def var(name, values):
-            return _D(values, {name: one} if derivs else {})
-
-        v = var("v", ctx.v[:, self.bus_pos])
-        theta = var("theta", ctx.theta[:, self.bus_pos])
-        xs = {s: var(s, ctx.x[:, self.col(s)]) for s in self.STATES}
-        vt, ip, iq = xs["vt"], xs["ip"], xs["iq"]
-        dip = ((v.v < p.v_dip) | (v.v > p.v_up)) if lim else np.zeros((b, self.n), bool)
-        vp = v.where(v.v > V_FLOOR, V_FLOOR) if lim else v
-        # --- REGC_A output (states and terminal voltage only)
-        dv_hv = (v - p.volim) * p.khv
-        hvg = dv_hv.where(dv_hv.v > 0, 0.0) if lim else _D(np.zeros((b, self.n)))
-        iqout = iq - hvg
-        if lim:
-            iqout = iqout.where(iqout.v > p.iolim, p.iolim)
-        if lim:
-            lvg = _piecewise(v, (p.lvpnt0, p.lvpnt1), (0.0, 1.0))
-            ipout = ip * lvg
-        else:
-            ipout = ip
-        if p.pll:
-            e = theta - xs["th"]
-            c, s = e.func(np.cos(e.v), -np.sin(e.v)), e.func(np.sin(e.v), np.cos(e.v))
-            pe = v * (ipout * c - iqout * s)
-            qe = v * (ipout * s + iqout * c)
-        else:
-            pe, qe = v * ipout, v * iqout
-        # --- REEC_A: reactive path
-        qref = xs["pe"] * sp["tan_phi"] if p.q_control == "pf" else _D(sp["q_ref"])
-        qref = _clip_lo_first(qref, p.q_min, p.q_max, lim)
-        if p.vdl:
-            iq_lim_v = _piecewise(vt, p.vq_points, p.iq_points)
-            ip_lim_v = _piecewise(vt, p.vp_points, p.ip_points)
-            iq_lim_v = iq_lim_v.where(iq_lim_v.v < p.i_max, p.i_max)
-            ip_lim_v = ip_lim_v.where(ip_lim_v.v < p.i_max, p.i_max)
-        else:
-            iq_lim_v = ip_lim_v = _D(np.full((b, self.n), p.i_max))
-        verr = _D(sp["v_ref"]) - vt
-        if p.kc:  # reactive droop (REPC_A VCmpFlag = 0 style) on the unit's own Q
-            verr = verr - (qe - sp["q_ref"]) * p.kc
-        pord_lim = _clip_lo_first(xs["pord"], p.p_min, p.p_max, lim)
-        ip_raw = pord_lim / vp
-        if p.pq_priority == "p":
-            ipmax = ip_lim_v
-            ipcmd = _clip_lo_first(ip_raw, 0.0, ipmax, lim)
-            iqmax = _sqrt_pos(p.i_max**2 - ipcmd * ipcmd) if lim else None
-        else:
-            iqmax = iq_lim_v if lim else None
-        if p.q_control == "v":
-            qsel = verr * p.kvp + xs["xv"]
-            if lim:
-                qsel = _clip_lo_first(qsel, -iqmax, iqmax, True)
-        else:
-            qsel = xs["s4"]
-        err0 = _D(sp["v_ref0"]) - vt
-        db = (err0 - p.dbd2).where(err0.v > p.dbd2,
-                                   (err0 - p.dbd1).where(err0.v < p.dbd1, 0.0))
-        iqinj = _clip_lo_first(db * p.kqv, p.iql1, p.iqh1, lim).where(dip, 0.0)
-        iqcmd = qsel + iqinj
-        if lim:
-            iqcmd = _clip_lo_first(iqcmd, -iqmax, iqmax, True)
-        if p.pq_priority == "q":
-            ipmax = _sqrt_pos(p.i_max**2 - iqcmd * iqcmd)
-            ipcmd = _clip_lo_first(ip_raw, 0.0, ipmax, lim) if lim else ip_raw
-        # --- right-hand sides
-        f: dict[str, _D] = {}
-        f["vt"] = v - vt
-        f["pe"] = pe - xs["pe"]
-        s4_in = qref / vp
-        f["s4"] = s4_in - xs["s4"]
-        xv_rate = verr * p.kvi
-        if lim and p.q_control == "v":  # conditional integration at the PI output limits
-            raw = verr * p.kvp + xs["xv"]
-            stop = ((raw.v >= iqmax.v) & (xv_rate.v > 0)) | ((raw.v <= -iqmax.v) & (xv_rate.v < 0))
-            xv_rate = xv_rate.where(~stop, 0.0)
-        f["xv"] = xv_rate if p.q_control == "v" else -xs["xv"]
-        pord_rate = _D(sp["p_ref"]) - xs["pord"]
-        if lim:  # anti-windup on [p_min, p_max]
-            stop = (((xs["pord"].v >= p.p_max) & (pord_rate.v > 0))
-                    | ((xs["pord"].v <= p.p_min) & (pord_rate.v < 0)))
-            pord_rate = pord_rate.where(~stop, 0.0)
-        f["pord"] = pord_rate
-        ip_rate = ipcmd - ip
-        iq_rate = iqcmd - iq
-        if lim:
-            ip_rate = ip_rate.where(ip_rate.v < p.tg * p.rrpwr, p.tg * p.rrpwr)
-            if p.lvplsw:
-                lvpl = _piecewise(xs["vl"], (p.zerox, p.brkpt), (0.0, p.lvpl1))
-                lvpl = lvpl.where(xs["vl"].v < p.brkpt, 1e4)  # no limit above brkpt
-                over = (ip.v >= lvpl.v) & (ip_rate.v > 0)
-                pull = lvpl - ip
-                ip_rate = ip_rate.where(~over, pull.where(pull.v < 0, 0.0))
-            iq_rate = _clip_lo_first(iq_rate, p.tg * p.iqrmin, p.tg * p.iqrmax, True)
-        f["ip"], f["iq"] = ip_rate, iq_rate
-        f["vl"] = v - xs["vl"]
-        if p.pll:
-            vq = v * s
-            f["th"] = vq * p.kp_pll + xs["w"]
-            f["w"] = vq * p.ki_pll
-        if lim:  # voltage-dip freeze of the REEC_A states with a lag (T > 0)
-            for name, tkey in (("s4", "tiq"), ("pord", "tpord")):
-                if getattr(p, tkey) > 0:
-                    f[name] = f[name].where(~dip, 0.0)
-            if p.q_control == "v":
-                f["xv"] = f["xv"].where(~dip, 0.0)
-        return f, pe, qe
-
-    def residual(self, ctx: EvalContext) -> None:
-        f, pe, qe = self._equations(ctx, derivs=False)
-        for s in self.STATES:
-            ctx.f[:, self.col(s)] = f[s].v
-        st = self.status[ctx.sel] * self.scale
-        ctx.add_bus_power_real(self.bus_pos, st * pe.v, st * qe.v)
-
-    def jacobian(self, ctx: EvalContext) -> list[Block]:
-        f, pe, qe = self._equations(ctx, derivs=True)
-        cols = self._var_cols()
-        lay = self.layout
-        st = self.status[ctx.sel] * self.scale
-        # every (row, variable) pair, zeros included: the pattern is the same at every call
-        entries = []
-        for s in self.STATES:
-            for k, c in cols.items():
-                entries.append((self.col(s), c, f[s].d.get(k, 0.0)))
-        for row, out in ((lay.p_row(self.bus_pos), pe), (lay.q_row(self.bus_pos), qe)):
-            for k, c in cols.items():
-                entries.append((row, c, st * out.d.get(k, 0.0)))
-        return self._builder.blocks(entries, ctx.x.shape[0])
+    def jacobian_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every (row, variable) pair, zeros included (the pattern does not depend on the
+        branches): rows the states then the bus's P and Q, variables ``v, theta`` then the
+        states; entry-major, as :func:`gfl_jacobian` writes them."""
+        if getattr(self, "_pos", None) is None:
+            lay = self.layout
+            states = [self.col(s) for s in self.STATES]
+            rows = [*states, lay.p_row(self.bus_pos), lay.q_row(self.bus_pos)]
+            cols = [lay.v_col(self.bus_pos), lay.theta_col(self.bus_pos), *states]
+            self._pos = (np.concatenate([r for r in rows for _ in cols]).astype(np.int64),
+                         np.concatenate([c for _ in rows for c in cols]).astype(np.int64))
+        return self._pos
 
     def mass_blocks(self, B: int) -> list[Block]:
         out = []
@@ -402,8 +201,400 @@ class GFLModel:
         """``P + jQ`` of every converter into its bus, ``(b, n)`` pu system base, at
         ``x (b, nx)``, ``y (b, ny)`` (realisations ``sel``, default all in order)."""
         sel = np.arange(x.shape[0]) if sel is None else np.asarray(sel)
-        full = sel.size == self.B and bool(np.all(sel == np.arange(self.B)))
-        ctx = EvalContext(x=x, y=y, sel=sel, layout=self.layout, full=full)
-        _, pe, qe = self._equations(ctx, derivs=False)
-        st = self.status[sel] * self.scale
-        return st * (pe.v + 1j * qe.v)
+        out = np.empty((x.shape[0], self.n, 2))
+        _injection_batch(kernel_rows(sel), np.ascontiguousarray(x, dtype=float),
+                         np.ascontiguousarray(y, dtype=float), *self.kernel_params(), out)
+        return out[..., 0] + 1j * out[..., 1]
+
+
+# ---------------------------------------------------------------------------- kernels
+# One converter ``k`` of realisation ``b``; parameters GFLModel.kernel_params. The derivatives
+# are forward mode: row ``r`` of the scratch ``G (N_ROWS, n_var)`` holds the gradient of
+# intermediate ``r`` with respect to the variables ``v, theta`` and the states (columns in
+# that order; the rows of the variables themselves are the identity). With ``d`` False the
+# gradients are skipped (``G`` may be any 2-D array).
+KERNEL_PARAMS = ("volim", "khv", "iolim", "lvpnt0", "lvpnt1", "q_min", "q_max", "i_max", "kc",
+                 "p_min", "p_max", "kvp", "kvi", "dbd1", "dbd2", "kqv", "iql1", "iqh1",
+                 "v_dip", "v_up", "tg", "rrpwr", "zerox", "brkpt", "lvpl1", "iqrmin",
+                 "iqrmax", "kp_pll", "ki_pll", "tiq", "tpord")
+(VOLIM, KHV, IOLIM, LVPNT0, LVPNT1, QMIN, QMAX, IMAX, KC, PMIN, PMAX, KVP, KVI, DBD1, DBD2,
+ KQV, IQL1, IQH1, VDIP, VUP, TG, RRPWR, ZEROX, BRKPT, LVPL1, IQRMIN, IQRMAX, KP_PLL, KI_PLL,
+ TIQ, TPORD) = range(len(KERNEL_PARAMS))
+FLAGS = ("q_control", "p_priority", "pll", "lvplsw", "vdl", "limits")
+Q_CODES = {"q": 0, "pf": 1, "v": 2}  # flags[0]
+F_QC, F_PPRIO, F_PLL, F_LVPLSW, F_VDL, F_LIM = range(len(FLAGS))
+SETPOINTS = ("p_ref", "q_ref", "tan_phi", "v_ref", "v_ref0")
+S_PREF, S_QREF, S_TAN, S_VREF, S_VREF0 = range(len(SETPOINTS))
+# gradient rows: the variables (v, theta, the states in BASE_STATES + PLL_STATES order), then
+# the intermediates
+C_V, C_THETA, C_VT, C_PE, C_S4, C_XV, C_PORD, C_IP, C_IQ, C_VL, C_TH, C_W = range(12)
+(R_ZERO, R_VP, R_HVG, R_IQOUT, R_IPOUT, R_E, R_PE, R_QE, R_QREF, R_IQLV, R_IPLV, R_VERR,
+ R_PORDL, R_IPRAW, R_IPCMD, R_IQMAX, R_NIQMAX, R_RAW, R_QSEL, R_DB, R_IQINJ, R_IQCMD, R_IPMAX,
+ R_LVPL) = range(12, 36)
+R_F = 36  # the right-hand sides: rows R_F + state index
+N_ROWS = R_F + 10
+
+
+@njit
+def _lin(G, r, a, i, c, j, d):
+    """``G[r] = a G[i] + c G[j]``."""
+    if d:
+        for q in range(G.shape[1]):
+            G[r, q] = a * G[i, q] + c * G[j, q]
+
+
+@njit
+def _copy(G, r, i, d):
+    if d:
+        for q in range(G.shape[1]):
+            G[r, q] = G[i, q]
+
+
+@njit
+def _scale(G, r, a, i, d):
+    if d:
+        for q in range(G.shape[1]):
+            G[r, q] = a * G[i, q]
+
+
+@njit
+def _clip(G, r, u, lo, r_lo, hi, r_hi, d):
+    """``min(max(u, lo), hi)`` of ``u`` (gradient row ``r``, overwritten) with bounds of
+    gradient rows ``r_lo, r_hi``: ``hi`` wins where ``lo > hi``."""
+    w = u
+    if not (u >= lo):
+        w = lo
+        _copy(G, r, r_lo, d)
+    if not (w <= hi):
+        w = hi
+        _copy(G, r, r_hi, d)
+    return w
+
+
+@njit
+def _sqrt_pos(G, r, u, i, d):
+    """``sqrt(max(u, 0))`` of ``u`` (gradient row ``i``) into row ``r``; slope 0 at and
+    below 0."""
+    if u > 0:
+        s = np.sqrt(u)
+        _scale(G, r, 0.5 / s, i, d)
+        return s
+    _copy(G, r, R_ZERO, d)
+    return 0.0
+
+
+@njit
+def _interp(u, xs, ys):
+    """Piecewise-linear ``ys(xs)`` at ``u`` and its slope: flat outside ``[xs[0], xs[-1]]``
+    (slope 0 there and on the end points), as ``np.interp``."""
+    m = xs.shape[0]
+    if u <= xs[0]:
+        return ys[0], 0.0
+    if u >= xs[m - 1]:
+        return ys[m - 1], 0.0
+    if u != u:
+        return u, 0.0
+    j = 0
+    while j < m - 2 and xs[j + 1] <= u:
+        j += 1
+    slope = (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j])
+    return ys[j] + slope * (u - xs[j]), slope
+
+
+@njit
+def _ramp(u, x0, x1, y1):
+    """:func:`_interp` of the two-point table ``(x0, 0), (x1, y1)``."""
+    if u <= x0:
+        return 0.0, 0.0
+    if u >= x1:
+        return y1, 0.0
+    if u != u:
+        return u, 0.0
+    slope = y1 / (x1 - x0)
+    return slope * (u - x0), slope
+
+
+@njit
+def _device(b, k, x, y, nb, x_idx, bus, p, flags, setp, vq_t, iq_t, vp_t, ip_t, G, d, fv):
+    """The right-hand sides of converter ``k`` into ``fv (ns,)`` (gradients in rows ``R_F +
+    s``); returns its ``(P, Q)`` (pu MBASE; gradients in rows ``R_PE, R_QE``). The
+    specification is the module docstring."""
+    lim = flags[F_LIM] != 0
+    qc = flags[F_QC]
+    pll = flags[F_PLL] != 0
+    ns = x_idx.shape[1]
+    if d:
+        for r in range(G.shape[0]):
+            for q in range(G.shape[1]):
+                G[r, q] = 0.0
+        for j in range(2 + ns):
+            G[j, j] = 1.0
+    v = y[nb + bus[k]]
+    theta = y[bus[k]]
+    vt, pe_s, s4, xv = x[x_idx[k, 0]], x[x_idx[k, 1]], x[x_idx[k, 2]], x[x_idx[k, 3]]
+    pord, ip, iq, vl = x[x_idx[k, 4]], x[x_idx[k, 5]], x[x_idx[k, 6]], x[x_idx[k, 7]]
+    sp = setp[b, k]
+    dip = lim and (v < p[VDIP] or v > p[VUP])
+    vp = v
+    _copy(G, R_VP, C_V, d)
+    if lim and not (v > V_FLOOR):
+        vp = V_FLOOR
+        _copy(G, R_VP, R_ZERO, d)
+    # --- REGC_A output (states and terminal voltage only)
+    iqout = iq
+    ipout = ip
+    _copy(G, R_IQOUT, C_IQ, d)
+    _copy(G, R_IPOUT, C_IP, d)
+    if lim:
+        dv_hv = (v - p[VOLIM]) * p[KHV]
+        hvg = 0.0
+        _copy(G, R_HVG, R_ZERO, d)
+        if dv_hv > 0:
+            hvg = dv_hv
+            _scale(G, R_HVG, p[KHV], C_V, d)
+        iqout = iq - hvg
+        _lin(G, R_IQOUT, 1.0, C_IQ, -1.0, R_HVG, d)
+        if not (iqout > p[IOLIM]):
+            iqout = p[IOLIM]
+            _copy(G, R_IQOUT, R_ZERO, d)
+        lvg, lvg_slope = _ramp(v, p[LVPNT0], p[LVPNT1], 1.0)
+        ipout = ip * lvg
+        _lin(G, R_IPOUT, lvg, C_IP, ip * lvg_slope, C_V, d)
+    c, s = 1.0, 0.0
+    if pll:
+        e = theta - x[x_idx[k, 8]]
+        c, s = np.cos(e), np.sin(e)
+        _lin(G, R_E, 1.0, C_THETA, -1.0, C_TH, d)
+    pe = v * (ipout * c - iqout * s)
+    qe = v * (ipout * s + iqout * c)
+    if d:
+        for q in range(G.shape[1]):
+            dip_q, diq_q, de = G[R_IPOUT, q], G[R_IQOUT, q], G[R_E, q]
+            G[R_PE, q] = ((ipout * c - iqout * s) * G[C_V, q]
+                          + v * (c * dip_q - s * diq_q) - qe * de)
+            G[R_QE, q] = ((ipout * s + iqout * c) * G[C_V, q]
+                          + v * (s * dip_q + c * diq_q) + pe * de)
+    # --- REEC_A: reactive path
+    qref = sp[S_QREF]
+    _copy(G, R_QREF, R_ZERO, d)
+    if qc == 1:
+        qref = pe_s * sp[S_TAN]
+        _scale(G, R_QREF, sp[S_TAN], C_PE, d)
+    if lim:
+        qref = _clip(G, R_QREF, qref, p[QMIN], R_ZERO, p[QMAX], R_ZERO, d)
+    iq_lim_v = ip_lim_v = p[IMAX]
+    _copy(G, R_IQLV, R_ZERO, d)
+    _copy(G, R_IPLV, R_ZERO, d)
+    if flags[F_VDL] != 0:
+        iq_lim_v, slope = _interp(vt, vq_t, iq_t)
+        _scale(G, R_IQLV, slope, C_VT, d)
+        if not (iq_lim_v < p[IMAX]):
+            iq_lim_v = p[IMAX]
+            _copy(G, R_IQLV, R_ZERO, d)
+        ip_lim_v, slope = _interp(vt, vp_t, ip_t)
+        _scale(G, R_IPLV, slope, C_VT, d)
+        if not (ip_lim_v < p[IMAX]):
+            ip_lim_v = p[IMAX]
+            _copy(G, R_IPLV, R_ZERO, d)
+    verr = sp[S_VREF] - vt
+    _scale(G, R_VERR, -1.0, C_VT, d)
+    if p[KC] != 0.0:  # reactive droop (REPC_A VCmpFlag = 0 style) on the unit's own Q
+        verr = verr - (qe - sp[S_QREF]) * p[KC]
+        _lin(G, R_VERR, 1.0, R_VERR, -p[KC], R_QE, d)
+    pord_lim = pord
+    _copy(G, R_PORDL, C_PORD, d)
+    if lim:
+        pord_lim = _clip(G, R_PORDL, pord, p[PMIN], R_ZERO, p[PMAX], R_ZERO, d)
+    ip_raw = pord_lim / vp
+    _lin(G, R_IPRAW, 1.0 / vp, R_PORDL, -pord_lim / (vp * vp), R_VP, d)
+    ipcmd = ip_raw
+    _copy(G, R_IPCMD, R_IPRAW, d)
+    iqmax = 0.0
+    imax2 = p[IMAX] * p[IMAX]
+    if flags[F_PPRIO] != 0:
+        if lim:
+            ipcmd = _clip(G, R_IPCMD, ip_raw, 0.0, R_ZERO, ip_lim_v, R_IPLV, d)
+            _scale(G, R_IQMAX, -2.0 * ipcmd, R_IPCMD, d)  # of imax^2 - ipcmd^2
+            iqmax = _sqrt_pos(G, R_IQMAX, imax2 - ipcmd * ipcmd, R_IQMAX, d)
+    elif lim:
+        iqmax = iq_lim_v
+        _copy(G, R_IQMAX, R_IQLV, d)
+    _scale(G, R_NIQMAX, -1.0, R_IQMAX, d)
+    raw = 0.0
+    if qc == 2:
+        raw = verr * p[KVP] + xv
+        _lin(G, R_RAW, p[KVP], R_VERR, 1.0, C_XV, d)
+        qsel = raw
+        _copy(G, R_QSEL, R_RAW, d)
+        if lim:
+            qsel = _clip(G, R_QSEL, raw, -iqmax, R_NIQMAX, iqmax, R_IQMAX, d)
+    else:
+        qsel = s4
+        _copy(G, R_QSEL, C_S4, d)
+    iqinj = 0.0
+    _copy(G, R_IQINJ, R_ZERO, d)
+    if dip:
+        err0 = sp[S_VREF0] - vt
+        db = 0.0
+        _copy(G, R_DB, R_ZERO, d)
+        if err0 > p[DBD2]:
+            db = err0 - p[DBD2]
+            _scale(G, R_DB, -1.0, C_VT, d)
+        elif err0 < p[DBD1]:
+            db = err0 - p[DBD1]
+            _scale(G, R_DB, -1.0, C_VT, d)
+        _scale(G, R_IQINJ, p[KQV], R_DB, d)
+        iqinj = _clip(G, R_IQINJ, db * p[KQV], p[IQL1], R_ZERO, p[IQH1], R_ZERO, d)
+    iqcmd = qsel + iqinj
+    _lin(G, R_IQCMD, 1.0, R_QSEL, 1.0, R_IQINJ, d)
+    if lim:
+        iqcmd = _clip(G, R_IQCMD, iqcmd, -iqmax, R_NIQMAX, iqmax, R_IQMAX, d)
+    if flags[F_PPRIO] == 0 and lim:
+        _scale(G, R_IPMAX, -2.0 * iqcmd, R_IQCMD, d)  # of imax^2 - iqcmd^2
+        ipmax = _sqrt_pos(G, R_IPMAX, imax2 - iqcmd * iqcmd, R_IPMAX, d)
+        ipcmd = _clip(G, R_IPCMD, ip_raw, 0.0, R_ZERO, ipmax, R_IPMAX, d)
+    # --- right-hand sides
+    fv[0] = v - vt
+    _lin(G, R_F + 0, 1.0, C_V, -1.0, C_VT, d)
+    fv[1] = pe - pe_s
+    _lin(G, R_F + 1, 1.0, R_PE, -1.0, C_PE, d)
+    fv[2] = qref / vp - s4
+    if d:
+        for q in range(G.shape[1]):
+            G[R_F + 2, q] = G[R_QREF, q] / vp - qref / (vp * vp) * G[R_VP, q] - G[C_S4, q]
+    if qc == 2:
+        rate = verr * p[KVI]
+        _scale(G, R_F + 3, p[KVI], R_VERR, d)
+        if lim and (((raw >= iqmax) and (rate > 0)) or ((raw <= -iqmax) and (rate < 0))):
+            rate = 0.0  # conditional integration at the PI output limits
+            _copy(G, R_F + 3, R_ZERO, d)
+        fv[3] = rate
+    else:
+        fv[3] = -xv
+        _scale(G, R_F + 3, -1.0, C_XV, d)
+    rate = sp[S_PREF] - pord
+    _scale(G, R_F + 4, -1.0, C_PORD, d)
+    if lim and (((pord >= p[PMAX]) and (rate > 0)) or ((pord <= p[PMIN]) and (rate < 0))):
+        rate = 0.0  # anti-windup on [p_min, p_max]
+        _copy(G, R_F + 4, R_ZERO, d)
+    fv[4] = rate
+    ip_rate = ipcmd - ip
+    _lin(G, R_F + 5, 1.0, R_IPCMD, -1.0, C_IP, d)
+    iq_rate = iqcmd - iq
+    _lin(G, R_F + 6, 1.0, R_IQCMD, -1.0, C_IQ, d)
+    if lim:
+        cap = p[TG] * p[RRPWR]
+        if not (ip_rate < cap):
+            ip_rate = cap
+            _copy(G, R_F + 5, R_ZERO, d)
+        if flags[F_LVPLSW] != 0:
+            lvpl, slope = _ramp(vl, p[ZEROX], p[BRKPT], p[LVPL1])
+            _scale(G, R_LVPL, slope, C_VL, d)
+            if not (vl < p[BRKPT]):  # no limit above brkpt
+                lvpl = 1e4
+                _copy(G, R_LVPL, R_ZERO, d)
+            if ip >= lvpl and ip_rate > 0:
+                pull = lvpl - ip
+                ip_rate = 0.0
+                _copy(G, R_F + 5, R_ZERO, d)
+                if pull < 0:
+                    ip_rate = pull
+                    _lin(G, R_F + 5, 1.0, R_LVPL, -1.0, C_IP, d)
+        iq_rate = _clip(G, R_F + 6, iq_rate, p[TG] * p[IQRMIN], R_ZERO, p[TG] * p[IQRMAX],
+                        R_ZERO, d)
+    fv[5] = ip_rate
+    fv[6] = iq_rate
+    fv[7] = v - vl
+    _lin(G, R_F + 7, 1.0, C_V, -1.0, C_VL, d)
+    if pll:
+        vq = v * s
+        if d:
+            for q in range(G.shape[1]):
+                dvq = s * G[C_V, q] + v * c * G[R_E, q]
+                G[R_F + 8, q] = p[KP_PLL] * dvq + G[C_W, q]
+                G[R_F + 9, q] = p[KI_PLL] * dvq
+        fv[8] = vq * p[KP_PLL] + x[x_idx[k, 9]]
+        fv[9] = vq * p[KI_PLL]
+    if dip:  # voltage-dip freeze of the REEC_A states with a lag (T > 0)
+        if p[TIQ] > 0:
+            fv[2] = 0.0
+            _copy(G, R_F + 2, R_ZERO, d)
+        if p[TPORD] > 0:
+            fv[4] = 0.0
+            _copy(G, R_F + 4, R_ZERO, d)
+        if qc == 2:
+            fv[3] = 0.0
+            _copy(G, R_F + 3, R_ZERO, d)
+    return pe, qe
+
+
+@kernel
+def gfl_residual(b, x, y, nb, x_idx, bus, prm, flags, setp, status, scale, vq_t, iq_t, vp_t,
+                 ip_t, f, g):
+    """The converters' ``f`` rows and their injections added to ``g`` (realisation ``b``)."""
+    ns = x_idx.shape[1]
+    G = np.empty((1, 1))
+    fv = np.empty(ns)
+    for k in range(bus.shape[0]):
+        pe, qe = _device(b, k, x, y, nb, x_idx, bus, prm, flags, setp, vq_t, iq_t, vp_t,
+                         ip_t, G, False, fv)
+        for j in range(ns):
+            f[x_idx[k, j]] = fv[j]
+        st = status[b, k] * scale[k]
+        g[bus[k]] += st * pe
+        g[nb + bus[k]] += st * qe
+
+
+@kernel
+def gfl_jacobian(b, x, y, nb, x_idx, bus, prm, flags, setp, status, scale, vq_t, iq_t, vp_t,
+                 ip_t, vals):
+    """``vals`` entry-major (``e n + k``) at GFLModel.jacobian_positions."""
+    n = bus.shape[0]
+    ns = x_idx.shape[1]
+    nv = 2 + ns
+    G = np.empty((N_ROWS, nv))
+    fv = np.empty(ns)
+    for k in range(n):
+        _device(b, k, x, y, nb, x_idx, bus, prm, flags, setp, vq_t, iq_t, vp_t, ip_t, G,
+                True, fv)
+        st = status[b, k] * scale[k]
+        for r in range(ns + 2):
+            row = R_F + r if r < ns else (R_PE if r == ns else R_QE)
+            w = 1.0 if r < ns else st
+            for q in range(nv):
+                vals[(r * nv + q) * n + k] = w * G[row, q]
+
+
+@njit
+def _residual_batch(sel, X, Y, nb, x_idx, bus, prm, flags, setp, status, scale, vq_t, iq_t,
+                    vp_t, ip_t, F, Gb):
+    for i in range(sel.shape[0]):
+        gfl_residual(sel[i], X[i], Y[i], nb, x_idx, bus, prm, flags, setp, status, scale,
+                     vq_t, iq_t, vp_t, ip_t, F[i], Gb[i])
+
+
+@njit
+def _jacobian_batch(sel, X, Y, nb, x_idx, bus, prm, flags, setp, status, scale, vq_t, iq_t,
+                    vp_t, ip_t, vals):
+    for i in range(sel.shape[0]):
+        gfl_jacobian(sel[i], X[i], Y[i], nb, x_idx, bus, prm, flags, setp, status, scale,
+                     vq_t, iq_t, vp_t, ip_t, vals[i])
+
+
+@njit
+def _injection_batch(sel, X, Y, nb, x_idx, bus, prm, flags, setp, status, scale, vq_t, iq_t,
+                     vp_t, ip_t, out):
+    """``out[i, k] = (P, Q)`` of converter ``k`` in row ``i`` (pu system base)."""
+    G = np.empty((1, 1))
+    fv = np.empty(x_idx.shape[1])
+    for i in range(sel.shape[0]):
+        b = sel[i]
+        for k in range(bus.shape[0]):
+            pe, qe = _device(b, k, X[i], Y[i], nb, x_idx, bus, prm, flags, setp, vq_t, iq_t,
+                             vp_t, ip_t, G, False, fv)
+            st = status[b, k] * scale[k]
+            out[i, k, 0] = st * pe
+            out[i, k, 1] = st * qe
+
+
+GFLModel.KERNELS = (gfl_residual, gfl_jacobian, _residual_batch, _jacobian_batch)

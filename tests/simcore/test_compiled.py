@@ -9,13 +9,17 @@ import pytest
 
 from simcore import compiled
 from simcore.build import GSCSpec, build_system
+from simcore.build_gfl import static_to_gfl
 from simcore.build_machines import MachineSpec, builtin_dynamic_data
 from simcore.events import BranchOutage, DeviceTrip, GeneratorTrip, LoadStep, add_import
 from simcore.gsc_presets import get_gsc_preset
 from simcore.integrate import IntegratorOptions, TrapezoidIntegrator
 from simcore.linsolve import DenseBatchedSolver
+from simcore.models import MODELS
+from simcore.models.gfl_params import GFLParams
 from simcore.powerflow import solve_power_flow
 from simcore.run import Scenario, simulate
+from simcore.trajectory import TrajectoryRecorder
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba is not installed")
 
@@ -125,8 +129,9 @@ def test_compiled_extrapolation_has_the_bits_of_the_numpy_sum():
 
 
 # ------------------------------------------------------------------ machines and controls
-# One system with every kind the compiled path has (numba compiles one specialisation per
-# combination of kinds, so one combination tests them all for the price of one compilation):
+# One system with every machine and control kind the compiled path has (numba compiles one
+# specialisation per combination of kinds, so one combination tests them all for the price of
+# one compilation):
 # G1 classical with a TG1 governor, G2 two-axis and G3 sixth order, each with DC1, TG1 and
 # PSS2, d-axis saturation, a static generator (a 40 MW import at bus 7) and ZIP loads.
 MIXED_KINDS = ("classical", "two-axis", "sixth")
@@ -156,8 +161,9 @@ def _machine_system(mixed, B: int):
 
 
 def test_the_mixed_system_has_every_compiled_kind(mixed):
+    """Every kind but the converters and the infinite bus (the GFL system below has them)."""
     names = {m.name for m in _machine_system(mixed, 1).models}
-    assert names == set(compiled.KINDS) - {"gsc"}
+    assert names == set(compiled.KINDS) - {"gsc", "gfl", "infinite_bus"}
 
 
 def test_machine_residual_and_jacobian_equal_the_numpy_models(mixed):
@@ -233,13 +239,98 @@ def test_machine_runs_match_the_numpy_integrator(mixed, margin, on_limit):
 
 
 def test_unsupported_models_are_named(case, pf):
+    """Every model of simcore.models is on the compiled path; a model the kernel does not know
+    (here a static generator under another name) is named, and the system runs numpy."""
     system = build_system(case, None, B=1, pf=pf, machines=MachineSpec("classical"),
-                          infinite_buses=(1,))
-    assert compiled.unsupported_models(system) == ["infinite_bus"]
+                          static_generators=(2,))
+    assert compiled.supports(system)
+    assert {name for name, _ in MODELS} == set(compiled.KINDS)
+    system.model("static_gen").name = "uncompiled_gen"
+    assert compiled.unsupported_models(system) == ["uncompiled_gen"]
     assert not compiled.supports(system)
     assert not TrapezoidIntegrator(system, IntegratorOptions()).compiled
-    with pytest.raises(ValueError, match="infinite_bus"):
+    with pytest.raises(ValueError, match="uncompiled_gen: no compiled kernel"):
         TrapezoidIntegrator(system, IntegratorOptions(backend="compiled"))
+
+
+# ------------------------------------------------------------------ converters and an infinite bus
+# One more combination of kinds: wscc9 with an infinite bus at bus 1, a classical machine at
+# bus 2 and a grid-following converter (REGC_A + REEC_A, voltage control, PLL) at bus 3, ZIP
+# loads. The converter's current limit and dip threshold are tight, so that a load step
+# takes it into the dip logic (freeze, Iqinj) and onto its current limit.
+GFL_PARAMS = GFLParams(q_control="v", pll=True, kvp=0.5, kc=0.02, v_dip=1.0, i_max=0.7,
+                       q_max=2.0, q_min=-2.0)
+
+
+def _gfl_system(case, pf, B: int):
+    system = build_system(case, None, B=B, pf=pf, machines=MachineSpec("classical",
+                                                                       damping=5.0),
+                          load_model="z", static_generators=(2,), infinite_buses=(1,))
+    system = static_to_gfl(system, pf, GFL_PARAMS)
+    assert {m.name for m in system.models} == {"infinite_bus", "classical", "gfl", "zip_load"}
+    assert compiled.supports(system)
+    return system
+
+
+def test_gfl_and_infinite_bus_residual_and_jacobian_equal_the_numpy_models(case, pf):
+    """The converter's and the infinite bus's kernels give the numpy path's residual and
+    Jacobian, limits active and not, in a dip and on the current limit."""
+    rng = np.random.default_rng(4)
+    B = 5
+    system = _gfl_system(case, pf, B)
+    gfl = system.model("gfl")
+    GeneratorTrip(1.0, 2).apply(system)
+    for limits in (True, False):
+        gfl.limits_active = limits
+        integ = TrapezoidIntegrator(system, IntegratorOptions(backend="numpy"))
+        nx = integ.nx
+        z = _perturbed(system, rng)
+        z[0, nx + system.layout.n_bus + gfl.bus_pos[0]] = 0.7  # a dip
+        z[2, gfl.col("xv")[0]] = 1.5  # Iqcmd on the current limit
+        x0 = z[:, :nx] + rng.normal(0.0, 0.01, (B, nx))
+        fterm = rng.normal(0.0, 0.01, (B, nx))
+        sel = np.array([4, 0, 2])
+        r_np, fr_np = integ._residual(z[sel], x0[sel], fterm[sel], 0.01, sel)
+        arrays = compiled.kernel_arrays(system)
+        r_c, fr_c = compiled.residual(arrays, z[sel], x0[sel], fterm[sel], 0.01, sel,
+                                      integ.mass.Tt, integ.mass.alg)
+        np.testing.assert_allclose(r_c, r_np, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fr_c, fr_np, rtol=1e-12, atol=1e-12)
+        J_np = system.jacobian_dense(z[sel, :nx], z[sel, nx:], sel)
+        np.testing.assert_allclose(compiled.jacobian(arrays, z[sel], sel), J_np,
+                                   rtol=1e-12, atol=1e-12)
+
+
+def test_gfl_runs_match_the_numpy_integrator(case, pf):
+    """Load steps of several sizes next to the converter (bus 9), a branch outage and the trip
+    of the converter: both back-ends give the same trajectories, failures and Newton
+    counts; the dip logic and the current limit acted."""
+    B = 4
+    runs = {}
+    for backend in ("numpy", "compiled"):
+        system = _gfl_system(case, pf, B)
+        gfl, lay = system.model("gfl"), system.layout
+        cols = np.array([lay.nx + lay.n_bus + gfl.bus_pos[0], gfl.col("ip")[0],
+                         gfl.col("iq")[0]])
+        rec = TrajectoryRecorder(cols, ["v", "ip", "iq"], system.angle_vector())
+        integ = TrapezoidIntegrator(system, IntegratorOptions(t_end=3.0, backend=backend))
+        size = np.linspace(0.1, 0.7, B)
+        events = [LoadStep(0.5, 9, size, size), BranchOutage(1.5, 4), GeneratorTrip(2.5, 3)]
+        runs[backend] = (integ, integ.run(events, observers=[rec]), rec.result())
+    integ, res, tr = runs["compiled"]
+    assert integ.compiled and not runs["numpy"][0].compiled
+    _, ref, tr_ref = runs["numpy"]
+    # Newton gives up on the largest step, the same way on both back-ends
+    assert res.failed.any() and not res.failed.all()
+    assert np.array_equal(res.failed, ref.failed)
+    assert list(res.reason) == list(ref.reason)
+    np.testing.assert_array_equal(res.fail_time, ref.fail_time)
+    np.testing.assert_allclose(res.z, ref.z, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(tr.values, tr_ref.values, rtol=1e-10, atol=1e-10)
+    assert res.stats.newton_iterations == ref.stats.newton_iterations
+    v, current = tr.values[..., 0], np.hypot(tr.values[..., 1], tr.values[..., 2])
+    assert np.all(np.nanmin(v, axis=1) < GFL_PARAMS.v_dip)  # in the dip logic
+    assert np.all(np.nanmax(current, axis=1) > GFL_PARAMS.i_max - 1e-6)  # on the limit
 
 
 def test_auto_compiles_machine_grids_from_a_campaign_sized_batch(case, pf, mixed):

@@ -85,6 +85,30 @@ def test_jacobian_on_the_limits(case, pf):
     assert "gfl_3.volim" in limits[1]
 
 
+@pytest.mark.parametrize("limits", [True, False])
+@pytest.mark.parametrize("priority", ["q", "p"])
+@pytest.mark.parametrize("pll", [False, True])
+@pytest.mark.parametrize("q_control", ["q", "pf", "v"])
+def test_jacobian_on_every_branch(case, pf, q_control, pll, priority, limits):
+    """Every reactive mode, PLL on and off, Q and P priority, limits active and not (then no
+    branch acts): FD matches the analytic Jacobian in a dip (freeze, Iqinj, LVG, LVPL), at a
+    high voltage (HVG) and on the current limit; the dip freezes the REEC_A lags."""
+    params = GFLParams(q_control=q_control, pll=pll, pq_priority=priority, kvp=0.5,
+                       **{**WIDE, "i_max": 1.0})
+    system = _system(case, pf, params, B=4)
+    gfl = system.model("gfl")
+    gfl.limits_active = limits
+    x, y = perturbed_state(system, np.random.default_rng(9), scale=1e-3)
+    _set(system, x, y, 0, v=0.6, vt=0.62, vl=0.6, ip=0.9)  # dip; LVG and LVPL slopes
+    _set(system, x, y, 1, v=1.35, vt=1.3, vl=1.3)  # over-voltage: HVG, dip (v > v_up)
+    _set(system, x, y, 2, xv=1.5, s4=1.5, pord=0.8)  # Iqcmd on +Iqmax
+    _set(system, x, y, 3, xv=-1.5, s4=-1.5, pord=0.3)  # Iqcmd on -Iqmax
+    f, _ = system.residual(x, y, np.arange(4))
+    frozen = f[0, gfl.col("pord")[0]] == 0.0 and f[0, gfl.col("s4")[0]] == 0.0
+    assert frozen == limits
+    assert_jacobian_matches_fd(system, x, y, np.arange(4))
+
+
 @pytest.mark.parametrize("priority", ["q", "p"])
 def test_jacobian_on_the_vdl_limits(case, pf, priority):
     """The voltage-dependent current limits bind on a sloped segment (filtered voltage 0.6 pu,
@@ -189,7 +213,7 @@ def test_add_gfl_converters_hook(case, pf):
 
 def test_with_gsc_converters(case, pf):
     """GSC converters at buses 1, 2 and a GFL converter at bus 3: equilibrium, FD Jacobian;
-    the compiled kernel (GSC + ZIP loads only) refuses the system."""
+    the compiled kernel has both kinds (and machines: the wscc9 system of :func:`_system`)."""
     from simcore import compiled
     from tests.helpers import random_gsc_spec
 
@@ -201,8 +225,8 @@ def test_with_gsc_converters(case, pf):
     assert max(np.abs(f).max(), np.abs(g).max()) < 1e-12
     x, y = perturbed_state(system, rng, scale=0.01)
     assert_jacobian_matches_fd(system, x, y, np.arange(2))
-    assert not compiled.supports(system)
-    assert not compiled.supports(_system(case, pf, MODES["q"], B=1))
+    assert compiled.supports(system)
+    assert compiled.supports(_system(case, pf, MODES["q"], B=1))
 
 
 def test_activsg2000_renewables_initialise():
