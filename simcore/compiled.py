@@ -339,8 +339,9 @@ AUTO_OTHER_KINDS_FROM_B = 64  # "auto" compiles systems with other kinds from th
 
 def auto_prefers(system) -> bool:
     """Whether ``backend="auto"`` takes the kernel for a supported ``system``: always for
-    converters and loads only (the campaign workload, warmed in the Docker image); with
-    machines or controls from ``AUTO_OTHER_KINDS_FROM_B`` realisations, where the kernel's
+    GSC converters and loads only (the campaign workload, warmed in the Docker image); with
+    other kinds (machines, controls, grid-following converters, infinite buses) from
+    ``AUTO_OTHER_KINDS_FROM_B`` realisations, where the kernel's
     1.8 to 2.4 x repays its first compilation (15 to 40 s per combination of model kinds,
     then cached on disk; docs/model.md)."""
     kinds = {m.name for m in system.models}
