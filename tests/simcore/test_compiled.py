@@ -178,21 +178,26 @@ def test_machine_residual_and_jacobian_equal_the_numpy_models(mixed):
         for m in system.models:
             if hasattr(m, "limits_active"):
                 m.limits_active = limits
-        integ = TrapezoidIntegrator(system, IntegratorOptions(backend="numpy"))
-        nx = integ.nx
-        z = _perturbed(system, rng)
-        x0 = z[:, :nx] + rng.normal(0.0, 0.01, (B, nx))
-        fterm = rng.normal(0.0, 0.01, (B, nx))
-        sel = np.array([4, 0, 2])
-        r_np, fr_np = integ._residual(z[sel], x0[sel], fterm[sel], 0.01, sel)
-        arrays = compiled.kernel_arrays(system)
-        r_c, fr_c = compiled.residual(arrays, z[sel], x0[sel], fterm[sel], 0.01, sel,
-                                      integ.mass.Tt, integ.mass.alg)
-        np.testing.assert_allclose(r_c, r_np, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(fr_c, fr_np, rtol=1e-12, atol=1e-12)
-        J_np = system.jacobian_dense(z[sel, :nx], z[sel, nx:], sel)
-        np.testing.assert_allclose(compiled.jacobian(arrays, z[sel], sel), J_np,
-                                   rtol=1e-12, atol=1e-12)
+        _assert_kernel_equals_numpy(system, _perturbed(system, rng), rng)
+
+
+def _assert_kernel_equals_numpy(system, z: np.ndarray, rng: np.random.Generator) -> None:
+    """The compiled residual (and its f part) and Jacobian at ``z`` (``(5, N)``) equal the
+    numpy path's to 1e-12, on realisations 4, 0, 2 of the batch."""
+    integ = TrapezoidIntegrator(system, IntegratorOptions(backend="numpy"))
+    nx, B = integ.nx, z.shape[0]
+    x0 = z[:, :nx] + rng.normal(0.0, 0.01, (B, nx))
+    fterm = rng.normal(0.0, 0.01, (B, nx))
+    sel = np.array([4, 0, 2])
+    r_np, fr_np = integ._residual(z[sel], x0[sel], fterm[sel], 0.01, sel)
+    arrays = compiled.kernel_arrays(system)
+    r_c, fr_c = compiled.residual(arrays, z[sel], x0[sel], fterm[sel], 0.01, sel,
+                                  integ.mass.Tt, integ.mass.alg)
+    np.testing.assert_allclose(r_c, r_np, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fr_c, fr_np, rtol=1e-12, atol=1e-12)
+    J_np = system.jacobian_dense(z[sel, :nx], z[sel, nx:], sel)
+    np.testing.assert_allclose(compiled.jacobian(arrays, z[sel], sel), J_np,
+                               rtol=1e-12, atol=1e-12)
 
 
 def _machine_run(mixed, backend: str, margin: float, B: int = 4):
@@ -282,23 +287,11 @@ def test_gfl_and_infinite_bus_residual_and_jacobian_equal_the_numpy_models(case,
     GeneratorTrip(1.0, 2).apply(system)
     for limits in (True, False):
         gfl.limits_active = limits
-        integ = TrapezoidIntegrator(system, IntegratorOptions(backend="numpy"))
-        nx = integ.nx
+        nx = system.layout.nx
         z = _perturbed(system, rng)
         z[0, nx + system.layout.n_bus + gfl.bus_pos[0]] = 0.7  # a dip
         z[2, gfl.col("xv")[0]] = 1.5  # Iqcmd on the current limit
-        x0 = z[:, :nx] + rng.normal(0.0, 0.01, (B, nx))
-        fterm = rng.normal(0.0, 0.01, (B, nx))
-        sel = np.array([4, 0, 2])
-        r_np, fr_np = integ._residual(z[sel], x0[sel], fterm[sel], 0.01, sel)
-        arrays = compiled.kernel_arrays(system)
-        r_c, fr_c = compiled.residual(arrays, z[sel], x0[sel], fterm[sel], 0.01, sel,
-                                      integ.mass.Tt, integ.mass.alg)
-        np.testing.assert_allclose(r_c, r_np, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(fr_c, fr_np, rtol=1e-12, atol=1e-12)
-        J_np = system.jacobian_dense(z[sel, :nx], z[sel, nx:], sel)
-        np.testing.assert_allclose(compiled.jacobian(arrays, z[sel], sel), J_np,
-                                   rtol=1e-12, atol=1e-12)
+        _assert_kernel_equals_numpy(system, z, rng)
 
 
 def test_gfl_runs_match_the_numpy_integrator(case, pf):
