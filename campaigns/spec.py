@@ -207,6 +207,19 @@ class FilterConfig(_Model):
     r_pu: Float = Field(0.0, ge=0)
     b_pu: Float = Field(1.5e-4, ge=0)
 
+    @model_validator(mode="after")
+    def _one_kind(self) -> FilterConfig:
+        # a value of the other kind would be ignored; its default is fine (canonical JSON, the
+        # stored form, holds every field)
+        unused = (("lf_mH", "rf_ohm", "cf_uF") if self.per_unit else ("x_pu", "r_pu", "b_pu"))
+        fields = type(self).model_fields
+        given = [k for k in unused if getattr(self, k) != fields[k].default]
+        if given:
+            raise ValueError(f"{given[0]}: not used with per_unit: {str(self.per_unit).lower()} "
+                             "(the physical lf_mH, rf_ohm, cf_uF or, with per_unit: true, the "
+                             "per-unit x_pu, r_pu, b_pu)")
+        return self
+
 
 class GSCConfig(_Model):
     preset: str | None = "vsm"

@@ -55,4 +55,3 @@ def filter_spec(args: argparse.Namespace, default: str) -> FilterSpec:
                        "which a phasor model cannot represent)")
     return FilterSpec(per_unit=True, x_pu=_PER_UNIT.x_pu if x is None else x,
                       b_pu=_PER_UNIT.b_pu if b is None else b)
-

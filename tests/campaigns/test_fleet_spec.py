@@ -134,6 +134,14 @@ def test_the_filter_is_part_of_the_spec_and_of_its_hash():
     assert "gsc.filter.x_pu" in bad and "greater than 0" in bad
     assert "gsc.filter.lf_mH" in load_spec_error(gsc={"preset": "vsm", "filter": {"lf_mH": -1}})
     assert "gsc.filter.x" in load_spec_error(gsc={"preset": "vsm", "filter": {"x": 0.1}})
+    # a value of the other kind would be ignored: refused, naming it
+    bad = load_spec_error(gsc={"preset": "vsm", "filter": {"x_pu": 0.1}})
+    assert "gsc.filter" in bad and "x_pu: not used with per_unit: false" in bad
+    bad = load_spec_error(gsc={"preset": "vsm", "filter": {"per_unit": True, "lf_mH": 0.3}})
+    assert "lf_mH: not used with per_unit: true" in bad
+    # the canonical JSON (every field, as stored) reads back to the same spec
+    again = CampaignSpec.model_validate_json(per_unit.to_json())
+    assert again == per_unit and spec_hash(again) == spec_hash(per_unit)
 
 
 def test_a_per_unit_filter_reaches_the_converters():
