@@ -50,11 +50,8 @@ def resimulate(spec: CampaignSpec, row: pd.DataFrame, resolver=None) -> dict:
     lam = result.small_signal.eigenvalues[0]
     lam = lam[np.isfinite(lam)]
     eig = {"re": lam.real.tolist(), "im": lam.imag.tolist()}
-    t_coi, omega_coi = result.series["t"], result.series["omega_coi"][0]
-    if not np.array_equal(t_coi, tr.t):
-        omega_coi = np.interp(tr.t, t_coi, omega_coi)
-    return {"t": np.asarray(tr.t).tolist(), "omega": omega, "v": v,
-            "omega_coi": np.asarray(omega_coi).tolist(), "converters_total": gsc.n,
+    return {"t": np.asarray(tr.t).tolist(), "omega": omega, "v": v,  # series: tr's times
+            "omega_coi": result.series["omega_coi"][0].tolist(), "converters_total": gsc.n,
             "configuration": config, "eigenvalues": eig}
 
 
