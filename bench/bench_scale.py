@@ -19,7 +19,12 @@
    constant-impedance loads, h = 1/30 s, 10 s: the largest bus-voltage deviation from ANDES
    2.0 over the run (pu, at ANDES's output times) and the time ratios of the power flow, the
    criteria eigenvalues (ours: every mode, no participation factors, as campaign chunks run
-   them; ANDES: ``EIG.run``, every mode) and the time-domain run, measured in the same run.
+   them; ANDES: ``EIG.run``, every mode) and the time-domain run, measured in the same run,
+   both tools warm (one short run of ours first: numba's cached kernels load on first use, as
+   ANDES's generated code loads in ``andes.load``; the cold figure is printed too). The
+   records' ``D = 0`` gives the state matrix the structure that halves the eigenvalue problem
+   (``simcore.eig_second_order``); a last line times the general dense eig on the same case
+   with ``D = 2`` on every unit, against ANDES's EIG again.
 
     python bench/bench_scale.py [--cases wscc9,ieee39,...] [--kinds gsc,classical]
                                 [--t-end 20] [--andes]
@@ -173,15 +178,25 @@ def side_by_side() -> int:
           f"constant-impedance loads, h = 1/30 s, {t_end:g} s: simcore vs ANDES 2.0")
     ref = andes_run(raw_c, dyr_c, (bus, mid), 1.0, t_end, dt)
     case = with_andes_regularisation(load_case(raw_c, dyr=dyr_c))
+    names = [f"v_{b}" for b in case.bus_numbers]
+
+    def scenario(t: float) -> Scenario:
+        trip = (GeneratorTrip(1.0, bus, mid),) if t > 1.0 else ()
+        return Scenario(case=case, gsc=None, machines=MachineSpec("classical"),
+                        load_model="z", events=trip,
+                        integrator=IntegratorOptions(t_end=t, dt=dt),
+                        participation=False)  # the criteria's modes, as campaigns
+
+    # both tools warm: ANDES generates and loads its code in andes.load (not timed); ours
+    # loads numba's cached kernels and the solver bindings on first use, so one short run first
+    t0 = time.perf_counter()
+    cold = simulate(scenario(2 * dt), record=False,
+                    pf=solve_power_flow(case, PowerFlowOptions(q_limits=False)))
+    cold_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     pf = solve_power_flow(case, PowerFlowOptions(q_limits=False))  # as ANDES's power flow
     pf_s = time.perf_counter() - t0
-    names = [f"v_{b}" for b in case.bus_numbers]
-    res = simulate(Scenario(case=case, gsc=None, machines=MachineSpec("classical"),
-                            load_model="z", events=(GeneratorTrip(1.0, bus, mid),),
-                            integrator=IntegratorOptions(t_end=t_end, dt=dt),
-                            participation=False),  # the criteria's modes, as campaigns
-                   record=names, pf=pf)
+    res = simulate(scenario(t_end), record=names, pf=pf)
     if res.integration.failed[0]:
         print(f"simcore run failed: {res.integration.reason[0]} at "
               f"{res.integration.fail_time[0]:.3f} s")
@@ -207,9 +222,36 @@ def side_by_side() -> int:
                                 ("criteria eigenvalues", res.wall_s["eigen"], w["eigenvalues"]),
                                 ("time domain", res.wall_s["simulation"], w["time_domain"])):
         print(f"{label:<22}{ours:>10.3f}{theirs:>10.3f}{theirs / ours:>15.2f}")
-    print(f"(simcore eigenvalues: {res.small_signal.method} method, "
-          f"{int(res.small_signal.n_modes[0])} modes; max Re {res.small_signal.max_real[0]:.4f}"
-          f"; ANDES: {len(ref['eig'])} modes, max Re {np.max(np.real(ref['eig'])):.4f})")
+    ss = res.small_signal
+    print(f"(simcore eigenvalues: {ss.method} method, {int(ss.n_modes[0])} modes, max Re "
+          f"{ss.max_real[0]:.2e}; ANDES: {len(ref['eig'])} modes, max Re "
+          f"{np.max(np.real(ref['eig'])):.2e}: the records' D = 0 puts every mode on the "
+          f"imaginary axis)")
+    print(f"first run in the process (loads the compiled kernels): {cold_s:.3f} s for the power "
+          f"flow, the eigenvalues ({cold.wall_s['eigen']:.3f} s) and 2 steps")
+    return _eigen_against_andes()
+
+
+def _eigen_against_andes() -> int:
+    """The criteria eigenvalues at ANDES's operating point (its split of Q among the units of a
+    bus, validation/activsg2000_eig.py), every mode matched one to one: with the records'
+    D = 0 (the half-size problem) and with D = 2 on every unit (the H differ, so D / M is not
+    uniform: the general dense eig)."""
+    from validation.activsg2000_eig import (
+        andes_modes,
+        matched_deviation,
+        simcore_modes,
+        written_case,
+    )
+
+    for damping, what in ((0.0, "half-size problem"), (2.0, "general dense eig")):
+        raw, dyr = written_case(Path(tempfile.mkdtemp()), damping=damping)
+        theirs, their_s, unit_q = andes_modes(raw, dyr)
+        simcore_modes(raw, dyr, unit_q)  # warm, as above
+        ours, our_s = simcore_modes(raw, dyr, unit_q)
+        print(f"eigenvalues, D = {damping:g} on every unit ({what}), ANDES's operating point: "
+              f"simcore {our_s:.3f} s, ANDES EIG {their_s:.3f} s, ratio {their_s / our_s:.2f};"
+              f" {ours.size} modes, max deviation {matched_deviation(ours, theirs):.2e}")
     return 0
 
 

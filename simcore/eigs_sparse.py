@@ -23,9 +23,12 @@ Pencil: ``E z' = J z`` with ``z = (x, y)``, ``J = [[fx, fy], [gx, gy]]`` and
 
 Size: where ``A`` has at most ``DENSE_BELOW`` coordinates, its dense eig (``A`` formed with the
 sparse LU of ``J_aa``) gives every mode: measured, it is faster than the search on every grid
-tried (docs/model.md). Above, or forced (``compute_modes(dense_below=0)``), the **search**
-(ARPACK through ``scipy.sparse.linalg``) finds the modes criteria 2 and 3 need, the rightmost
-(``max Re``), the fastest decay (``max(-Re)``) and the fastest oscillation (``max |Im|``):
+tried (docs/model.md); where only eigenvalues are wanted and ``A`` has the structure of
+undamped or uniformly damped swing equations (classical machines), from a problem of half the
+size (:mod:`simcore.eig_second_order`). Above, or forced (``compute_modes(dense_below=0)``),
+the **search** (ARPACK through ``scipy.sparse.linalg``) finds the modes criteria 2 and 3 need,
+the rightmost (``max Re``), the fastest decay (``max(-Re)``) and the fastest oscillation
+(``max |Im|``):
 
 1. ``'LM'`` on ``A`` (``K_OUTER`` modes): every mode with ``|lambda| > R``, ``R`` the smallest
    modulus returned (the *outer radius*), is among them; shift-invert at 0 adds the ``K_NEAR``
@@ -73,6 +76,7 @@ from scipy.sparse.csgraph import connected_components
 
 from simcore import klu
 from simcore.dae import Block
+from simcore.eig_second_order import second_order_eigvals
 
 SINGULAR_TOL = 1e-12  # as the dense path: s > tol * max(1, |T|) is differential
 ZERO_MODE_TOL = 1e-8  # |J n| / max(1, |J|) above this: the angle shift is not a null vector
@@ -600,8 +604,9 @@ def _dense_modes(pen: Pencil, vectors: bool, fallback: bool, reason: str = "",
     if vectors and pen.nd <= DENSE_VECTORS:
         lam, R = np.linalg.eig(A)
         L = np.linalg.inv(R).T
-    else:
-        lam, R, L = np.linalg.eigvals(A), None, None
+    else:  # eigenvalues only: half the size where A has the swing equations' structure
+        lam = second_order_eigvals(A)
+        lam, R, L = (np.linalg.eigvals(A) if lam is None else lam), None, None
     order = np.argsort(-lam.real, kind="stable")
     lam = lam[order]
     right = left = None

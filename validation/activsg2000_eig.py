@@ -21,6 +21,11 @@ eigenvalue; the deviation is ``|ours - ANDES| / max(1, |ANDES|)``.
 
     python validation/activsg2000_eig.py            # compare (needs ANDES, the dev extra)
     python validation/activsg2000_eig.py --store    # also rewrite the stored reference
+    python validation/activsg2000_eig.py --undamped [--store]   # D = 0: every mode
+
+With the records' own ``D = 0`` (``--undamped``) "rightmost" means nothing, so the whole
+spectra are compared, one to one (``matched_deviation``); simcore takes these modes from the
+half-size problem of undamped swing equations (``simcore.eig_second_order``).
 
 The stored reference (``tests/data/activsg2000_classical_eig_andes.json``: ANDES's rightmost
 modes) lets ``tests/simcore/test_andes_eig.py`` check simcore without ANDES.
@@ -45,15 +50,17 @@ DAMPING = 2.0  # pu on MBASE, every unit's GENCLS D (see the module docstring)
 N_MODES = 20  # modes compared
 N_STORED = 40  # ANDES modes stored (a margin for pairs split at the 20th)
 REFERENCE = ROOT / "tests" / "data" / "activsg2000_classical_eig_andes.json"
+UNDAMPED_REFERENCE = ROOT / "tests" / "data" / "activsg2000_classical_undamped_eig_andes.json"
 
 
-def written_case(out: Path) -> tuple[Path, Path]:
-    """The classical ACTIVSg2000 files of this comparison, written into ``out``."""
+def written_case(out: Path, damping: float = DAMPING) -> tuple[Path, Path]:
+    """The classical ACTIVSg2000 files of this comparison (``D = damping`` on every unit),
+    written into ``out``."""
     from simcore.cases import builtin_case_files
     from validation.activsg2000_classical import solved_voltages, write_classical_case
 
     raw, dyr = builtin_case_files("activsg2000")
-    return write_classical_case(raw, dyr, out, solved_voltages(raw), damping=DAMPING)
+    return write_classical_case(raw, dyr, out, solved_voltages(raw), damping=damping)
 
 
 def simcore_modes(raw: Path, dyr: Path, unit_q: dict[str, float] | None = None
@@ -113,10 +120,49 @@ def deviations(ours: np.ndarray, reference: np.ndarray, n: int = N_MODES) -> np.
     return out
 
 
+def matched_deviation(ours: np.ndarray, reference: np.ndarray) -> float:
+    """Largest ``|ours - reference| / max(1, |reference|)`` over the best one-to-one matching
+    of two whole spectra (where "rightmost" means nothing: every mode undamped)."""
+    from scipy.optimize import linear_sum_assignment
+
+    cost = (np.abs(ours[:, None] - reference[None, :])
+            / np.maximum(1.0, np.abs(reference))[None, :])
+    rows, cols = linear_sum_assignment(cost)
+    return float(cost[rows, cols].max())
+
+
+def undamped(store: bool) -> int:
+    """The records' own ``D = 0``: every mode, matched one to one with ANDES's (our modes come
+    from the half-size problem of ``simcore.eig_second_order``)."""
+    raw, dyr = written_case(Path(tempfile.mkdtemp()), damping=0.0)
+    theirs, their_wall, unit_q = andes_modes(raw, dyr)
+    ours, our_wall = simcore_modes(raw, dyr, unit_q)
+    dev = matched_deviation(ours, theirs)
+    print(f"classical ACTIVSg2000, D = 0 (the records'): {ours.size} simcore modes, "
+          f"{theirs.size} ANDES modes (zero mode dropped); every mode matched one to one: "
+          f"max deviation {dev:.2e} (issue: 1e-6)")
+    print(f"wall: simcore analyse {our_wall:.3f} s, ANDES EIG.run {their_wall:.3f} s")
+    if store:
+        import andes
+
+        UNDAMPED_REFERENCE.write_text(json.dumps({
+            "what": "ANDES EIG eigenvalues (zero mode dropped) of classical ACTIVSg2000 with "
+                    "D = 0, validation/activsg2000_eig.py --undamped",
+            "andes_version": andes.__version__, "damping": 0.0,
+            "re": theirs.real.tolist(), "im": theirs.imag.tolist(), "unit_q": unit_q,
+        }, indent=1) + "\n")
+        print(f"stored {UNDAMPED_REFERENCE}")
+    return 0 if dev <= 1e-6 else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--store", action="store_true", help="rewrite the stored reference")
+    parser.add_argument("--undamped", action="store_true",
+                        help="the records' D = 0: compare every mode (one-to-one matching)")
     args = parser.parse_args(argv)
+    if args.undamped:
+        return undamped(args.store)
     raw, dyr = written_case(Path(tempfile.mkdtemp()))
     theirs, their_wall, unit_q = andes_modes(raw, dyr)
     ours, our_wall = simcore_modes(raw, dyr, unit_q)

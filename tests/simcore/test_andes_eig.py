@@ -14,7 +14,9 @@ from validation.activsg2000_eig import (
     DAMPING,
     N_MODES,
     REFERENCE,
+    UNDAMPED_REFERENCE,
     deviations,
+    matched_deviation,
     simcore_modes,
     written_case,
 )
@@ -34,3 +36,17 @@ def test_twenty_rightmost_modes_equal_andes_eig(tmp_path):
     # the check can fail: with our own split of Q at shared buses the modes move by up to 1e-3
     ours_split, _ = simcore_modes(raw, dyr)
     assert deviations(ours_split, theirs, N_MODES).max() > 1e-5
+
+
+def test_every_undamped_mode_equals_andes_eig(tmp_path):
+    """The records' own D = 0 (the side by side's case): every mode on the imaginary axis, so
+    the whole spectra are matched one to one. Ours come from the half-size problem of
+    undamped swing equations (simcore.eig_second_order); ANDES's from its full state matrix."""
+    ref = json.loads(UNDAMPED_REFERENCE.read_text())
+    assert ref["damping"] == 0.0
+    theirs = np.array(ref["re"]) + 1j * np.array(ref["im"])
+    raw, dyr = written_case(tmp_path, damping=0.0)
+    ours, _ = simcore_modes(raw, dyr, ref["unit_q"])
+    assert ours.size == theirs.size == 863
+    assert np.max(np.abs(ours.real)) < 1e-9  # undamped: nothing to the right of the axis
+    assert matched_deviation(ours, theirs) <= 1e-6
