@@ -8,7 +8,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cached_property
+from operator import attrgetter
 from typing import Any, Literal
+
+import numpy as np
 
 from simcore.dynamic_records import DynamicRecords
 
@@ -130,8 +134,13 @@ class Case:
     dynamics: DynamicRecords[Any] | None = field(default=None, compare=False, repr=False)
     """Dynamic data records (e.g. of a PSS/E DYR file, ``load_case(path, dyr=...)``), else None."""
     _index: dict[int, int] = field(default_factory=dict, compare=False, repr=False)
+    _columns: dict[str, np.ndarray] = field(default_factory=dict, init=False, compare=False,
+                                            repr=False)
+    """Every numeric field (float) and bus reference (int64) as an array, ``"group.field"``:
+    made by the validation, read by :attr:`arrays`."""
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "_columns", _check_numbers(self))
         self._validate()
         object.__setattr__(self, "_index", {b.number: i for i, b in enumerate(self.buses)})
 
@@ -150,6 +159,12 @@ class Case:
         except KeyError:
             raise CaseError(f"bus {number}: not in case {self.name!r}") from None
 
+    @cached_property
+    def arrays(self) -> CaseArrays:
+        """The case's elements as read-only numpy arrays, made at first use and kept (a
+        ``Case`` is frozen: :func:`dataclasses.replace` makes a new one, with its own)."""
+        return CaseArrays.of(self)
+
     def lossless(self) -> Case:
         """The same case with every branch resistance and shunt conductance set to zero."""
         return replace(
@@ -166,7 +181,6 @@ class Case:
         return replace(self, branches=tuple(branches))
 
     def _validate(self) -> None:
-        _check_numbers(self)
         if not self.base_mva > 0:
             raise CaseError(f"case {self.name!r}: base_mva must be > 0, got {self.base_mva}")
         if not self.f_hz > 0:
@@ -238,6 +252,68 @@ class Case:
                                 f"{br.ratio} or shift_deg {br.shift_deg}")
 
 
+@dataclass(frozen=True)
+class CaseArrays:
+    """Per-element arrays of a :class:`Case`, in case order (read-only); bus references as
+    bus positions (``*_pos``), pu system base, degrees as in the elements.
+
+    ``bus_kind`` ``(n_bus,)`` str; ``branch`` ``(n_branch, 5)`` columns ``r, x, b, tap,
+    shift_deg`` (``tap``: :attr:`Branch.tap`, 1 where the ratio is 0); ``load`` ``(n_load, 6)``
+    columns ``p, q, p_i, q_i, p_z, q_z``; ``gen`` ``(n_gen, 7)`` columns ``p, q, q_min, q_max,
+    rmpct, mbase, v_set``; ``gen_reg_pos``: the bus each generator regulates (its own bus where
+    ``reg_bus`` is 0)."""
+
+    bus_kind: np.ndarray
+    bus_vm: np.ndarray
+    bus_va_deg: np.ndarray
+    from_pos: np.ndarray
+    to_pos: np.ndarray
+    branch: np.ndarray
+    in_service: np.ndarray
+    shunt_pos: np.ndarray
+    shunt_y: np.ndarray  # (n_shunt,) complex g + jb
+    load_pos: np.ndarray
+    load: np.ndarray
+    gen_pos: np.ndarray
+    gen_reg_pos: np.ndarray
+    gen: np.ndarray
+
+    @classmethod
+    def of(cls, case: Case) -> CaseArrays:
+        col = case._columns
+        numbers = col["buses.number"]
+        order = np.argsort(numbers, kind="stable")
+        sorted_numbers = numbers[order]
+
+        def pos(refs: np.ndarray) -> np.ndarray:  # every reference is checked by Case
+            return order[np.searchsorted(sorted_numbers, refs)]
+
+        def table(group: str, names: tuple[str, ...]) -> np.ndarray:
+            return np.stack([col[f"{group}.{name}"] for name in names], axis=1) \
+                if names else np.empty((len(getattr(case, group)), 0))
+
+        tap = col["branches.ratio"]
+        branch = np.stack([col["branches.r"], col["branches.x"], col["branches.b"],
+                           np.where(tap != 0.0, tap, 1.0), col["branches.shift_deg"]], axis=1)
+        shunt_y = np.empty(len(case.shunts), dtype=complex)
+        shunt_y.real, shunt_y.imag = col["shunts.g"], col["shunts.b"]
+        gen_bus, reg_bus = col["generators.bus"], col["generators.reg_bus"]
+        arrays = cls(
+            bus_kind=np.array([b.kind for b in case.buses], dtype="<U5"),
+            bus_vm=col["buses.vm"], bus_va_deg=col["buses.va_deg"],
+            from_pos=pos(col["branches.from_bus"]), to_pos=pos(col["branches.to_bus"]),
+            branch=branch,
+            in_service=np.array([br.in_service for br in case.branches], dtype=bool),
+            shunt_pos=pos(col["shunts.bus"]), shunt_y=shunt_y,
+            load_pos=pos(col["loads.bus"]),
+            load=table("loads", ("p", "q", "p_i", "q_i", "p_z", "q_z")),
+            gen_pos=pos(gen_bus), gen_reg_pos=pos(np.where(reg_bus != 0, reg_bus, gen_bus)),
+            gen=table("generators", ("p", "q", "q_min", "q_max", "rmpct", "mbase", "v_set")))
+        for value in vars(arrays).values():
+            value.setflags(write=False)
+        return arrays
+
+
 _NUMERIC = {
     "buses": ("base_kv", "vm", "va_deg"),
     "loads": ("p", "q", "p_i", "q_i", "p_z", "q_z"),
@@ -248,23 +324,68 @@ _NUMERIC = {
 }
 
 
-def _check_numbers(case: Case) -> None:
-    """Every numeric field is a finite real number; bus references are integers."""
+_REFS = {"buses": ("number",), "loads": ("bus",), "shunts": ("bus",),
+         "generators": ("bus", "reg_bus"), "branches": ("from_bus", "to_bus")}
+
+
+def _check_numbers(case: Case) -> dict[str, np.ndarray]:
+    """Every numeric field is a finite real number; bus references are integers. Returns
+    every such field as an array (``"group.field"``; float, int64 for bus references)."""
     for name in ("base_mva", "f_hz"):
         if not _finite(getattr(case, name)):
             raise CaseError(f"case {case.name!r}: {name} must be a finite number, "
                             f"got {getattr(case, name)!r}")
+    columns: dict[str, np.ndarray] = {}
     for group, fields in _NUMERIC.items():
-        for i, item in enumerate(getattr(case, group)):
-            for fld in fields:
-                if not _finite(getattr(item, fld)):
-                    raise CaseError(f"{group}[{i}].{fld}: must be a finite number, "
-                                    f"got {getattr(item, fld)!r}")
-            for fld in ("number", "bus", "from_bus", "to_bus", "reg_bus"):
-                value = getattr(item, fld, 0)
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise CaseError(f"{group}[{i}].{fld}: must be an integer bus number, "
-                                    f"got {value!r}")
+        items = getattr(case, group)
+        group_columns = _group_columns(items, fields, _REFS[group])
+        if group_columns is None:  # something is off: find it item by item, as written
+            _check_items(group, items, fields)
+            group_columns = {fld: np.array([float(getattr(it, fld)) for it in items])
+                             for fld in fields}
+            for fld in _REFS[group]:
+                try:
+                    group_columns[fld] = np.array([int(getattr(it, fld, 0)) for it in items],
+                                                  dtype=np.int64)
+                except OverflowError:
+                    raise CaseError(f"{group}.{fld}: bus numbers must be below 2**63") from None
+        columns.update({f"{group}.{fld}": arr for fld, arr in group_columns.items()})
+    return columns
+
+
+def _group_columns(items: tuple, fields: tuple[str, ...], refs: tuple[str, ...]
+                   ) -> dict[str, np.ndarray] | None:
+    """The columns of one group when every value is a plain finite ``int``/``float`` and every
+    reference a plain ``int``, else None (fast path: one pass per field)."""
+    out: dict[str, np.ndarray] = {}
+    try:
+        for names, types, dtype in ((fields, {int, float}, float), (refs, {int}, np.int64)):
+            for fld in names:
+                values = list(map(attrgetter(fld), items))
+                if not set(map(type, values)) <= types:
+                    return None
+                arr = np.array(values, dtype=dtype)
+                if not np.all(np.isfinite(arr)):
+                    return None
+                out[fld] = arr
+    except (AttributeError, OverflowError):
+        return None
+    return out
+
+
+def _check_items(group: str, items: tuple, fields: tuple[str, ...]) -> None:
+    """Raise for the first item and field of ``group`` that is not a finite number (or an
+    integer bus number)."""
+    for i, item in enumerate(items):
+        for fld in fields:
+            if not _finite(getattr(item, fld)):
+                raise CaseError(f"{group}[{i}].{fld}: must be a finite number, "
+                                f"got {getattr(item, fld)!r}")
+        for fld in ("number", "bus", "from_bus", "to_bus", "reg_bus"):
+            value = getattr(item, fld, 0)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise CaseError(f"{group}[{i}].{fld}: must be an integer bus number, "
+                                f"got {value!r}")
 
 
 def _finite(value: object) -> bool:

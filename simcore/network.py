@@ -48,27 +48,47 @@ PSS/E's zero-impedance threshold ``THRSHZ``. (The power flow merges such buses i
 
 def series_impedance(case: Case) -> np.ndarray:
     """Series ``r + jx`` of every branch, ``(n_branch,)`` pu; jumpers get ``ZERO_IMPEDANCE_X``."""
-    z = np.array([complex(br.r, br.x) for br in case.branches], dtype=complex)
+    branch = case.arrays.branch
+    z = np.empty(branch.shape[0], dtype=complex)
+    z.real, z.imag = branch[:, 0], branch[:, 1]
     z[z == 0] = 1j * ZERO_IMPEDANCE_X
     return z
 
 
+def reciprocal(z: np.ndarray) -> np.ndarray:
+    """``1 / z`` elementwise for ``z != 0``, rounded as Python's complex division rounds it
+    (Smith's method, dividing by the denominator; numpy's ``1 / z`` multiplies by its
+    reciprocal, which can differ in the last bit)."""
+    re, im = z.real, z.imag
+    out = np.empty(z.shape, dtype=complex)
+    big = np.abs(re) >= np.abs(im)
+    ratio = im[big] / re[big]
+    denom = re[big] + im[big] * ratio
+    out.real[big] = 1.0 / denom
+    out.imag[big] = (0.0 - ratio) / denom
+    small = ~big
+    ratio = re[small] / im[small]
+    denom = re[small] * ratio + im[small]
+    out.real[small] = (ratio + 0.0) / denom
+    out.imag[small] = -1.0 / denom
+    return out
+
+
 def branch_admittances(case: Case, in_service: np.ndarray | None = None) -> tuple:
-    """Per-branch (from, to, yff, yft, ytf, ytt); ``in_service`` overrides branch status."""
-    status = np.array([br.in_service for br in case.branches], dtype=bool)
-    if in_service is not None:
-        status = np.asarray(in_service, dtype=bool)
-    f = np.array([case.bus_index(br.from_bus) for br in case.branches], dtype=int)
-    t = np.array([case.bus_index(br.to_bus) for br in case.branches], dtype=int)
-    ys = np.array([1.0 / z for z in series_impedance(case).tolist()], dtype=complex)
-    bc = np.array([br.b for br in case.branches])
-    tap = np.array([br.tap * np.exp(1j * np.deg2rad(br.shift_deg)) for br in case.branches])
+    """Per-branch (from, to, yff, yft, ytf, ytt); ``in_service`` overrides branch status.
+
+    ``from, to`` are bus positions (read-only arrays shared with ``case.arrays``)."""
+    arrays = case.arrays
+    status = arrays.in_service if in_service is None else np.asarray(in_service, dtype=bool)
+    ys = reciprocal(series_impedance(case))
+    bc = arrays.branch[:, 2]
+    tap = arrays.branch[:, 3] * np.exp(1j * np.deg2rad(arrays.branch[:, 4]))
     on = status.astype(float)
     ytt = on * (ys + 0.5j * bc)
     yff = ytt / (tap * np.conj(tap))
     yft = -on * ys / np.conj(tap)
     ytf = -on * ys / tap
-    return f, t, yff, yft, ytf, ytt
+    return arrays.from_pos, arrays.to_pos, yff, yft, ytf, ytt
 
 
 def build_network(case: Case, in_service: np.ndarray | None = None) -> Network:
@@ -77,8 +97,7 @@ def build_network(case: Case, in_service: np.ndarray | None = None) -> Network:
     f, t, yff, yft, ytf, ytt = branch_admittances(case, in_service)
     diag = np.arange(n)
     shunt = np.zeros(n, dtype=complex)
-    for sh in case.shunts:
-        shunt[case.bus_index(sh.bus)] += complex(sh.g, sh.b)
+    np.add.at(shunt, case.arrays.shunt_pos, case.arrays.shunt_y)
     rows = np.concatenate([diag, f, t, f, t])
     cols = np.concatenate([diag, f, t, t, f])
     vals = np.concatenate([shunt, yff, ytt, yft, ytf])

@@ -40,21 +40,18 @@ class Units:
 
     @classmethod
     def of(cls, case: Case) -> Units:
-        gens = case.generators
-        kinds = np.array([b.kind for b in case.buses])
-        index = {b.number: i for i, b in enumerate(case.buses)}
-        bus = np.array([index[g.bus] for g in gens], dtype=int)
-        kind = kinds[bus] if gens else np.array([], dtype=str)
-        reg = np.array([index[g.reg_bus or g.bus] for g in gens], dtype=int)
+        arrays = case.arrays
+        bus = arrays.gen_pos
+        kind = arrays.bus_kind[bus]
         at_slack = kind == "slack"
-        reg = np.where(at_slack, bus, np.where(kind == "pq", -1, reg))
+        reg = np.where(at_slack, bus, np.where(kind == "pq", -1, arrays.gen_reg_pos))
+        # the last unit of a regulated bus sets its voltage (as importers note)
         v_set = np.full(case.n_bus, np.nan)
-        for k in range(len(gens)):  # the last unit of a regulated bus wins (as importers note)
-            if reg[k] >= 0:
-                v_set[reg[k]] = gens[k].v_set
-        arr = [np.array([getattr(g, name) for g in gens], dtype=float)
-               for name in ("p", "q", "q_min", "q_max", "rmpct", "mbase")]
-        return cls(bus, reg, at_slack, *arr, v_set=v_set)
+        regulating = np.nonzero(reg >= 0)[0]
+        last = regulating[::-1][np.unique(reg[regulating][::-1], return_index=True)[1]]
+        v_set[reg[last]] = arrays.gen[last, 6]
+        p, q, q_min, q_max, rmpct, mbase = (arrays.gen[:, k].copy() for k in range(6))
+        return cls(bus, reg, at_slack, p, q, q_min, q_max, rmpct, mbase, v_set=v_set)
 
     @property
     def n(self) -> int:

@@ -34,11 +34,11 @@ def is_jumper(br: Branch) -> bool:
 
 def merge_zero_impedance(case: Case) -> MergedCase | None:
     """``case`` with the buses of its jumpers merged, or None when it has none."""
-    if all(br.r != 0.0 or br.x != 0.0 for br in case.branches):
+    arrays = case.arrays
+    jumper = arrays.in_service & (arrays.branch[:, 0] == 0.0) & (arrays.branch[:, 1] == 0.0)
+    if not np.any(jumper):
         return None
-    jumpers = [k for k, br in enumerate(case.branches) if is_jumper(br)]
-    if not jumpers:
-        return None
+    jumpers = np.nonzero(jumper)[0].tolist()
     parent = list(range(case.n_bus))
 
     def root(i: int) -> int:

@@ -43,10 +43,7 @@ def _bus_arrays(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per bus: constant-power load (drawn), and the constant-current and constant-impedance
     load at 1 pu: the demand is ``load + cur v + imp v^2``."""
     n = case.n_bus
-    index = {b.number: i for i, b in enumerate(case.buses)}
-    pos = np.array([index[ld.bus] for ld in case.loads], dtype=int)
-    data = np.array([(ld.p, ld.q, ld.p_i, ld.q_i, ld.p_z, ld.q_z) for ld in case.loads],
-                    dtype=float).reshape(-1, 6)
+    pos, data = case.arrays.load_pos, case.arrays.load
     load, cur, imp = (np.zeros(n, dtype=complex) for _ in range(3))
     for k, arr in enumerate((load, cur, imp)):
         np.add.at(arr, pos, data[:, 2 * k] + 1j * data[:, 2 * k + 1])
@@ -58,7 +55,7 @@ class _Problem:
 
     def __init__(self, case: Case, net: Network):
         self.case, self.net = case, net
-        self.kinds = np.array([b.kind for b in case.buses])
+        self.kinds = case.arrays.bus_kind
         self.units = Units.of(case)
         self.load, self.cur, self.imp = _bus_arrays(case)
         self.voltage_dependent = bool(np.any(self.cur) or np.any(self.imp))
@@ -115,8 +112,8 @@ def _solve(case: Case, solved: Case, options: PowerFlowOptions, net: Network,
     limit = _initial_limits(units) if options.q_limits else np.zeros(units.n, dtype=np.int8)
     st = structure(prob.kinds, units, limit)
     asm: Assembler | None = None
-    v = np.array([b.vm for b in solved.buses], dtype=float)
-    theta = np.deg2rad([b.va_deg for b in solved.buses])
+    v = solved.arrays.bus_vm.copy()
+    theta = np.deg2rad(solved.arrays.bus_va_deg)
     v[st.held] = units.v_set[st.held]
     best, stalled, mismatch, f = np.inf, 0, np.inf, np.zeros(0)
     steps = 0  # Newton steps (factorisations) taken
