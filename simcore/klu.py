@@ -1,14 +1,27 @@
-"""KLU (SuiteSparse's sparse LU for circuit matrices) through kvxopt, the binding ANDES uses.
+"""KLU (SuiteSparse's sparse LU for circuit matrices), the solver ANDES uses through kvxopt.
 
 One :class:`KLUPattern` per compressed-sparse-column (CSC) pattern holds the symbolic analysis
 (BTF + AMD ordering), done once; :meth:`KLUPattern.factor` makes a numeric factorisation for
-each matrix of that pattern and :meth:`KLUPattern.solve` solves with it. Used by the sparse
-integrator path (simcore.linsolve), the power flow (simcore.powerflow.jacobian) and the dense
-state matrix of the small-signal analysis (simcore.eigs_sparse, :func:`solve_columns`); all
-fall back to SuperLU (scipy) where kvxopt does not import (:func:`available`).
+each matrix of that pattern, :meth:`KLUPattern.refactor` redoes one in place for new values
+with the same pivots (no pivot search: about a third of the time), and
+:meth:`KLUPattern.solve` solves with it. Used by the sparse integrator path (simcore.linsolve),
+the power flow (simcore.powerflow.jacobian) and the dense state matrix of the small-signal
+analysis (simcore.eigs_sparse, :func:`solve_columns`); all fall back to SuperLU (scipy) where
+kvxopt does not import (:func:`available`).
+
+The KLU library is the one kvxopt ships (``kvxopt.libs/libklu-*``), called directly through
+:mod:`ctypes` (:class:`_Symbolic`, :class:`_Numeric`): no kvxopt matrices are built and the
+refactorisation is available. Where that library cannot be loaded the kvxopt binding is used
+(same library and defaults, so the same factors; :meth:`KLUPattern.refactor` then factors
+afresh).
 """
 
 from __future__ import annotations
+
+import ctypes
+import glob
+import os
+import weakref
 
 import numpy as np
 
@@ -18,6 +31,11 @@ try:
     from kvxopt import spmatrix as _spmatrix
 except ImportError:  # pragma: no cover - kvxopt is a dependency; exercised by a forced test
     _klu = None
+
+RCOND_DROP = 1e-3
+"""A refactorisation is refused (and the matrix factored afresh, with pivoting) where KLU's
+pivot ratio ``min |U_kk| / max |U_kk|`` falls below this fraction of the one of the
+factorisation whose pivots it reuses."""
 
 
 def available() -> bool:
@@ -32,6 +50,11 @@ class KLUPattern:
     def __init__(self, indices: np.ndarray, indptr: np.ndarray, n: int):
         if _klu is None:
             raise RuntimeError("KLU needs kvxopt, which does not import")
+        self.n = n
+        self._rhs_view = np.zeros(n)
+        self._c = _Symbolic.analyze(indices, indptr, n) if _LIB is not None else None
+        if self._c is not None:
+            return
         cols = np.repeat(np.arange(n), np.diff(indptr))
         self._K = _spmatrix(1.0, np.asarray(indices).tolist(), cols.tolist(), (n, n))
         self._symbolic = _klu.symbolic(self._K)
@@ -43,15 +66,31 @@ class KLUPattern:
         or not finite."""
         if not np.all(np.isfinite(values)):
             return None
+        if self._c is not None:
+            return self._c.factor(values)
         self._K.V = _matrix(np.ascontiguousarray(values, dtype=float))
         try:
             return _klu.numeric(self._K, self._symbolic)
         except ArithmeticError:  # singular
             return None
 
+    def refactor(self, numeric: object, values: np.ndarray) -> object | None:
+        """Factors of the matrix with ``values``, reusing (and overwriting) ``numeric``'s
+        pivots where that stays accurate (pivot ratio above ``RCOND_DROP`` times the original
+        one), else a fresh :meth:`factor`; None where it is singular or not finite. ``numeric``
+        must not be used afterwards."""
+        if not np.all(np.isfinite(values)):
+            return None
+        if self._c is not None and isinstance(numeric, _Numeric) \
+                and numeric.refactor(values, RCOND_DROP):
+            return numeric
+        return self.factor(values)
+
     def solve_many(self, numeric: object, rhs: np.ndarray) -> np.ndarray:
         """``A^-1 rhs`` for ``rhs (n, m)``: every column in one call (KLU solves them four at
         a time)."""
+        if self._c is not None:
+            return self._c.solve(numeric, np.array(rhs, dtype=float, order="F"))
         B = _matrix(np.asfortranarray(rhs, dtype=float))
         _klu.solve(self._K, self._symbolic, numeric, B)
         return np.asarray(B)
@@ -61,7 +100,10 @@ class KLUPattern:
         """``A^-1 rhs`` with the factors ``numeric`` of ``A``, into ``out`` (a new array when
         None)."""
         self._rhs_view[:] = rhs
-        _klu.solve(self._K, self._symbolic, numeric, self._rhs)
+        if self._c is not None:
+            self._c.solve(numeric, self._rhs_view)
+        else:
+            _klu.solve(self._K, self._symbolic, numeric, self._rhs)
         if out is None:
             return self._rhs_view.copy()
         out[...] = self._rhs_view
@@ -77,3 +119,129 @@ def solve_columns(A, rhs: np.ndarray) -> np.ndarray | None:
     pattern = KLUPattern(A.indices, A.indptr, A.shape[0])
     numeric = pattern.factor(A.data)
     return None if numeric is None else pattern.solve_many(numeric, rhs)
+
+
+# ---------------------------------------------------------------------------- ctypes binding
+# KLU's C interface (klu.h, int version): klu_common holds the options and the status.
+
+KLU_OK = 0
+
+
+class _Common(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_double) for name in
+                ("tol", "memgrow", "initmem_amd", "initmem", "maxwork")] + \
+        [(name, ctypes.c_int) for name in ("btf", "ordering", "scale")] + \
+        [("user_order", ctypes.c_void_p), ("user_data", ctypes.c_void_p)] + \
+        [(name, ctypes.c_int) for name in
+         ("halt_if_singular", "status", "nrealloc", "structural_rank", "numerical_rank",
+          "singular_col", "noffdiag")] + \
+        [(name, ctypes.c_double) for name in ("flops", "rcond", "condest", "rgrowth", "work")] + \
+        [("memusage", ctypes.c_size_t), ("mempeak", ctypes.c_size_t),
+         ("_spare", ctypes.c_char * 256)]  # room should a build add fields
+
+
+def _load() -> ctypes.CDLL | None:
+    """kvxopt's own libklu with its prototypes, or None where it is not found or its options
+    do not read as KLU's documented defaults (another struct layout)."""
+    if _klu is None:
+        return None
+    libs = os.path.join(os.path.dirname(os.path.dirname(_klu.__file__)), "kvxopt.libs")
+    found = sorted(glob.glob(os.path.join(libs, "libklu*.so*")))
+    if not found:
+        return None
+    try:
+        lib = ctypes.CDLL(found[0])
+    except OSError:
+        return None
+    p, common = ctypes.c_void_p, ctypes.POINTER(_Common)
+    ints = np.ctypeslib.ndpointer(np.int32, flags="C_CONTIGUOUS")
+    reals = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+    fortran = np.ctypeslib.ndpointer(np.float64, flags="F_CONTIGUOUS")
+    for name, args, res in (
+        ("klu_defaults", [common], ctypes.c_int),
+        ("klu_analyze", [ctypes.c_int, ints, ints, common], p),
+        ("klu_factor", [ints, ints, reals, p, common], p),
+        ("klu_refactor", [ints, ints, reals, p, p, common], ctypes.c_int),
+        ("klu_rcond", [p, p, common], ctypes.c_int),
+        ("klu_solve", [p, p, ctypes.c_int, ctypes.c_int, fortran, common], ctypes.c_int),
+        ("klu_free_symbolic", [ctypes.POINTER(p), common], ctypes.c_int),
+        ("klu_free_numeric", [ctypes.POINTER(p), common], ctypes.c_int),
+    ):
+        fn = getattr(lib, name)
+        fn.argtypes, fn.restype = args, res
+    probe = _Common()
+    lib.klu_defaults(ctypes.byref(probe))
+    if (probe.tol, probe.btf, probe.ordering, probe.scale, probe.halt_if_singular) != \
+            (0.001, 1, 0, 2, 1):
+        return None
+    return lib
+
+
+_LIB = _load()
+
+
+def _free(fn_name: str, ptr: ctypes.c_void_p, common: _Common) -> None:
+    if ptr.value and _LIB is not None:
+        getattr(_LIB, fn_name)(ctypes.byref(ptr), ctypes.byref(common))
+
+
+class _Symbolic:
+    """klu_analyze of one pattern (freed with the object)."""
+
+    def __init__(self, ptr: ctypes.c_void_p, indices: np.ndarray, indptr: np.ndarray,
+                 n: int, common: _Common):
+        self.ptr, self.indices, self.indptr, self.n, self.common = ptr, indices, indptr, n, common
+        weakref.finalize(self, _free, "klu_free_symbolic", ptr, common)
+
+    @classmethod
+    def analyze(cls, indices: np.ndarray, indptr: np.ndarray, n: int) -> _Symbolic | None:
+        """None where KLU cannot analyse the pattern (then the kvxopt binding is used)."""
+        common = _Common()
+        _LIB.klu_defaults(ctypes.byref(common))
+        ai = np.ascontiguousarray(indices, dtype=np.int32)
+        ap = np.ascontiguousarray(indptr, dtype=np.int32)
+        ptr = ctypes.c_void_p(_LIB.klu_analyze(n, ap, ai, ctypes.byref(common)))
+        if not ptr.value:
+            return None
+        return cls(ptr, ai, ap, n, common)
+
+    def factor(self, values: np.ndarray) -> _Numeric | None:
+        x = np.ascontiguousarray(values, dtype=float)
+        common = self.common
+        ptr = ctypes.c_void_p(_LIB.klu_factor(self.indptr, self.indices, x, self.ptr,
+                                              ctypes.byref(common)))
+        numeric = _Numeric(self, ptr) if ptr.value else None
+        if numeric is None or common.status != KLU_OK:
+            return None  # singular (freed with the object)
+        numeric.rcond0 = numeric.rcond()
+        return numeric
+
+    def solve(self, numeric: _Numeric, b: np.ndarray) -> np.ndarray:
+        """``b`` (``(n,)`` or Fortran-ordered ``(n, m)``) overwritten by ``A^-1 b``."""
+        nrhs = 1 if b.ndim == 1 else b.shape[1]
+        view = b.reshape(self.n, nrhs, order="F")
+        _LIB.klu_solve(self.ptr, numeric.ptr, self.n, nrhs, view, ctypes.byref(self.common))
+        return b
+
+
+class _Numeric:
+    """klu_factor's factors of one matrix (freed with the object; keeps its pattern alive)."""
+
+    def __init__(self, symbolic: _Symbolic, ptr: ctypes.c_void_p):
+        self.symbolic, self.ptr, self.rcond0 = symbolic, ptr, 0.0
+        weakref.finalize(self, _free, "klu_free_numeric", ptr, symbolic.common)
+
+    def rcond(self) -> float:
+        """KLU's cheap pivot ratio ``min |U_kk| / max |U_kk|``."""
+        common = self.symbolic.common
+        _LIB.klu_rcond(self.symbolic.ptr, self.ptr, ctypes.byref(common))
+        return float(common.rcond)
+
+    def refactor(self, values: np.ndarray, drop: float) -> bool:
+        """New values, same pivots, in place; False where KLU fails or the pivot ratio falls
+        below ``drop`` times the original one (the factors are then not to be used)."""
+        sym = self.symbolic
+        x = np.ascontiguousarray(values, dtype=float)
+        ok = _LIB.klu_refactor(sym.indptr, sym.indices, x, sym.ptr, self.ptr,
+                               ctypes.byref(sym.common))
+        return bool(ok) and sym.common.status == KLU_OK and self.rcond() >= drop * self.rcond0
