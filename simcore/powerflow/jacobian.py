@@ -6,8 +6,8 @@ The derivatives of the injections over the network pattern (``dS/dtheta``, ``dS/
 Im dS/dtheta, Im dS/dv]``; the Jacobian's CSC values are ``A @ D`` with ``A`` built once per
 structure (one 1 per P and Q entry, two weights per entry of a sharing row). Systems with
 fewer than ``SMALL_SYSTEM`` unknowns are solved by SuperLU (``scipy.sparse.linalg.spsolve``),
-larger ones by KLU (``kvxopt``, symbolic factorisation reused across iterations) when it is
-installed, else by SuperLU.
+larger ones by KLU (:mod:`simcore.klu`: symbolic analysis once per structure, later
+iterations refactor the first factorisation's pivots) when it is installed, else by SuperLU.
 """
 
 from __future__ import annotations
@@ -34,6 +34,10 @@ class Assembler:
     def __init__(self, net: Network, st: Structure):
         n, nnz = net.n_bus, net.rows.size
         n_th, n_p, n_q = st.theta_cols.size, st.p_rows.size, st.q_rows.size
+        m = n_p + n_q + st.share_bus.size
+        self.shape = (m, n_th + st.v_cols.size)
+        if self.shape[0] != self.shape[1]:
+            raise SingularJacobianError(f"{self.shape[0]} equations for {self.shape[1]} unknowns")
         col_of_theta = np.full(n, -1)
         col_of_theta[st.theta_cols] = np.arange(n_th)
         col_of_v = np.full(n, -1)
@@ -42,49 +46,49 @@ class Assembler:
         row_of_p[st.p_rows] = np.arange(n_p)
         row_of_q = np.full(n, -1)
         row_of_q[st.q_rows] = n_p + np.arange(n_q)
-        k = np.arange(nnz)
+        # the admittance pattern by column, then row: every list below is then in column order
+        k = np.lexsort((net.rows, net.cols))
+        bus_i, bus_j = net.rows[k], net.cols[k]
         rows, cols, src, coef = [], [], [], []
 
-        def add(row_map, col_map, offset, sel=None, rows_out=None, weight=1.0):
-            r = row_map[net.rows] if rows_out is None else rows_out
-            c = col_map[net.cols]
+        def add(r: np.ndarray, col_map: np.ndarray, block: int, weight: float = 1.0,
+                sel: np.ndarray | None = None) -> None:
+            c = col_map[bus_j]
             ok = (r >= 0) & (c >= 0) if sel is None else sel & (c >= 0)
-            rows.append(r[ok])
+            rows.append(r[ok] if r.shape else np.full(np.count_nonzero(ok), r))
             cols.append(c[ok])
-            src.append(offset * nnz + k[ok])
-            coef.append(np.broadcast_to(weight, k.shape)[ok])
+            src.append(block * nnz + k[ok])
+            coef.append(np.full(np.count_nonzero(ok), weight))
 
         for row_map, block in ((row_of_p, 0), (row_of_q, 2)):
-            add(row_map, col_of_theta, block)
-            add(row_map, col_of_v, block + 1)
+            add(row_map[bus_i], col_of_theta, block)
+            add(row_map[bus_i], col_of_v, block + 1)
         if st.share_bus.size:  # row n_p + n_q + s: dQ_b - ratio dQ_0 over the Q blocks
             share_row = np.full(n, -1)
-            ref_rows: dict[int, list[tuple[int, float]]] = {}
-            for s, (b, b0, ratio) in enumerate(zip(st.share_bus, st.share_ref,
-                                                   st.share_ratio, strict=True)):
-                share_row[b] = n_p + n_q + s
-                ref_rows.setdefault(int(b0), []).append((n_p + n_q + s, -float(ratio)))
+            share_row[st.share_bus] = n_p + n_q + np.arange(st.share_bus.size)
             for col_map, block in ((col_of_theta, 2), (col_of_v, 3)):
-                r = share_row[net.rows]
-                add(share_row, col_map, block, sel=r >= 0, rows_out=r)
-                for b0, targets in ref_rows.items():
-                    for row, weight in targets:
-                        sel = net.rows == b0
-                        add(share_row, col_map, block, sel=sel,
-                            rows_out=np.full(nnz, row), weight=weight)
+                add(share_row[bus_i], col_map, block)
+                for s, (b0, ratio) in enumerate(zip(st.share_ref, st.share_ratio, strict=True)):
+                    add(np.array(n_p + n_q + s), col_map, block, -float(ratio),
+                        sel=bus_i == b0)
         rows_a, cols_a = np.concatenate(rows), np.concatenate(cols)
-        src_a, coef_a = np.concatenate(src), np.concatenate(coef)
-        m = n_p + n_q + st.share_bus.size
-        self.shape = (m, n_th + st.v_cols.size)
-        if self.shape[0] != self.shape[1]:
-            raise SingularJacobianError(f"{self.shape[0]} equations for {self.shape[1]} unknowns")
-        # canonical CSC order: by column, then row; duplicates (sharing rows) merge
+        # canonical CSC order: by column, then row (a stable sort of a few sorted runs);
+        # duplicates (sharing rows) merge
         key = cols_a.astype(np.int64) * m + rows_a
-        uniq, entry = np.unique(key, return_inverse=True)
+        order = np.argsort(key, kind="stable")
+        key_s = key[order]
+        first = np.ones(key_s.size, dtype=bool)
+        first[1:] = key_s[1:] != key_s[:-1]
+        uniq = key_s[first]
         self.indices = (uniq % m).astype(np.int32)
         self.indptr = np.searchsorted(uniq // m, np.arange(self.shape[1] + 1)).astype(np.int32)
-        self.assemble_op = sp.csr_matrix((coef_a, (entry, src_a)), shape=(uniq.size, 4 * nnz))
+        entry_ptr = np.append(np.nonzero(first)[0], key_s.size)
+        self.assemble_op = sp.csr_matrix(
+            (np.concatenate(coef)[order], np.concatenate(src)[order], entry_ptr),
+            shape=(uniq.size, 4 * nnz))
+        self.assemble_op.sort_indices()  # duplicates summed in source order
         self._klu: klu.KLUPattern | None = None  # symbolic analysis, made at the first solve
+        self._numeric: object | None = None  # the last factors, refactored for the next
 
     def matrix(self, d_theta: np.ndarray, d_v: np.ndarray) -> sp.csc_matrix:
         """The Jacobian from the pattern derivatives ``(nnz,)`` complex."""
@@ -104,7 +108,9 @@ class Assembler:
         else:
             if self._klu is None:
                 self._klu = klu.KLUPattern(self.indices, self.indptr, self.shape[0])
-            numeric = self._klu.factor(jac.data)
+            numeric = self._klu.factor(jac.data) if self._numeric is None else \
+                self._klu.refactor(self._numeric, jac.data)
+            self._numeric = numeric
             if numeric is None:
                 raise SingularJacobianError("KLU: the Jacobian is singular or not finite")
             dx = self._klu.solve(numeric, rhs)
