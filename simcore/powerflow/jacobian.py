@@ -47,7 +47,7 @@ class Assembler:
         row_of_q = np.full(n, -1)
         row_of_q[st.q_rows] = n_p + np.arange(n_q)
         # the admittance pattern by column, then row: every list below is then in column order
-        k = np.lexsort((net.rows, net.cols))
+        k = np.argsort(net.cols.astype(np.int64) * n + net.rows, kind="stable")
         bus_i, bus_j = net.rows[k], net.cols[k]
         rows, cols, src, coef = [], [], [], []
 
@@ -79,13 +79,14 @@ class Assembler:
         key_s = key[order]
         first = np.ones(key_s.size, dtype=bool)
         first[1:] = key_s[1:] != key_s[:-1]
-        uniq = key_s[first]
-        self.indices = (uniq % m).astype(np.int32)
-        self.indptr = np.searchsorted(uniq // m, np.arange(self.shape[1] + 1)).astype(np.int32)
-        entry_ptr = np.append(np.nonzero(first)[0], key_s.size)
+        starts = np.nonzero(first)[0]
+        self.indices = rows_a[order[starts]].astype(np.int32)
+        self.indptr = np.zeros(self.shape[1] + 1, dtype=np.int32)
+        np.cumsum(np.bincount(cols_a[order[starts]], minlength=self.shape[1]),
+                  out=self.indptr[1:])
         self.assemble_op = sp.csr_matrix(
-            (np.concatenate(coef)[order], np.concatenate(src)[order], entry_ptr),
-            shape=(uniq.size, 4 * nnz))
+            (np.concatenate(coef)[order], np.concatenate(src)[order],
+             np.append(starts, key_s.size)), shape=(starts.size, 4 * nnz))
         self.assemble_op.sort_indices()  # duplicates summed in source order
         self._klu: klu.KLUPattern | None = None  # symbolic analysis, made at the first solve
         self._numeric: object | None = None  # the last factors, refactored for the next
