@@ -34,8 +34,8 @@ except ImportError:  # pragma: no cover - kvxopt is a dependency; exercised by a
 
 RCOND_DROP = 1e-3
 """A refactorisation is refused (and the matrix factored afresh, with pivoting) where KLU's
-pivot ratio ``min |U_kk| / max |U_kk|`` or its reciprocal pivot growth falls below this
-fraction of the one of the factorisation whose pivots it reuses."""
+pivot ratio ``min |U_kk| / max |U_kk|`` falls below this fraction of the one of the
+factorisation whose pivots it reuses, or where its reciprocal pivot growth falls below it."""
 
 
 def available() -> bool:
@@ -76,9 +76,8 @@ class KLUPattern:
 
     def refactor(self, numeric: object, values: np.ndarray) -> object | None:
         """Factors of the matrix with ``values``, reusing (and overwriting) ``numeric``'s
-        pivots where that stays accurate (pivot ratio and growth within ``RCOND_DROP`` of the
-        original factorisation's), else a fresh :meth:`factor`; None where it is singular or
-        not finite. ``numeric`` must not be used afterwards."""
+        pivots where that stays accurate (see ``RCOND_DROP``), else a fresh :meth:`factor`;
+        None where it is singular or not finite. ``numeric`` must not be used afterwards."""
         if not np.all(np.isfinite(values)):
             return None
         if self._c is not None and isinstance(numeric, _Numeric) \
@@ -214,7 +213,7 @@ class _Symbolic:
         numeric = _Numeric(self, ptr) if ptr.value else None
         if numeric is None or common.status != KLU_OK:
             return None  # singular (freed with the object)
-        numeric.values0 = x.copy()  # for the quality of these pivots, should they be reused
+        numeric.rcond0 = numeric.rcond()
         return numeric
 
     def solve(self, numeric: _Numeric, b: np.ndarray) -> np.ndarray:
@@ -229,30 +228,25 @@ class _Numeric:
     """klu_factor's factors of one matrix (freed with the object; keeps its pattern alive)."""
 
     def __init__(self, symbolic: _Symbolic, ptr: ctypes.c_void_p):
-        self.symbolic, self.ptr = symbolic, ptr
-        self.values0: np.ndarray | None = None  # the matrix that chose the pivots
-        self.quality0: tuple[float, float] | None = None  # its quality(), at first reuse
+        self.symbolic, self.ptr, self.rcond0 = symbolic, ptr, 0.0
         weakref.finalize(self, _free, "klu_free_numeric", ptr, symbolic.common)
 
-    def quality(self, x: np.ndarray) -> tuple[float, float]:
-        """KLU's cheap pivot ratio ``min |U_kk| / max |U_kk|`` and its reciprocal pivot growth
-        ``min_j max |A_.j| / max |U_.j|`` (scaled) of these factors of the matrix ``x``."""
-        sym, common = self.symbolic, self.symbolic.common
-        _LIB.klu_rcond(sym.ptr, self.ptr, ctypes.byref(common))
-        _LIB.klu_rgrowth(sym.indptr, sym.indices, x, sym.ptr, self.ptr, ctypes.byref(common))
-        return float(common.rcond), float(common.rgrowth)
+    def rcond(self) -> float:
+        """KLU's cheap pivot ratio ``min |U_kk| / max |U_kk|`` (O(n))."""
+        common = self.symbolic.common
+        _LIB.klu_rcond(self.symbolic.ptr, self.ptr, ctypes.byref(common))
+        return float(common.rcond)
 
     def refactor(self, values: np.ndarray, drop: float) -> bool:
-        """New values, same pivots, in place; False where KLU fails or the pivot ratio or the
-        pivot growth degrade by more than ``drop`` from the factorisation that chose the
-        pivots (the factors are then not to be used)."""
-        sym = self.symbolic
-        if self.quality0 is None:
-            self.quality0 = self.quality(self.values0)
+        """New values, same pivots, in place; False where KLU fails, where the pivot ratio
+        falls below ``drop`` times the one of the factorisation that chose the pivots, or
+        where the reciprocal pivot growth ``min_j max |A_.j| / max |U_.j|`` (scaled, 1 at
+        best) falls below ``drop`` (the factors are then not to be used)."""
+        sym, common = self.symbolic, self.symbolic.common
         x = np.ascontiguousarray(values, dtype=float)
         ok = _LIB.klu_refactor(sym.indptr, sym.indices, x, sym.ptr, self.ptr,
-                               ctypes.byref(sym.common))
-        if not ok or sym.common.status != KLU_OK:
+                               ctypes.byref(common))
+        if not ok or common.status != KLU_OK or self.rcond() < drop * self.rcond0:
             return False
-        rcond, rgrowth = self.quality(x)
-        return rcond >= drop * self.quality0[0] and rgrowth >= drop * self.quality0[1]
+        _LIB.klu_rgrowth(sym.indptr, sym.indices, x, sym.ptr, self.ptr, ctypes.byref(common))
+        return common.status == KLU_OK and common.rgrowth >= drop

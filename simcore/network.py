@@ -29,8 +29,16 @@ class Network:
         np.add.at(y, (self.rows, self.cols), self.values)
         return y
 
-    def sparse(self) -> sp.csr_matrix:
-        return sp.csr_matrix((self.values, (self.rows, self.cols)), shape=(self.n_bus,) * 2)
+    def sparse(self, values: np.ndarray | None = None) -> sp.csr_matrix:
+        """CSR matrix of ``values`` (default: the admittances) over the pattern."""
+        values = self.values if values is None else values
+        shape = (self.n_bus,) * 2
+        key = self.rows.astype(np.int64) * self.n_bus + self.cols
+        if key.size and np.all(key[1:] > key[:-1]):  # row by row, as build_network makes it
+            indptr = np.zeros(self.n_bus + 1, dtype=np.int32)
+            np.cumsum(np.bincount(self.rows, minlength=self.n_bus), out=indptr[1:])
+            return sp.csr_matrix((values, self.cols.astype(np.int32), indptr), shape=shape)
+        return sp.csr_matrix((values, (self.rows, self.cols)), shape=shape)
 
     @property
     def diagonal_positions(self) -> np.ndarray:

@@ -12,7 +12,6 @@ the new equations until the mismatch converges with no unit to switch.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from simcore.case import Case
 from simcore.network import Network, build_network
@@ -63,8 +62,7 @@ class _Problem:
         np.add.at(p_gen, self.units.bus, self.units.p)
         self.p_gen = p_gen
         self.y = net.sparse()
-        self.abs_y = sp.csr_matrix((np.abs(net.values), (net.rows, net.cols)),
-                                   shape=(case.n_bus,) * 2)
+        self.abs_y = net.sparse(np.abs(net.values))
         self.diag = net.diagonal_positions
 
     def injections(self, v: np.ndarray, theta: np.ndarray) -> np.ndarray:

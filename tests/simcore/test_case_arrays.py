@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from simcore.case import Branch, Bus, Case, CaseError, Generator, Load, Shunt
 from simcore.cases import load_case
@@ -156,3 +157,20 @@ def test_the_merge_check_sees_only_in_service_jumpers():
     pf_on = solve_power_flow(on, PowerFlowOptions(q_limits=False))
     assert pf_on.v[0] == pytest.approx(pf_on.v[3], abs=1e-12)  # one bus: one voltage
     assert abs(pf_off.v[0] - pf_off.v[3]) > 1e-3
+
+
+def test_the_direct_csr_form_equals_the_coo_form():
+    """``Network.sparse`` builds the CSR arrays straight from a row-by-row pattern (as
+    build_network makes it) and goes through COO for any other order: the same matrix."""
+    from simcore.network import Network
+
+    net = build_network(load_case("wscc9"))
+    direct = net.sparse()
+    coo = sp.csr_matrix((net.values, (net.rows, net.cols)), shape=(net.n_bus,) * 2)
+    assert np.array_equal(direct.indptr, coo.indptr)
+    assert np.array_equal(direct.indices, coo.indices)
+    assert np.array_equal(direct.data, coo.data)
+    perm = np.random.default_rng(0).permutation(net.rows.size)
+    shuffled = Network(net.n_bus, net.rows[perm], net.cols[perm], net.values[perm])
+    assert np.array_equal(shuffled.sparse().toarray(), direct.toarray())
+    np.testing.assert_array_equal(net.sparse(np.abs(net.values)).toarray(), np.abs(net.dense()))
