@@ -280,7 +280,7 @@ class CaseArrays:
 
     @classmethod
     def of(cls, case: Case) -> CaseArrays:
-        col = case._columns
+        col = getattr(case, "_columns", None) or _check_numbers(case)  # (unpickled old case)
         numbers = col["buses.number"]
         order = np.argsort(numbers, kind="stable")
         sorted_numbers = numbers[order]

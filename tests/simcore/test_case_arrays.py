@@ -174,3 +174,15 @@ def test_the_direct_csr_form_equals_the_coo_form():
     shuffled = Network(net.n_bus, net.rows[perm], net.cols[perm], net.values[perm])
     assert np.array_equal(shuffled.sparse().toarray(), direct.toarray())
     np.testing.assert_array_equal(net.sparse(np.abs(net.values)).toarray(), np.abs(net.dense()))
+
+
+def test_arrays_survive_pickling_and_a_case_without_its_columns():
+    import pickle
+
+    case = _case()
+    back = pickle.loads(pickle.dumps(case))
+    assert back == case
+    np.testing.assert_array_equal(back.arrays.branch, case.arrays.branch)
+    old = pickle.loads(pickle.dumps(_case()))
+    del old.__dict__["_columns"]  # as a case pickled before the columns existed
+    np.testing.assert_array_equal(old.arrays.gen, case.arrays.gen)
