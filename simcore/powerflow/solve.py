@@ -12,7 +12,6 @@ the new equations until the mismatch converges with no unit to switch.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from simcore.case import Case
 from simcore.network import Network, build_network
@@ -43,10 +42,7 @@ def _bus_arrays(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per bus: constant-power load (drawn), and the constant-current and constant-impedance
     load at 1 pu: the demand is ``load + cur v + imp v^2``."""
     n = case.n_bus
-    index = {b.number: i for i, b in enumerate(case.buses)}
-    pos = np.array([index[ld.bus] for ld in case.loads], dtype=int)
-    data = np.array([(ld.p, ld.q, ld.p_i, ld.q_i, ld.p_z, ld.q_z) for ld in case.loads],
-                    dtype=float).reshape(-1, 6)
+    pos, data = case.arrays.load_pos, case.arrays.load
     load, cur, imp = (np.zeros(n, dtype=complex) for _ in range(3))
     for k, arr in enumerate((load, cur, imp)):
         np.add.at(arr, pos, data[:, 2 * k] + 1j * data[:, 2 * k + 1])
@@ -58,7 +54,7 @@ class _Problem:
 
     def __init__(self, case: Case, net: Network):
         self.case, self.net = case, net
-        self.kinds = np.array([b.kind for b in case.buses])
+        self.kinds = case.arrays.bus_kind
         self.units = Units.of(case)
         self.load, self.cur, self.imp = _bus_arrays(case)
         self.voltage_dependent = bool(np.any(self.cur) or np.any(self.imp))
@@ -66,8 +62,7 @@ class _Problem:
         np.add.at(p_gen, self.units.bus, self.units.p)
         self.p_gen = p_gen
         self.y = net.sparse()
-        self.abs_y = sp.csr_matrix((np.abs(net.values), (net.rows, net.cols)),
-                                   shape=(case.n_bus,) * 2)
+        self.abs_y = net.sparse(np.abs(net.values))
         self.diag = net.diagonal_positions
 
     def injections(self, v: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -115,8 +110,8 @@ def _solve(case: Case, solved: Case, options: PowerFlowOptions, net: Network,
     limit = _initial_limits(units) if options.q_limits else np.zeros(units.n, dtype=np.int8)
     st = structure(prob.kinds, units, limit)
     asm: Assembler | None = None
-    v = np.array([b.vm for b in solved.buses], dtype=float)
-    theta = np.deg2rad([b.va_deg for b in solved.buses])
+    v = solved.arrays.bus_vm.copy()
+    theta = np.deg2rad(solved.arrays.bus_va_deg)
     v[st.held] = units.v_set[st.held]
     best, stalled, mismatch, f = np.inf, 0, np.inf, np.zeros(0)
     steps = 0  # Newton steps (factorisations) taken
