@@ -72,6 +72,7 @@ CASES = {
 }
 GENCLS_FILES = {"wecc179": DATA / "wecc179_gencls.dyr"}
 DT = 0.01
+REPEATS = 5  # timed runs of each tool's eigenvalues at ANDES's operating point (median)
 
 
 def _classical(name: str, case):
@@ -246,12 +247,14 @@ def _eigen_against_andes() -> int:
 
     for damping, what in ((0.0, "half-size problem"), (2.0, "general dense eig")):
         raw, dyr = written_case(Path(tempfile.mkdtemp()), damping=damping)
-        theirs, their_s, unit_q = andes_modes(raw, dyr)
+        theirs, their_s, unit_q = andes_modes(raw, dyr, repeats=REPEATS)
         simcore_modes(raw, dyr, unit_q)  # warm, as above
-        ours, our_s = simcore_modes(raw, dyr, unit_q)
-        print(f"eigenvalues, D = {damping:g} on every unit ({what}), ANDES's operating point: "
-              f"simcore {our_s:.3f} s, ANDES EIG {their_s:.3f} s, ratio {their_s / our_s:.2f};"
-              f" {ours.size} modes, max deviation {matched_deviation(ours, theirs):.2e}")
+        runs = [simcore_modes(raw, dyr, unit_q) for _ in range(REPEATS)]
+        ours, our_s = runs[0][0], float(np.median([wall for _, wall in runs]))
+        print(f"eigenvalues, D = {damping:g} on every unit ({what}), ANDES's operating point, "
+              f"median of {REPEATS}: simcore {our_s:.3f} s, ANDES EIG {their_s:.3f} s, ratio "
+              f"{their_s / our_s:.2f}; {ours.size} modes, max deviation "
+              f"{matched_deviation(ours, theirs):.2e}")
     return 0
 
 

@@ -89,9 +89,11 @@ def simcore_modes(raw: Path, dyr: Path, unit_q: dict[str, float] | None = None
     return lam[np.argsort(-lam.real, kind="stable")], wall
 
 
-def andes_modes(raw: Path, dyr: Path) -> tuple[np.ndarray, float, dict[str, float]]:
-    """ANDES 2.0's EIG eigenvalues without the zero mode (rightmost first), its wall time and
-    its power flow's reactive power of each in-service unit (``"bus:id" -> Q``, pu)."""
+def andes_modes(raw: Path, dyr: Path, repeats: int = 1
+                ) -> tuple[np.ndarray, float, dict[str, float]]:
+    """ANDES 2.0's EIG eigenvalues without the zero mode (rightmost first), its wall time (the
+    median of ``repeats`` runs) and its power flow's reactive power of each in-service unit
+    (``"bus:id" -> Q``, pu)."""
     import andes
 
     andes.config_logger(stream_level=40)
@@ -103,9 +105,12 @@ def andes_modes(raw: Path, dyr: Path) -> tuple[np.ndarray, float, dict[str, floa
             if on:
                 unit_q[f"{int(bus)}:{str(sub).strip()}"] = float(q)
     ss.TDS.init()
-    t0 = time.perf_counter()
-    ss.EIG.run()
-    wall = time.perf_counter() - t0
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        ss.EIG.run()
+        walls.append(time.perf_counter() - t0)
+    wall = float(np.median(walls))
     mu = np.asarray(ss.EIG.mu, dtype=complex)
     mu = np.delete(mu, int(np.argmin(np.abs(mu))))  # the uniform angle shift's zero mode
     return mu[np.argsort(-mu.real, kind="stable")], wall, unit_q
