@@ -59,11 +59,11 @@ from simcore.reduction import KinematicReduction
 from simcore.rowwise import row_max
 from simcore.sparse import IterationPattern
 from simcore.step_kernels import (
-    angle_turns,
     apply_update,
     bound_flags,
     newton_rules,
     trapezoid_residual,
+    wrap_angles,
 )
 from simcore.system import DynamicSystem
 
@@ -319,12 +319,6 @@ class History:
 
     def last(self) -> np.ndarray:
         return self.buf[self.slots[-1]]
-
-    def shift(self, rows: np.ndarray, cols: np.ndarray, shift: np.ndarray) -> None:
-        """Subtract ``shift (rows,)`` from columns ``cols`` of every stored point."""
-        used = np.array(self.slots)
-        self.buf[used[:, None, None], rows[None, :, None], cols[None, None, :]] -= \
-            shift[None, :, None]
 
     def predict(self, t_new: float, rows: np.ndarray) -> np.ndarray:
         """Polynomial extrapolation to ``t_new`` through the stored points (Lagrange form,
@@ -728,16 +722,9 @@ class TrapezoidIntegrator:
         fail_time[idx] = t
 
     def _wrap_angles(self, z, offset, history):
-        if self.ref_col is None:
-            return
-        turns = np.empty(z.shape[0])
-        if not angle_turns(z, self.ref_col, self.wrap, turns):
-            return
-        rows = np.nonzero(np.isfinite(turns) & (turns != 0))[0]
-        shift = 2 * np.pi * turns[rows]
-        z[np.ix_(rows, self.angle_cols)] -= shift[:, None]
-        offset[rows] += shift
-        history.shift(rows, self.angle_cols, shift)
+        if self.ref_col is not None:
+            wrap_angles(z, self.ref_col, self.wrap, self.angle_cols, offset, history.buf,
+                        np.array(history.slots))
 
     def _apply_event(self, event, z, fr_n, failed, reason, fail_time, observers, offset, t):
         z_before = z.copy()

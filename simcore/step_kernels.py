@@ -5,7 +5,7 @@ and each step did some fifty small array operations around the real work (the re
 the sparse solve): the convergence, give-up and refresh decisions (:func:`newton_rules`), the
 update with its inf-norm (:func:`apply_update`), the step residual of a diagonal ``T``
 (:func:`trapezoid_residual`), the bound checks (:func:`bound_flags`) and the angle turns
-(:func:`angle_turns`). Each is one compiled pass here.
+(:func:`wrap_angles`). Each is one compiled pass here.
 
 Compiled without fast-math flags (:func:`simcore.jit.njit_exact`): every comparison, product
 and quotient is the IEEE operation numpy performs, in the same order, so the results are those
@@ -141,13 +141,25 @@ def bound_flags(z, v_cols, l_cols, v_floor, l_ceiling, nan, low, high):
 
 
 @_strict
-def angle_turns(z, ref_col, wrap, turns):
-    """``turns (b,)``: the whole turns ``rint(z[:, ref_col] / 2 pi)`` (numpy's ``round``) of
-    the reference angle where ``wrap``, else 0. Returns how many are finite and non-zero."""
+def wrap_angles(z, ref_col, wrap, angle_cols, offset, buf, slots):
+    """Take the whole turns of the reference angle out of every angle, in place: for each row
+    of ``z (b, N)`` where ``wrap`` and the turns ``t = rint(z[:, ref_col] / 2 pi)`` are finite
+    and non-zero, subtract ``2 pi t`` from its ``angle_cols`` in ``z`` and in every stored
+    point ``buf[slots]`` of the predictor's history, and add it to ``offset (b,)``. Returns how
+    many rows turned."""
     n = 0
     for i in range(z.shape[0]):
-        t = np.rint(z[i, ref_col] / (2 * np.pi)) if wrap[i] else 0.0
-        turns[i] = t
-        if np.isfinite(t) and t != 0:
-            n += 1
+        if not wrap[i]:
+            continue
+        t = np.rint(z[i, ref_col] / (2 * np.pi))
+        if not (np.isfinite(t) and t != 0):
+            continue
+        n += 1
+        shift = 2 * np.pi * t
+        for c in angle_cols:
+            z[i, c] -= shift
+        offset[i] += shift
+        for p in slots:
+            for c in angle_cols:
+                buf[p, i, c] -= shift
     return n

@@ -13,11 +13,11 @@ from simcore.integrate import DIVERGED, STALL_RATIO, STALL_TOL
 from simcore.metrics import MetricsAccumulator, extrapolate_to_end
 from simcore.rowwise import row_all, row_max, row_min
 from simcore.step_kernels import (
-    angle_turns,
     apply_update,
     bound_flags,
     newton_rules,
     trapezoid_residual,
+    wrap_angles,
 )
 
 TOL, MAX_NEWTON, MAX_REFRESH, RATIO, EVERY = 1e-12, 25, 4, 0.25, 4
@@ -143,17 +143,36 @@ def test_bound_flags_equal_the_row_reductions():
                            ceiling, *flags[:, :1])
 
 
-def test_angle_turns_equal_numpy_round():
-    z = np.zeros((8, 3))
+def test_wrap_angles_equal_the_array_expressions():
+    """The fused kernel against the integrator's former numpy code: turns by numpy's round
+    (half to even), NaN/inf and not-wrapped rows left alone, every angle column of ``z`` and
+    of the stored history points shifted, the offset accumulated; bit for bit."""
+    rng = np.random.default_rng(11)
+    b, n, p = 9, 5, 4
+    z = rng.standard_normal((b, n))
     z[:, 1] = [0.1, 3.2, -3.2, 2 * np.pi * 2.5, 2 * np.pi * 3.5, 2 * np.pi * -1.5, np.nan,
-               np.inf]
-    wrap = np.array([True] * 7 + [False])
-    ref = np.where(wrap, np.round(z[:, 1] / (2 * np.pi)), 0.0)
-    turns = np.empty(8)
-    n = angle_turns(z, 1, wrap, turns)
-    np.testing.assert_array_equal(turns, ref)
-    assert n == int(np.count_nonzero(np.isfinite(ref) & (ref != 0))) == 5
-    assert list(ref[3:6]) == [2.0, 4.0, -2.0]  # half to even
+               np.inf, 7.0]
+    wrap = np.array([True] * 7 + [False, True])
+    angle_cols = np.array([1, 3])
+    buf = rng.standard_normal((p, b, n))
+    slots = np.array([2, 0, 3])  # the ring buffer's points in use, oldest first
+    offset = rng.standard_normal(b)
+    # reference: angle_turns + the array expressions of _wrap_angles and History.shift
+    turns = np.where(wrap, np.round(z[:, 1] / (2 * np.pi)), 0.0)
+    rows = np.nonzero(np.isfinite(turns) & (turns != 0))[0]
+    shift = 2 * np.pi * turns[rows]
+    z_ref, buf_ref, off_ref = z.copy(), buf.copy(), offset.copy()
+    z_ref[np.ix_(rows, angle_cols)] -= shift[:, None]
+    off_ref[rows] += shift
+    buf_ref[slots[:, None, None], rows[None, :, None], angle_cols[None, None, :]] -= \
+        shift[None, :, None]
+    n_turned = wrap_angles(z, 1, wrap, angle_cols, offset, buf, slots)
+    assert n_turned == rows.size == 6
+    assert list(turns[3:6]) == [2.0, 4.0, -2.0]  # half to even
+    np.testing.assert_array_equal(z, z_ref)
+    np.testing.assert_array_equal(offset, off_ref)
+    np.testing.assert_array_equal(buf, buf_ref)
+    assert np.array_equal(buf[1], buf_ref[1])  # the unused slot is untouched
 
 
 class _ArrayAccumulator(MetricsAccumulator):
