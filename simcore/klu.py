@@ -9,11 +9,12 @@ the power flow (simcore.powerflow.jacobian) and the dense state matrix of the sm
 analysis (simcore.eigs_sparse, :func:`solve_columns`); all fall back to SuperLU (scipy) where
 kvxopt does not import (:func:`available`).
 
-The KLU library is the one kvxopt ships (``kvxopt.libs/libklu-*``), called directly through
-:mod:`ctypes` (:class:`_Symbolic`, :class:`_Numeric`): no kvxopt matrices are built and the
-refactorisation is available. Where that library cannot be loaded the kvxopt binding is used
-(same library and defaults, so the same factors; :meth:`KLUPattern.refactor` then factors
-afresh).
+For the power flow (``KLUPattern(..., refactorable=True)``) the KLU library kvxopt ships
+(``kvxopt.libs/libklu-*``) is called directly through :mod:`ctypes` (:class:`_Symbolic`,
+:class:`_Numeric`): no kvxopt matrices are built and the refactorisation is available. The
+integrator and the state matrix keep the kvxopt binding (its solves are cheaper in a loop),
+and so does everything where that library cannot be loaded (same library and defaults, so the
+same factors; :meth:`KLUPattern.refactor` then factors afresh).
 """
 
 from __future__ import annotations
@@ -47,12 +48,18 @@ class KLUPattern:
     """The symbolic analysis of one square CSC pattern (``indices``, ``indptr``: sorted rows
     per column, no duplicates), and a right-hand-side buffer shared by its solves."""
 
-    def __init__(self, indices: np.ndarray, indptr: np.ndarray, n: int):
+    def __init__(self, indices: np.ndarray, indptr: np.ndarray, n: int, *,
+                 refactorable: bool = False):
+        """``refactorable``: through the library directly (:meth:`refactor` reuses pivots, no
+        kvxopt matrix is built: the power flow, a few solves per pattern); else through the
+        kvxopt binding, whose solves cost about 10 % less in the integrator's loop of
+        thousands per factorisation (measured on ACTIVSg2000, docs/model.md)."""
         if _klu is None:
             raise RuntimeError("KLU needs kvxopt, which does not import")
         self.n = n
         self._rhs_view = np.zeros(n)
-        self._c = _Symbolic.analyze(indices, indptr, n) if _LIB is not None else None
+        direct = refactorable and _LIB is not None
+        self._c = _Symbolic.analyze(indices, indptr, n) if direct else None
         if self._c is not None:
             return
         cols = np.repeat(np.arange(n), np.diff(indptr))

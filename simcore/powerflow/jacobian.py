@@ -108,7 +108,8 @@ class Assembler:
                     raise SingularJacobianError(str(exc)) from None
         else:
             if self._klu is None:
-                self._klu = klu.KLUPattern(self.indices, self.indptr, self.shape[0])
+                self._klu = klu.KLUPattern(self.indices, self.indptr, self.shape[0],
+                                             refactorable=True)
             numeric = self._klu.factor(jac.data) if self._numeric is None else \
                 self._klu.refactor(self._numeric, jac.data)
             self._numeric = numeric

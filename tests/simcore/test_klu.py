@@ -33,8 +33,9 @@ def jacobians():
 
 
 def _kvxopt_pattern(monkeypatch, j) -> klu.KLUPattern:
+    """Where the library does not load, a refactorable pattern falls back to the binding."""
     monkeypatch.setattr(klu, "_LIB", None)
-    pattern = klu.KLUPattern(j.indices, j.indptr, j.shape[0])
+    pattern = klu.KLUPattern(j.indices, j.indptr, j.shape[0], refactorable=True)
     monkeypatch.undo()
     assert pattern._c is None
     return pattern
@@ -42,8 +43,10 @@ def _kvxopt_pattern(monkeypatch, j) -> klu.KLUPattern:
 
 def test_ctypes_factors_equal_kvxopts_bit_for_bit(jacobians, monkeypatch):
     j1, _ = jacobians
-    ours = klu.KLUPattern(j1.indices, j1.indptr, j1.shape[0])
+    ours = klu.KLUPattern(j1.indices, j1.indptr, j1.shape[0], refactorable=True)
     assert ours._c is not None
+    # by default (the integrator's loop of solves) the kvxopt binding
+    assert klu.KLUPattern(j1.indices, j1.indptr, j1.shape[0])._c is None
     theirs = _kvxopt_pattern(monkeypatch, j1)
     rhs = np.cos(np.arange(j1.shape[0]))
     x_ours = ours.solve(ours.factor(j1.data), rhs)
@@ -59,7 +62,7 @@ def test_ctypes_factors_equal_kvxopts_bit_for_bit(jacobians, monkeypatch):
 
 def test_refactor_reuses_the_pivots_and_solves_the_new_matrix(jacobians, monkeypatch):
     j1, j2 = jacobians
-    pattern = klu.KLUPattern(j1.indices, j1.indptr, j1.shape[0])
+    pattern = klu.KLUPattern(j1.indices, j1.indptr, j1.shape[0], refactorable=True)
     first = pattern.factor(j1.data)
     again = pattern.refactor(first, j2.data)
     assert again is first  # refactored in place
@@ -76,7 +79,7 @@ def test_refactor_reuses_the_pivots_and_solves_the_new_matrix(jacobians, monkeyp
 
 def test_refactor_factors_afresh_where_the_old_pivots_collapse():
     A = sp.csc_matrix(np.array([[4.0, 1.0, 0.0], [1.0, 3.0, 1.0], [0.0, 1.0, 2.0]]))
-    pattern = klu.KLUPattern(A.indices, A.indptr, 3)
+    pattern = klu.KLUPattern(A.indices, A.indptr, 3, refactorable=True)
     first = pattern.factor(A.data)
     B = A.copy()
     B[0, 0] = 1e-14  # the first pivot would be (almost) zero: KLU would have swapped rows
@@ -89,7 +92,7 @@ def test_refactor_factors_afresh_where_the_old_pivots_collapse():
 
 def test_singular_or_non_finite_matrices_give_none():
     A = sp.csc_matrix(np.array([[1.0, 2.0], [2.0, 4.0]]))
-    pattern = klu.KLUPattern(A.indices, A.indptr, 2)
+    pattern = klu.KLUPattern(A.indices, A.indptr, 2, refactorable=True)
     assert pattern.factor(A.data) is None
     good = pattern.factor(np.array([1.0, 2.0, 2.0, 5.0]))
     assert good is not None
