@@ -28,14 +28,15 @@ class MergedCase:
     position: np.ndarray  # (n_bus_original,) int
 
 
-def is_jumper(br: Branch) -> bool:
-    return br.in_service and br.r == 0.0 and br.x == 0.0
+def jumper_mask(case: Case) -> np.ndarray:
+    """``(n_branch,)`` bool: the in-service branches with ``r = x = 0``."""
+    arrays = case.arrays
+    return arrays.in_service & (arrays.branch[:, 0] == 0.0) & (arrays.branch[:, 1] == 0.0)
 
 
 def merge_zero_impedance(case: Case) -> MergedCase | None:
     """``case`` with the buses of its jumpers merged, or None when it has none."""
-    arrays = case.arrays
-    jumper = arrays.in_service & (arrays.branch[:, 0] == 0.0) & (arrays.branch[:, 1] == 0.0)
+    jumper = jumper_mask(case)
     if not np.any(jumper):
         return None
     jumpers = np.nonzero(jumper)[0].tolist()
@@ -84,7 +85,7 @@ def merge_zero_impedance(case: Case) -> MergedCase | None:
             branches.append(replace(br, from_bus=a, to_bus=b))
             continue
         # both ends in one group: equal voltages, the branch is a shunt (jumpers: charging)
-        y = 1j * br.b if is_jumper(br) else yff[k] + yft[k] + ytf[k] + ytt[k]
+        y = 1j * br.b if jumper[k] else yff[k] + yft[k] + ytf[k] + ytt[k]
         if y != 0:
             shunts.append(Shunt(a, float(y.real), float(y.imag)))
     gens = tuple(replace(g, bus=to(g.bus), reg_bus=to(g.reg_bus) if g.reg_bus else 0)
