@@ -52,8 +52,8 @@ class KLUPattern:
                  refactorable: bool = False):
         """``refactorable``: through the library directly (:meth:`refactor` reuses pivots, no
         kvxopt matrix is built: the power flow, a few solves per pattern); else through the
-        kvxopt binding, whose solves cost about 10 % less in the integrator's loop of
-        thousands per factorisation (measured on ACTIVSg2000, docs/model.md)."""
+        kvxopt binding, whose solves measured a few per cent cheaper in the integrator's
+        loop of thousands per factorisation (ACTIVSg2000, docs/model.md)."""
         if _klu is None:
             raise RuntimeError("KLU needs kvxopt, which does not import")
         self.n = n
