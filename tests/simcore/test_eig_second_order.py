@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.optimize import linear_sum_assignment
 
 from simcore.eig_second_order import second_order_eigvals
+from validation.activsg2000_eig import matched_deviation
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -32,14 +32,6 @@ def _structured(rng, n_p: int, n_v: int, alpha: float, parts: int = 1) -> np.nda
     return A[np.ix_(perm, perm)]
 
 
-def _matched_deviation(ours: np.ndarray, ref: np.ndarray) -> float:
-    """Largest ``|ours - ref| / max(1, |ref|)`` over the best one-to-one matching."""
-    assert ours.shape == ref.shape
-    cost = np.abs(ours[:, None] - ref[None, :]) / np.maximum(1.0, np.abs(ref))[None, :]
-    r, c = linear_sum_assignment(cost)
-    return float(cost[r, c].max())
-
-
 @pytest.mark.parametrize("n_p, n_v, alpha, parts", [
     (11, 12, 0.0, 1),    # classical machines, D = 0, angle reference deflated
     (12, 12, -0.35, 1),  # uniform D / M, reference kept
@@ -52,7 +44,7 @@ def test_every_eigenvalue_equals_the_full_eig(n_p, n_v, alpha, parts):
     A = _structured(rng, n_p, n_v, alpha, parts)
     ours = second_order_eigvals(A)
     assert ours is not None
-    assert _matched_deviation(ours, np.linalg.eigvals(A)) < 1e-10
+    assert matched_deviation(ours, np.linalg.eigvals(A)) < 1e-10
 
 
 def test_an_isolated_coordinate_and_a_zero_product():
@@ -61,10 +53,10 @@ def test_an_isolated_coordinate_and_a_zero_product():
     rng = np.random.default_rng(3)
     A = np.zeros((7, 7))
     A[:6, :6] = _structured(rng, 3, 3, -0.5)
-    assert _matched_deviation(second_order_eigvals(A), np.linalg.eigvals(A)) < 1e-10
+    assert matched_deviation(second_order_eigvals(A), np.linalg.eigvals(A)) < 1e-10
     B = np.block([[np.zeros((2, 2)), np.zeros((2, 3))],
                   [rng.standard_normal((3, 2)), -0.5 * np.eye(3)]])
-    assert _matched_deviation(second_order_eigvals(B), np.linalg.eigvals(B)) < 1e-12
+    assert matched_deviation(second_order_eigvals(B), np.linalg.eigvals(B)) < 1e-12
 
 
 def test_anything_else_is_left_to_the_full_eig():
@@ -114,5 +106,5 @@ def test_classical_machines_undamped_use_it_and_equal_the_dense_path():
         dense = analyse(system, method="dense")
         m = int(dense.n_modes[0])
         assert int(sparse.n_modes[0]) == m
-        dev = _matched_deviation(sparse.eigenvalues[0, :m], dense.eigenvalues[0, :m])
+        dev = matched_deviation(sparse.eigenvalues[0, :m], dense.eigenvalues[0, :m])
         assert dev < 1e-9, (damping, dev)
